@@ -1,0 +1,35 @@
+# Every user-facing target depends on the virtual environment, so `make test` works on a
+# fresh machine. torch is pinned to the CPU wheel that lies on this disk.
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+PROFILE ?= paper
+
+.PHONY: install test bench reproduce figures status clean
+
+install: $(STAMP)
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[dev]'
+	touch $(STAMP)
+
+test: $(STAMP)
+	MPLBACKEND=Agg $(PY) -m pytest
+
+bench: $(STAMP)
+	$(PY) -m pipeline bench
+
+reproduce: $(STAMP)
+	$(PY) -m pipeline reproduce --profile $(PROFILE)
+
+figures: $(STAMP)
+	$(PY) -m pipeline figures
+
+status: $(STAMP)
+	$(PY) -m pipeline status
+
+clean:
+	rm -rf $(VENV) .pytest_cache

@@ -1,0 +1,1 @@
+"""h-MADDPG replication: UAV swarm confrontation simulator, learners and the staged pipeline."""

@@ -1,0 +1,31 @@
+"""`python -m pipeline <command>`: one subcommand per user-facing task.
+
+Each command lives beside what it drives and is registered here by name; the imports are
+lazy so that `--help` and light commands never pay for torch or rerun.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+# name -> (module, help). The module defines `add_arguments(parser)` and `run(args) -> int`.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "calibrate": ("pipeline.env.calibrate_cli", "scripted red teams vs the enemy (DESIGN.md section 3)"),
+    "bench": ("pipeline.bench", "simulator and training throughput, measured side by side"),
+}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m pipeline", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    modules = {}
+    for name, (module, help_text) in COMMANDS.items():
+        p = sub.add_parser(name, help=help_text)
+        if name in (argv or sys.argv[1:])[:1]:
+            modules[name] = importlib.import_module(module)
+            modules[name].add_arguments(p)
+    args = parser.parse_args(argv)
+    module = modules.get(args.command) or importlib.import_module(COMMANDS[args.command][0])
+    return int(module.run(args) or 0)

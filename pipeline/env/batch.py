@@ -1,0 +1,120 @@
+"""`SwarmBatch`: E arenas stepped at once, seen from the red team (DESIGN.md section 9)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import NUM_ACTIONS, SwarmConfig
+from .dynamics import Transition, initial_state, restart, transition
+from .observe import RedView, red_view
+from .policies import get_enemy
+from .state import SwarmState
+
+
+@dataclass(frozen=True)
+class StepOut:
+    """The result of one `SwarmBatch.step`. Per-arena fields are [E]; per-red-UAV [E, n]."""
+
+    view: RedView          # inputs for the next action (restarted arenas show their new episode)
+    final: RedView         # the state the step reached, before any restart (for bootstrapping)
+    reward: np.ndarray     # [E, n] f32 extrinsic reward of each red UAV
+    done: np.ndarray       # [E] bool, episode ended with this step
+    truncated: np.ndarray  # [E] bool, ended at the time limit with both teams standing
+    outcome: np.ndarray    # [E] i8 +1 red win, 0 draw, -1 red loss (where done)
+    red_lost: np.ndarray   # [E] i32 red UAVs destroyed in the episode so far
+    blue_lost: np.ndarray  # [E] i32
+    length: np.ndarray     # [E] i32 steps of the episode so far
+    transition: Transition  # both teams' events (shots, hits, crashes) for recorders
+
+
+class SwarmBatch:
+    """The batched simulator. Arena e's k-th episode depends only on (seed, e, k)."""
+
+    def __init__(self, cfg: SwarmConfig, num_envs: int = 1, seed: int = 0, autoreset: bool = True):
+        if not isinstance(cfg, SwarmConfig):
+            raise TypeError(f"cfg must be a SwarmConfig, got {type(cfg).__name__}")
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        self.cfg = cfg
+        self.num_envs = int(num_envs)
+        self.seed = int(seed)
+        self.autoreset = autoreset
+        self.enemy = get_enemy(cfg.enemy)
+        self._arena = np.arange(self.num_envs)
+        self.state: SwarmState | None = None
+
+    def reset(self, mask: np.ndarray | None = None) -> RedView:
+        """Start every arena at episode 0, or, with a [E] bool `mask`, the next episode of those."""
+        if mask is None or self.state is None:
+            self.state = initial_state(self.cfg, self.seed, self._arena, np.zeros(self.num_envs, np.int64))
+        else:
+            mask = np.asarray(mask, bool)
+            if mask.shape != (self.num_envs,):
+                raise ValueError(f"reset mask must have shape ({self.num_envs},), got {mask.shape}")
+            self.state = restart(self.cfg, self.seed, self.state, mask)
+        return red_view(self.cfg, self.state)
+
+    def step(self, actions: np.ndarray) -> StepOut:
+        """Red actions [E, n] in 0..5; blue acts by `cfg.enemy`."""
+        if self.state is None:
+            raise RuntimeError("SwarmBatch.step called before reset")
+        red = self._check_actions(actions)
+        blue = np.asarray(self.enemy(self.cfg, self.state, 1))
+        tr = transition(self.cfg, self.seed, self._arena, self.state,
+                        np.concatenate([red, blue.astype(red.dtype)], axis=1))
+        final = red_view(self.cfg, tr.state)
+        self.state = tr.state
+        view = final
+        if self.autoreset and tr.done.any():
+            self.state = restart(self.cfg, self.seed, tr.state, tr.done)
+            view = _rows_replaced(final, red_view_rows(self.cfg, self.state, tr.done), tr.done)
+        n = self.cfg.n_per_team
+        return StepOut(view=view, final=final, reward=tr.reward[:, :n], done=tr.done,
+                       truncated=tr.truncated, outcome=tr.outcome, red_lost=tr.red_lost,
+                       blue_lost=tr.blue_lost, length=tr.state.t, transition=tr)
+
+    def _check_actions(self, actions) -> np.ndarray:
+        a = np.asarray(actions)
+        shape = (self.num_envs, self.cfg.n_per_team)
+        if a.shape != shape:
+            raise ValueError(f"actions must have shape {shape} (arenas, red UAVs), got {a.shape}")
+        if a.dtype.kind not in "iu":
+            raise ValueError(f"actions must be integers, got dtype {a.dtype}")
+        if a.size and (a.min() < 0 or a.max() >= NUM_ACTIONS):
+            raise ValueError(f"actions must be in 0..{NUM_ACTIONS - 1}, got values in {a.min()}..{a.max()}")
+        return a.astype(np.int64, copy=False)
+
+    def snapshot(self, arena: int = 0) -> dict:
+        """The whole arena, both teams, red first (DESIGN.md section 9)."""
+        if self.state is None:
+            raise RuntimeError("SwarmBatch.snapshot called before reset")
+        s = self.state
+        return {
+            "team": np.repeat(np.array([0, 1], np.int8), self.cfg.n_per_team),
+            "pos": s.pos[arena].copy(), "heading": s.heading[arena].copy(),
+            "speed": s.speed[arena].copy(), "alive": s.alive[arena].copy(),
+            "ammo": s.ammo[arena].copy(), "obstacles": s.obstacles[arena].copy(),
+            "t": int(s.t[arena]),
+        }
+
+
+def red_view_rows(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> RedView:
+    """The red view of only the arenas in `mask`, computed on that subset."""
+    idx = np.flatnonzero(mask)
+    sub = SwarmState(**{name: getattr(state, name)[idx] for name in
+                        ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode")},
+                     geometry=type(state.geometry)(**{k: v[idx] for k, v in vars(state.geometry).items()}))
+    return red_view(cfg, sub)
+
+
+def _rows_replaced(base: RedView, rows: RedView, mask: np.ndarray) -> RedView:
+    out = {}
+    for name in ("obs", "state", "action_mask", "alive"):
+        arr = getattr(base, name).copy()
+        arr[mask] = getattr(rows, name)
+        out[name] = arr
+    return RedView(**out)
