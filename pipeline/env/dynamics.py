@@ -38,6 +38,13 @@ class Transition:
     blue_lost: np.ndarray  # [E] i32
 
 
+def episode_over(cfg: SwarmConfig, state: SwarmState) -> np.ndarray:
+    """[E] bool: one side is wiped out or the time limit is reached."""
+    n = cfg.n_per_team
+    alive = state.alive
+    return ~alive[:, :n].any(1) | ~alive[:, n:].any(1) | (state.t >= cfg.max_steps)
+
+
 def initial_state(cfg: SwarmConfig, seed: int, arena: np.ndarray, episode: np.ndarray) -> SwarmState:
     """Start positions for the given arenas' given episodes: [E] arena ids, [E] episode ids."""
     n, m = cfg.n_per_team, cfg.n_agents
@@ -91,7 +98,9 @@ def transition(cfg: SwarmConfig, seed: int, arena: np.ndarray, state: SwarmState
     n = cfg.n_per_team
     geo = state.geometry
     e_count, m = state.alive.shape
-    alive0 = state.alive
+    # An arena whose episode is already over (possible without autoreset) stands still.
+    active = ~episode_over(cfg, state)
+    alive0 = state.alive & active[:, None]
 
     # Shots: from pre-move positions, all at once; a shot is spent even with no target.
     fired = alive0 & (actions == FIRE) & (state.ammo > 0)
@@ -120,13 +129,13 @@ def transition(cfg: SwarmConfig, seed: int, arena: np.ndarray, state: SwarmState
     oy = state.obstacles[:, None, :, 1] - pos[:, :, None, 1]
     too_close = ox * ox + oy * oy < (state.obstacles[:, None, :, 2] + cfg.uav_radius) ** 2
     crashed = movers & too_close.any(axis=2)
-    alive = movers & ~crashed
+    alive = (movers & ~crashed) | (state.alive & ~active[:, None])
 
-    t = state.t + 1
+    t = state.t + active
     red_lost = n - alive[:, :n].sum(1, dtype=np.int32)
     blue_lost = n - alive[:, n:].sum(1, dtype=np.int32)
     wiped = (red_lost == n) | (blue_lost == n)
-    done = wiped | (t >= cfg.max_steps)
+    done = (wiped | (t >= cfg.max_steps)) & active
     outcome = np.sign(blue_lost - red_lost).astype(np.int8)
 
     reward = cfg.reward_kill * hit + cfg.reward_death * (alive0 & ~alive)

@@ -3,7 +3,8 @@ action masks and death masks, as pure functions of the state.
 
 Sizes depend only on the scale n and the obstacle count, never on who is alive or seen:
   own features      OWN = 8
-  other-UAV slots   M - 1 = 2n - 1, PAIR = 12 features each
+  other-UAV slots   M - 1 = 2n - 1, PAIR = 12 features each, stored feature-major:
+                    for each feature, its value in every slot
   obstacle slots    n_obstacles (zeros when obstacles are off), OBST = 5 features each
 """
 
@@ -42,94 +43,119 @@ def state_dim(cfg: SwarmConfig) -> int:
     return obs_dim(cfg)
 
 
-def _others_index(m: int) -> np.ndarray:
-    """[M, M-1]: for each i, every j != i in index order (allies first for red)."""
-    return np.array([[j for j in range(m) if j != i] for i in range(m)])
-
-
-def _own_features(cfg: SwarmConfig, s: SwarmState, rows: slice) -> np.ndarray:
-    h = s.heading[:, rows]
-    return np.stack([
-        s.pos[:, rows, 0] / cfg.arena_half, s.pos[:, rows, 1] / cfg.arena_half,
-        np.cos(h), np.sin(h),
-        (s.speed[:, rows] - cfg.speed_min) / (cfg.speed_max - cfg.speed_min),
-        s.ammo[:, rows] / max(cfg.ammo, 1), s.alive[:, rows],
-        np.broadcast_to((s.t / cfg.max_steps)[:, None], h.shape),
-    ], axis=-1)
-
-
-def _pair_features(cfg: SwarmConfig, s: SwarmState, rows: slice) -> np.ndarray:
-    """[E, r, M, PAIR] every UAV j as seen by each row i (self included; callers drop it)."""
-    g = s.geometry
-    n, m = cfg.n_per_team, cfg.n_agents
-    r = range(m)[rows]
-    d_scale = cfg.detect_range
-    team = np.arange(m) >= n
-    enemy = np.broadcast_to(team[None, :] != team[list(r)][:, None], g.dist[:, rows].shape)
-    dh = s.heading[:, None, :] - s.heading[:, rows, None]
-    return np.stack([
-        np.broadcast_to(s.alive[:, None, :], enemy.shape),
-        enemy,
-        g.rel_x[:, rows] / d_scale, g.rel_y[:, rows] / d_scale, g.dist[:, rows] / d_scale,
-        np.cos(dh), np.sin(dh),
-        g.bearing[:, rows] / np.pi,
-        np.swapaxes(g.bearing, 1, 2)[:, rows] / np.pi,
-        np.broadcast_to(((s.speed - cfg.speed_min) / (cfg.speed_max - cfg.speed_min))[:, None, :], enemy.shape),
-        g.in_sector[:, rows],
-        np.swapaxes(g.in_sector, 1, 2)[:, rows],
-    ], axis=-1).astype(np.float32)
-
-
-def _obstacle_features(cfg: SwarmConfig, s: SwarmState, rows: slice, local: bool) -> np.ndarray:
-    """[E, r, n_obstacles, OBST]; in local observations only obstacles within detection range."""
-    e = s.pos.shape[0]
-    r = len(range(cfg.n_agents)[rows])
-    out = np.zeros((e, r, cfg.n_obstacles, OBST), np.float32)
-    k = s.obstacles.shape[1]
-    if k == 0:
-        return out
-    d = s.obstacles[:, None, :, :2] - s.pos[:, rows, None, :]                        # [E, r, K, 2]
-    c, sn = np.cos(s.heading[:, rows, None]), np.sin(s.heading[:, rows, None])
-    clearance = s.geometry.obstacle_clearance[:, rows]
-    present = clearance < cfg.detect_range if local else np.ones_like(clearance, bool)
-    feats = np.stack([
-        np.ones_like(clearance), (d[..., 0] * c + d[..., 1] * sn) / cfg.detect_range,
-        (d[..., 1] * c - d[..., 0] * sn) / cfg.detect_range, clearance / cfg.detect_range,
-        s.obstacles[:, None, :, 2].repeat(r, 1) / cfg.detect_range], axis=-1)
-    out[:, :, :k] = feats * present[..., None]
+def _own_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
+    """[E, n, OWN] f32."""
+    n = cfg.n_per_team
+    out = np.empty(s.alive[:, :n].shape + (OWN,), np.float32)
+    h = s.heading[:, :n]
+    out[..., 0] = s.pos[:, :n, 0] / cfg.arena_half
+    out[..., 1] = s.pos[:, :n, 1] / cfg.arena_half
+    out[..., 2] = np.cos(h)
+    out[..., 3] = np.sin(h)
+    out[..., 4] = (s.speed[:, :n] - cfg.speed_min) / (cfg.speed_max - cfg.speed_min)
+    out[..., 5] = s.ammo[:, :n] / max(cfg.ammo, 1)
+    out[..., 6] = s.alive[:, :n]
+    out[..., 7] = (s.t / cfg.max_steps)[:, None]
     return out
 
 
-def local_observation(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
+def pair_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
+    """[E, n, PAIR, M] f32: every UAV j (self included) as seen by red UAV i.
+
+    Feature-major per agent, so that gathering slots copies runs of M values, not scalars.
+    """
+    g = s.geometry
+    n, m = cfg.n_per_team, cfg.n_agents
+    out = np.empty((s.pos.shape[0], n, PAIR, m), np.float32)
+    inv_d = 1.0 / cfg.detect_range
+    c, sn = np.cos(s.heading), np.sin(s.heading)
+    out[:, :, 0] = s.alive[:, None, :]
+    out[:, :, 1] = np.arange(m) >= n
+    out[:, :, 2] = g.rel_x[:, :n] * inv_d
+    out[:, :, 3] = g.rel_y[:, :n] * inv_d
+    out[:, :, 4] = g.dist[:, :n] * inv_d
+    out[:, :, 5] = c[:, None, :] * c[:, :n, None] + sn[:, None, :] * sn[:, :n, None]   # cos(h_j - h_i)
+    out[:, :, 6] = sn[:, None, :] * c[:, :n, None] - c[:, None, :] * sn[:, :n, None]   # sin(h_j - h_i)
+    out[:, :, 7] = g.bearing[:, :n] * (1 / np.pi)
+    out[:, :, 8] = np.swapaxes(g.bearing[:, :, :n], 1, 2) * (1 / np.pi)
+    out[:, :, 9] = ((s.speed - cfg.speed_min) / (cfg.speed_max - cfg.speed_min))[:, None, :]
+    out[:, :, 10] = g.in_sector[:, :n]
+    out[:, :, 11] = np.swapaxes(g.in_sector[:, :, :n], 1, 2)
+    return out
+
+
+def _obstacle_features(cfg: SwarmConfig, s: SwarmState, local: bool) -> np.ndarray:
+    """[E, n, n_obstacles * OBST]; in local observations only obstacles within detection range."""
+    n = cfg.n_per_team
+    e = s.pos.shape[0]
+    out = np.zeros((e, n, cfg.n_obstacles, OBST), np.float32)
+    k = s.obstacles.shape[1]
+    if k:
+        d = s.obstacles[:, None, :, :2] - s.pos[:, :n, None, :]                   # [E, n, K, 2]
+        c, sn = np.cos(s.heading[:, :n, None]), np.sin(s.heading[:, :n, None])
+        clearance = s.geometry.obstacle_clearance[:, :n]
+        present = clearance < cfg.detect_range if local else np.ones_like(clearance, bool)
+        inv_d = 1.0 / cfg.detect_range
+        out[:, :, :k, 0] = 1.0
+        out[:, :, :k, 1] = (d[..., 0] * c + d[..., 1] * sn) * inv_d
+        out[:, :, :k, 2] = (d[..., 1] * c - d[..., 0] * sn) * inv_d
+        out[:, :, :k, 3] = clearance * inv_d
+        out[:, :, :k, 4] = s.obstacles[:, None, :, 2] * inv_d
+        out[:, :, :k] *= present[..., None]
+    return out.reshape(e, n, -1)
+
+
+def _slot_offsets(n: int, m: int) -> np.ndarray:
+    """[n, PAIR, 1] offsets of (i, feature) rows inside one arena's [n, PAIR, M] block."""
+    return (np.arange(n)[:, None] * PAIR * m + np.arange(PAIR)[None, :] * m)[..., None]
+
+
+def _others_offsets(n: int, m: int) -> np.ndarray:
+    """[n, PAIR, M-1] offsets of every j != i, in index order (allies first)."""
+    others = np.array([[j for j in range(m) if j != i] for i in range(n)])             # [n, M-1]
+    return _slot_offsets(n, m) + others[:, None, :]
+
+
+def local_observation(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None,
+                      out: np.ndarray | None = None) -> np.ndarray:
     """[E, n, obs_dim]: UAVs in detection range sorted nearest first, zero padded."""
     n, m = cfg.n_per_team, cfg.n_agents
-    red = slice(0, n)
-    pairs = _pair_features(cfg, s, red)                                               # [E, n, M, P]
-    dist = s.geometry.dist[:, red]
-    seen = s.alive[:, None, :] & (dist < cfg.detect_range)
-    seen[:, np.arange(n), np.arange(n)] = False
-    order = np.argsort(np.where(seen, dist, np.inf), axis=2, kind="stable")[:, :, : m - 1]
-    slots = np.take_along_axis(pairs, order[..., None], 2)
-    slots *= np.take_along_axis(seen, order, 2)[..., None]
     e = s.pos.shape[0]
-    return np.concatenate([
-        _own_features(cfg, s, red).astype(np.float32), slots.reshape(e, n, -1),
-        _obstacle_features(cfg, s, red, local=True).reshape(e, n, -1)], axis=-1)
+    pairs = pair_features(cfg, s) if pairs is None else pairs
+    dist = np.where(s.alive[:, None, :], s.geometry.dist[:, :n], np.inf)
+    dist[:, np.arange(n), np.arange(n)] = np.inf
+    dist[dist >= cfg.detect_range] = np.inf
+    order = np.argsort(dist, axis=2, kind="stable")[:, :, : m - 1]                      # [E, n, M-1]
+    seen = np.isfinite(np.take_along_axis(dist, order, 2))
+    flat = (np.arange(e)[:, None, None, None] * (n * PAIR * m) + _slot_offsets(n, m)) + order[:, :, None, :]
+    slots = pairs.reshape(-1).take(flat)                                                # [E, n, PAIR, M-1]
+    slots *= seen[:, :, None, :]
+    return _assemble(cfg, s, slots, _obstacle_features(cfg, s, local=True), out)
 
 
-def agent_specific_state(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
+def agent_specific_state(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None,
+                         out: np.ndarray | None = None) -> np.ndarray:
     """[E, n, obs_dim]: own features, then every other UAV (seen or not) in a fixed order with
     alive flags, then every obstacle, all relative to agent i (paper section 4.5)."""
     n, m = cfg.n_per_team, cfg.n_agents
-    red = slice(0, n)
-    pairs = _pair_features(cfg, s, red)
-    idx = _others_index(m)[:n]                                                        # [n, M-1]
-    others = pairs[:, np.arange(n)[:, None], idx]                                     # [E, n, M-1, P]
-    others *= others[..., :1]       # a dead UAV's stale pose is not information
     e = s.pos.shape[0]
-    return np.concatenate([
-        _own_features(cfg, s, red).astype(np.float32), others.reshape(e, n, -1),
-        _obstacle_features(cfg, s, red, local=False).reshape(e, n, -1)], axis=-1)
+    pairs = pair_features(cfg, s) if pairs is None else pairs
+    others = pairs.reshape(e, -1).take(_others_offsets(n, m), axis=1)                   # [E, n, PAIR, M-1]
+    others *= others[:, :, :1, :]   # a dead UAV's stale pose is not information
+    return _assemble(cfg, s, others, _obstacle_features(cfg, s, local=False), out)
+
+
+def _assemble(cfg: SwarmConfig, s: SwarmState, slots: np.ndarray, obstacles: np.ndarray,
+              out: np.ndarray | None) -> np.ndarray:
+    """own | slots | obstacles along the last axis, written into `out` when given."""
+    e, n = slots.shape[:2]
+    if out is None:
+        out = np.empty((e, n, obs_dim(cfg)), np.float32)
+    a, b = OWN, OWN + slots.shape[2] * slots.shape[3]
+    out[..., :a] = _own_features(cfg, s)
+    out[..., a:b] = slots.reshape(e, n, -1)
+    out[..., b:] = obstacles
+    return out
 
 
 def concat_state(obs: np.ndarray) -> np.ndarray:
@@ -149,7 +175,30 @@ def action_mask(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
     return mask
 
 
+# Observations are built over blocks of arenas so that their temporaries stay in cache:
+# at 10v10 and E=1024 this is about 1.4x faster than one pass over the whole batch.
+BLOCK = 128
+
+
+def arena_block(s: SwarmState, lo: int, hi: int) -> SwarmState:
+    """Arenas lo..hi-1 of a state, as views (no copy)."""
+    g = s.geometry
+    return SwarmState(
+        pos=s.pos[lo:hi], heading=s.heading[lo:hi], speed=s.speed[lo:hi], alive=s.alive[lo:hi],
+        ammo=s.ammo[lo:hi], obstacles=s.obstacles[lo:hi], t=s.t[lo:hi], episode=s.episode[lo:hi],
+        geometry=type(g)(**{k: v[lo:hi] for k, v in vars(g).items()}))
+
+
 def red_view(cfg: SwarmConfig, s: SwarmState) -> RedView:
-    obs = local_observation(cfg, s)
-    state = concat_state(obs) if cfg.state_mode == "concat" else agent_specific_state(cfg, s)
-    return RedView(obs=obs, state=state, action_mask=action_mask(cfg, s), alive=s.alive[:, :cfg.n_per_team].copy())
+    e, n = s.alive.shape[0], cfg.n_per_team
+    obs = np.empty((e, n, obs_dim(cfg)), np.float32)
+    state = np.empty((e, n, state_dim(cfg)), np.float32)
+    for lo in range(0, e, BLOCK):
+        block = arena_block(s, lo, min(lo + BLOCK, e))
+        pairs = pair_features(cfg, block)
+        local_observation(cfg, block, pairs, out=obs[lo:lo + BLOCK])
+        if cfg.state_mode == "concat":
+            state[lo:lo + BLOCK] = concat_state(obs[lo:lo + BLOCK])
+        else:
+            agent_specific_state(cfg, block, pairs, out=state[lo:lo + BLOCK])
+    return RedView(obs=obs, state=state, action_mask=action_mask(cfg, s), alive=s.alive[:, :n].copy())

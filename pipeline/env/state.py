@@ -20,10 +20,10 @@ RED, BLUE = 0, 1
 class Geometry:
     """Pairwise relations; entry [e, i, j] is UAV j seen from UAV i."""
 
-    rel_x: np.ndarray      # [E, M, M] f64, j's position in i's body frame (ahead), m
-    rel_y: np.ndarray      # [E, M, M] f64, j's position in i's body frame (to the left), m
-    dist: np.ndarray       # [E, M, M] f64, m
-    bearing: np.ndarray    # [E, M, M] f64, angle of j off i's heading in [-pi, pi], rad
+    rel_x: np.ndarray      # [E, M, M] f32, j's position in i's body frame (ahead), m
+    rel_y: np.ndarray      # [E, M, M] f32, j's position in i's body frame (to the left), m
+    dist: np.ndarray       # [E, M, M] f32, m
+    bearing: np.ndarray    # [E, M, M] f32, angle of j off i's heading in [-pi, pi], rad
     in_sector: np.ndarray  # [E, M, M] bool, i alive, j an alive enemy inside i's attack sector
     obstacle_clearance: np.ndarray  # [E, M, K] f64, distance to each obstacle's edge, m
 
@@ -59,17 +59,20 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
 
 def compute_geometry(cfg: SwarmConfig, pos: np.ndarray, heading: np.ndarray, alive: np.ndarray,
                      obstacles: np.ndarray) -> Geometry:
+    """Pairwise relations in float32 (0.5 mm resolution in this arena), which halves the
+    memory traffic of the step's largest arrays; the kinematics stay float64."""
     n = cfg.n_per_team
-    dx = pos[:, None, :, 0] - pos[:, :, None, 0]          # [E, M(i), M(j)]
-    dy = pos[:, None, :, 1] - pos[:, :, None, 1]
-    c = np.cos(heading)[:, :, None]
-    s = np.sin(heading)[:, :, None]
+    p32 = pos.astype(np.float32)
+    dx = p32[:, None, :, 0] - p32[:, :, None, 0]          # [E, M(i), M(j)]
+    dy = p32[:, None, :, 1] - p32[:, :, None, 1]
+    c = np.cos(heading).astype(np.float32)[:, :, None]
+    s = np.sin(heading).astype(np.float32)[:, :, None]
     rel_x = dx * c + dy * s
     rel_y = dy * c - dx * s
     dist = np.sqrt(dx * dx + dy * dy)
     bearing = np.arctan2(rel_y, rel_x)
     # Eq. 2-3: d_ij < R and |theta_ij| < beta/2, between alive enemies only.
-    in_sector = (dist < cfg.attack_range) & (np.abs(bearing) < cfg.half_beta)
+    in_sector = (dist < np.float32(cfg.attack_range)) & (np.abs(bearing) < np.float32(cfg.half_beta))
     in_sector &= alive[:, :, None] & alive[:, None, :]
     in_sector[:, :n, :n] = False
     in_sector[:, n:, n:] = False
