@@ -11,6 +11,7 @@ Sizes depend only on the scale n and the obstacle count, never on who is alive o
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -60,27 +61,29 @@ def _own_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
 
 
 def pair_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
-    """[E, n, PAIR, M] f32: every UAV j (self included) as seen by red UAV i.
+    """[E, n, PAIR, M + 1] f32: every UAV j (self included) as seen by red UAV i, and a last
+    all-zero column that empty slots point at.
 
     Feature-major per agent, so that gathering slots copies runs of M values, not scalars.
     """
     g = s.geometry
     n, m = cfg.n_per_team, cfg.n_agents
-    out = np.empty((s.pos.shape[0], n, PAIR, m), np.float32)
+    out = np.empty((s.pos.shape[0], n, PAIR, m + 1), np.float32)
     inv_d = 1.0 / cfg.detect_range
     c, sn = np.cos(s.heading), np.sin(s.heading)
-    out[:, :, 0] = s.alive[:, None, :]
-    out[:, :, 1] = np.arange(m) >= n
-    out[:, :, 2] = g.rel_x[:, :n] * inv_d
-    out[:, :, 3] = g.rel_y[:, :n] * inv_d
-    out[:, :, 4] = g.dist[:, :n] * inv_d
-    out[:, :, 5] = c[:, None, :] * c[:, :n, None] + sn[:, None, :] * sn[:, :n, None]   # cos(h_j - h_i)
-    out[:, :, 6] = sn[:, None, :] * c[:, :n, None] - c[:, None, :] * sn[:, :n, None]   # sin(h_j - h_i)
-    out[:, :, 7] = g.bearing[:, :n] * (1 / np.pi)
-    out[:, :, 8] = np.swapaxes(g.bearing[:, :, :n], 1, 2) * (1 / np.pi)
-    out[:, :, 9] = ((s.speed - cfg.speed_min) / (cfg.speed_max - cfg.speed_min))[:, None, :]
-    out[:, :, 10] = g.in_sector[:, :n]
-    out[:, :, 11] = np.swapaxes(g.in_sector[:, :, :n], 1, 2)
+    out[:, :, 0, :m] = s.alive[:, None, :]
+    out[:, :, 1, :m] = np.arange(m) >= n
+    out[:, :, 2, :m] = g.rel_x[:, :n] * inv_d
+    out[:, :, 3, :m] = g.rel_y[:, :n] * inv_d
+    out[:, :, 4, :m] = g.dist[:, :n] * inv_d
+    out[:, :, 5, :m] = c[:, None, :] * c[:, :n, None] + sn[:, None, :] * sn[:, :n, None]   # cos(h_j - h_i)
+    out[:, :, 6, :m] = sn[:, None, :] * c[:, :n, None] - c[:, None, :] * sn[:, :n, None]   # sin(h_j - h_i)
+    out[:, :, 7, :m] = g.bearing[:, :n] * (1 / np.pi)
+    out[:, :, 8, :m] = np.swapaxes(g.bearing[:, :, :n], 1, 2) * (1 / np.pi)
+    out[:, :, 9, :m] = ((s.speed - cfg.speed_min) / (cfg.speed_max - cfg.speed_min))[:, None, :]
+    out[:, :, 10, :m] = g.in_sector[:, :n]
+    out[:, :, 11, :m] = np.swapaxes(g.in_sector[:, :, :n], 1, 2)
+    out[..., m] = 0.0
     return out
 
 
@@ -105,32 +108,44 @@ def _obstacle_features(cfg: SwarmConfig, s: SwarmState, local: bool) -> np.ndarr
     return out.reshape(e, n, -1)
 
 
-def _slot_offsets(n: int, m: int) -> np.ndarray:
-    """[n, PAIR, 1] offsets of (i, feature) rows inside one arena's [n, PAIR, M] block."""
-    return (np.arange(n)[:, None] * PAIR * m + np.arange(PAIR)[None, :] * m)[..., None]
+@lru_cache(maxsize=64)
+def _slot_offsets(n: int, m: int, arenas: int) -> np.ndarray:
+    """[arenas, n, PAIR, 1] offsets of the (arena, i, feature) rows of `pair_features`."""
+    rows = np.arange(arenas)[:, None, None] * n * PAIR + np.arange(n)[:, None] * PAIR + np.arange(PAIR)
+    out = rows[..., None] * (m + 1)
+    out.setflags(write=False)
+    return out
 
 
-def _others_offsets(n: int, m: int) -> np.ndarray:
-    """[n, PAIR, M-1] offsets of every j != i, in index order (allies first)."""
-    others = np.array([[j for j in range(m) if j != i] for i in range(n)])             # [n, M-1]
-    return _slot_offsets(n, m) + others[:, None, :]
+def _gather_slots(pairs: np.ndarray, slot_uav: np.ndarray) -> np.ndarray:
+    """[E, n, PAIR, S] features of UAV slot_uav[e, i, k] in slot k; index M gives zeros."""
+    e, n, _, m1 = pairs.shape
+    flat = _slot_offsets(n, m1 - 1, e) + slot_uav[:, :, None, :]
+    return pairs.reshape(-1).take(flat)
 
 
 def local_observation(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None,
                       out: np.ndarray | None = None) -> np.ndarray:
     """[E, n, obs_dim]: UAVs in detection range sorted nearest first, zero padded."""
     n, m = cfg.n_per_team, cfg.n_agents
-    e = s.pos.shape[0]
     pairs = pair_features(cfg, s) if pairs is None else pairs
     dist = np.where(s.alive[:, None, :], s.geometry.dist[:, :n], np.inf)
     dist[:, np.arange(n), np.arange(n)] = np.inf
     dist[dist >= cfg.detect_range] = np.inf
     order = np.argsort(dist, axis=2, kind="stable")[:, :, : m - 1]                      # [E, n, M-1]
     seen = np.isfinite(np.take_along_axis(dist, order, 2))
-    flat = (np.arange(e)[:, None, None, None] * (n * PAIR * m) + _slot_offsets(n, m)) + order[:, :, None, :]
-    slots = pairs.reshape(-1).take(flat)                                                # [E, n, PAIR, M-1]
-    slots *= seen[:, :, None, :]
+    slots = _gather_slots(pairs, np.where(seen, order, m))
     return _assemble(cfg, s, slots, _obstacle_features(cfg, s, local=True), out)
+
+
+@lru_cache(maxsize=64)
+def _others_offsets(n: int, m: int) -> np.ndarray:
+    """[n, PAIR, M-1] offsets, in one arena's block of `pair_features`, of every j != i in
+    index order (allies first)."""
+    others = np.array([[j for j in range(m) if j != i] for i in range(n)])             # [n, M-1]
+    out = _slot_offsets(n, m, 1)[0] + others[:, None, :]
+    out.setflags(write=False)
+    return out
 
 
 def agent_specific_state(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None,
@@ -140,8 +155,10 @@ def agent_specific_state(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | No
     n, m = cfg.n_per_team, cfg.n_agents
     e = s.pos.shape[0]
     pairs = pair_features(cfg, s) if pairs is None else pairs
+    # One index for every arena (a static take), then dead UAVs zeroed by their alive flag:
+    # a dead UAV's stale pose is not information.
     others = pairs.reshape(e, -1).take(_others_offsets(n, m), axis=1)                   # [E, n, PAIR, M-1]
-    others *= others[:, :, :1, :]   # a dead UAV's stale pose is not information
+    others *= others[:, :, :1, :]
     return _assemble(cfg, s, others, _obstacle_features(cfg, s, local=False), out)
 
 
