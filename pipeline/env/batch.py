@@ -30,62 +30,68 @@ class StepOut:
 
 
 class SwarmBatch:
-    """The batched simulator. Arena e's k-th episode depends only on (seed, e, k)."""
+    """The batched simulator. Arena e's k-th episode depends only on (seed, e, k).
 
-    def __init__(self, cfg: SwarmConfig, num_envs: int = 1, seed: int = 0, autoreset: bool = True):
+    `first_arena` numbers the arenas first_arena .. first_arena + num_envs - 1, so any arena of
+    a large batch can be replayed alone (or a set of evaluation episodes split over workers).
+    """
+
+    def __init__(self, cfg: SwarmConfig, num_envs: int = 1, seed: int = 0, autoreset: bool = True,
+                 first_arena: int = 0):
         if not isinstance(cfg, SwarmConfig):
             raise TypeError(f"cfg must be a SwarmConfig, got {type(cfg).__name__}")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
+        if isinstance(first_arena, bool) or not isinstance(first_arena, (int, np.integer)) or first_arena < 0:
+            raise ValueError(f"first_arena must be a non-negative integer, got {first_arena!r}")
         self.cfg = cfg
         self.num_envs = int(num_envs)
         self.seed = int(seed)
         self.autoreset = autoreset
         self.enemy = get_enemy(cfg.enemy)
-        self._arena = np.arange(self.num_envs)
+        self.arenas = int(first_arena) + np.arange(self.num_envs)
         self.state: SwarmState | None = None
 
     def reset(self, mask: np.ndarray | None = None) -> RedView:
         """Start every arena at episode 0, or, with a [E] bool `mask`, the next episode of those."""
         if mask is None or self.state is None:
-            self.state = initial_state(self.cfg, self.seed, self._arena, np.zeros(self.num_envs, np.int64))
+            self.state = initial_state(self.cfg, self.seed, self.arenas, np.zeros(self.num_envs, np.int64))
         else:
             mask = np.asarray(mask, bool)
             if mask.shape != (self.num_envs,):
                 raise ValueError(f"reset mask must have shape ({self.num_envs},), got {mask.shape}")
-            self.state = restart(self.cfg, self.seed, self.state, mask)
+            self.state = restart(self.cfg, self.state, mask)
         return red_view(self.cfg, self.state)
 
     def step(self, actions: np.ndarray) -> StepOut:
         """Red actions [E, n] in 0..5; blue acts by `cfg.enemy`."""
         if self.state is None:
             raise RuntimeError("SwarmBatch.step called before reset")
-        red = self._check_actions(actions)
-        blue = np.asarray(self.enemy(self.cfg, self.state, 1))
-        tr = transition(self.cfg, self.seed, self._arena, self.state,
-                        np.concatenate([red, blue.astype(red.dtype)], axis=1))
+        red = self._check_actions(actions, "actions")
+        blue = self._check_actions(self.enemy(self.cfg, self.state, 1), f"enemy policy {self.cfg.enemy!r}")
+        tr = transition(self.cfg, self.state, np.concatenate([red, blue], axis=1))
         final = red_view(self.cfg, tr.state)
         self.state = tr.state
         view = final
         if self.autoreset and tr.done.any():
-            self.state = restart(self.cfg, self.seed, tr.state, tr.done)
+            self.state = restart(self.cfg, tr.state, tr.done)
             view = _rows_replaced(final, red_view_rows(self.cfg, self.state, tr.done), tr.done)
         n = self.cfg.n_per_team
         return StepOut(view=view, final=final, reward=tr.reward[:, :n], done=tr.done,
                        truncated=tr.truncated, outcome=tr.outcome, red_lost=tr.red_lost,
                        blue_lost=tr.blue_lost, length=tr.state.t, transition=tr)
 
-    def _check_actions(self, actions) -> np.ndarray:
+    def _check_actions(self, actions, what: str) -> np.ndarray:
         a = np.asarray(actions)
         shape = (self.num_envs, self.cfg.n_per_team)
         if a.shape != shape:
-            raise ValueError(f"actions must have shape {shape} (arenas, red UAVs), got {a.shape}")
+            raise ValueError(f"{what} must have shape {shape} (arenas, UAVs of a team), got {a.shape}")
         if a.dtype.kind not in "iu":
-            raise ValueError(f"actions must be integers, got dtype {a.dtype}")
+            raise ValueError(f"{what} must be integers, got dtype {a.dtype}")
         if a.size and (a.min() < 0 or a.max() >= NUM_ACTIONS):
-            raise ValueError(f"actions must be in 0..{NUM_ACTIONS - 1}, got values in {a.min()}..{a.max()}")
+            raise ValueError(f"{what} must be in 0..{NUM_ACTIONS - 1}, got values in {a.min()}..{a.max()}")
         return a.astype(np.int64, copy=False)
 
     def snapshot(self, arena: int = 0) -> dict:
@@ -106,8 +112,8 @@ def red_view_rows(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> RedV
     """The red view of only the arenas in `mask`, computed on that subset."""
     idx = np.flatnonzero(mask)
     sub = SwarmState(**{name: getattr(state, name)[idx] for name in
-                        ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode")},
-                     geometry=type(state.geometry)(**{k: v[idx] for k, v in vars(state.geometry).items()}))
+                        ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode", "arena")},
+                     seed=state.seed, geometry=type(state.geometry)(**{k: v[idx] for k, v in vars(state.geometry).items()}))
     return red_view(cfg, sub)
 
 

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+
+import numpy as np
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
@@ -60,7 +62,7 @@ class SwarmConfig:
     dy: float = 200.0
     """Spacing of the start lines, m [ours]; each line is centred on y = 0."""
     jitter_pos: float = 50.0
-    """Standard deviation of the start position jitter, m [ours]."""
+    """Standard deviation of the start position jitter, m [ours]; truncated at 3 sigma."""
     jitter_heading_deg: float = 10.0
     """Start heading jitter, uniform in +-this, deg [ours]."""
 
@@ -70,8 +72,9 @@ class SwarmConfig:
     """Obstacle radius R_o, m [ours]."""
     uav_radius: float = 10.0
     """UAV radius R_u, m [ours]; a UAV crashes when closer than R_o + R_u to a centre."""
-    obstacle_x_margin: float = 400.0
-    """Obstacle centres keep this far from either start line in x, m [ours]."""
+    obstacle_x_margin: float = 600.0
+    """Obstacle centres keep this far from either start line in x, m [ours]: with the 3-sigma
+    jitter no UAV starts closer than 140 m to a crash."""
     obstacle_y_half: float = 2000.0
     """Obstacle centres are drawn with |y| <= this, m [ours]."""
 
@@ -95,6 +98,12 @@ class SwarmConfig:
     """Critic input: "agent_specific" global state (paper section 4.5) or "concat" of local observations."""
 
     def __post_init__(self) -> None:
+        # numpy scalars (from np.arange, pandas, ...) become Python numbers, so that configs
+        # compare, hash and serialise the same whatever built them.
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.generic):
+                object.__setattr__(self, f.name, value.item())
         _check_int(self, "n_per_team", lo=1)
         _check_int(self, "ammo", lo=0)
         _check_int(self, "n_obstacles", lo=0)
@@ -129,8 +138,13 @@ class SwarmConfig:
             raise ValueError("SwarmConfig.dy: the start line does not fit in the arena")
         if self.state_mode not in STATE_MODES:
             raise ValueError(f"SwarmConfig.state_mode must be one of {STATE_MODES}, got {self.state_mode!r}")
-        if not isinstance(self.enemy, str):
-            raise ValueError(f"SwarmConfig.enemy must be a policy name, got {self.enemy!r}")
+        from .policies import ENEMY_POLICIES  # the registry imports this module
+
+        if not isinstance(self.enemy, str) or self.enemy not in ENEMY_POLICIES:
+            raise ValueError(f"SwarmConfig.enemy={self.enemy!r} is not a registered enemy policy; "
+                             f"registered: {sorted(ENEMY_POLICIES)}")
+        if self.obstacles and self.x_min + self.obstacle_x_margin > self.x_max - self.obstacle_x_margin:
+            raise ValueError("SwarmConfig.obstacle_x_margin leaves no room between the start lines")
 
     # ---- derived quantities -----------------------------------------------------------
     @property

@@ -29,6 +29,7 @@ class Transition:
     reward: np.ndarray     # [E, M] f32 extrinsic reward of every UAV (both teams)
     fired: np.ndarray      # [E, M] bool, a shot left the gun (ammo was spent)
     hit: np.ndarray        # [E, M] bool, the shot destroyed its target
+    target: np.ndarray     # [E, M] i64, the UAV a hit destroyed, -1 where no hit
     shot_down: np.ndarray  # [E, M] bool, destroyed by a shot this step
     crashed: np.ndarray    # [E, M] bool, destroyed by an obstacle this step
     done: np.ndarray       # [E] bool, the episode ended with this step
@@ -57,8 +58,9 @@ def initial_state(cfg: SwarmConfig, seed: int, arena: np.ndarray, episode: np.nd
     y0 = np.concatenate([line_y, line_y])
     h0 = np.concatenate([np.zeros(n), np.full(n, np.pi)])
     pos = np.empty((e, m, 2))
-    pos[..., 0] = x0 + cfg.jitter_pos * rng.normal(seed, a, k, 0, slot, rng.JITTER_X)
-    pos[..., 1] = y0 + cfg.jitter_pos * rng.normal(seed, a, k, 0, slot, rng.JITTER_Y)
+    # Truncated at 3 sigma so that obstacles placed clear of the lines stay clear.
+    pos[..., 0] = x0 + cfg.jitter_pos * np.clip(rng.normal(seed, a, k, 0, slot, rng.JITTER_X), -3, 3)
+    pos[..., 1] = y0 + cfg.jitter_pos * np.clip(rng.normal(seed, a, k, 0, slot, rng.JITTER_Y), -3, 3)
     np.clip(pos, -cfg.arena_half, cfg.arena_half, out=pos)
     jitter_h = np.radians(cfg.jitter_heading_deg) * (2 * rng.uniform(seed, a, k, 0, slot, rng.JITTER_HEADING) - 1)
     heading = wrap_angle(h0 + jitter_h)
@@ -73,27 +75,26 @@ def initial_state(cfg: SwarmConfig, seed: int, arena: np.ndarray, episode: np.nd
     return SwarmState(
         pos=pos, heading=heading, speed=np.full((e, m), float(cfg.speed_init)), alive=alive,
         ammo=np.full((e, m), cfg.ammo, np.int32), obstacles=obstacles, t=np.zeros(e, np.int32),
-        episode=episode.astype(np.int64),
+        episode=episode.astype(np.int64), arena=np.asarray(arena, np.int64), seed=int(seed),
         geometry=compute_geometry(cfg, pos, heading, alive, obstacles))
 
 
-def restart(cfg: SwarmConfig, seed: int, state: SwarmState, mask: np.ndarray) -> SwarmState:
+def restart(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> SwarmState:
     """Begin the next episode in the arenas where `mask` [E] is true."""
     idx = np.flatnonzero(mask)
     if idx.size == 0:
         return state
-    fresh = initial_state(cfg, seed, idx, state.episode[idx] + 1)
+    fresh = initial_state(cfg, state.seed, state.arena[idx], state.episode[idx] + 1)
     merged = {}
     for name in ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode"):
         arr = getattr(state, name).copy()
         arr[idx] = getattr(fresh, name)
         merged[name] = arr
-    return SwarmState(**merged, geometry=compute_geometry(
+    return SwarmState(**merged, arena=state.arena, seed=state.seed, geometry=compute_geometry(
         cfg, merged["pos"], merged["heading"], merged["alive"], merged["obstacles"]))
 
 
-def transition(cfg: SwarmConfig, seed: int, arena: np.ndarray, state: SwarmState,
-               actions: np.ndarray) -> Transition:
+def transition(cfg: SwarmConfig, state: SwarmState, actions: np.ndarray) -> Transition:
     """Apply one joint primitive action [E, M] (both teams, validated by the caller)."""
     n = cfg.n_per_team
     geo = state.geometry
@@ -108,12 +109,13 @@ def transition(cfg: SwarmConfig, seed: int, arena: np.ndarray, state: SwarmState
     target_dist = np.where(geo.in_sector, geo.dist, np.inf)
     target = np.argmin(target_dist, axis=2)                                     # [E, M]
     has_target = np.take_along_axis(target_dist, target[..., None], 2)[..., 0] < np.inf
-    u = rng.uniform(seed, arena[:, None], state.episode[:, None], state.t[:, None],
+    u = rng.uniform(state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None],
                     np.arange(m)[None, :], rng.SHOT)
     hit = fired & has_target & (u < cfg.p_kill)
-    shot_down = np.zeros(e_count * m, bool)
-    shot_down[(np.arange(e_count)[:, None] * m + target)[hit]] = True
-    shot_down = shot_down.reshape(e_count, m)
+    hits_on = (hit[:, :, None] & (target[:, :, None] == np.arange(m))).sum(1)          # [E, M(target)]
+    shot_down = hits_on > 0
+    # One kill is worth reward_kill in all, shared by the shooters that hit it together.
+    kill_share = np.where(hit, 1.0 / np.maximum(np.take_along_axis(hits_on, target, 1), 1), 0.0)
 
     # Eq. 1 for the UAVs still flying: position from the old speed and heading.
     movers = alive0 & ~shot_down
@@ -138,13 +140,14 @@ def transition(cfg: SwarmConfig, seed: int, arena: np.ndarray, state: SwarmState
     done = (wiped | (t >= cfg.max_steps)) & active
     outcome = np.sign(blue_lost - red_lost).astype(np.int8)
 
-    reward = cfg.reward_kill * hit + cfg.reward_death * (alive0 & ~alive)
+    reward = cfg.reward_kill * kill_share + cfg.reward_death * (alive0 & ~alive)
     reward[:, :n] += cfg.reward_win * (done & (outcome > 0))[:, None]
     reward[:, n:] += cfg.reward_win * (done & (outcome < 0))[:, None]
 
     new_state = SwarmState(pos=pos, heading=heading, speed=speed, alive=alive, ammo=ammo,
                            obstacles=state.obstacles, t=t, episode=state.episode,
+                           arena=state.arena, seed=state.seed,
                            geometry=compute_geometry(cfg, pos, heading, alive, state.obstacles))
     return Transition(state=new_state, reward=reward.astype(np.float32), fired=fired, hit=hit,
-                      shot_down=shot_down, crashed=crashed, done=done, truncated=done & ~wiped,
+                      target=np.where(hit, target, -1), shot_down=shot_down, crashed=crashed, done=done, truncated=done & ~wiped,
                       outcome=outcome, red_lost=red_lost, blue_lost=blue_lost)

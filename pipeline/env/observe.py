@@ -203,6 +203,7 @@ def arena_block(s: SwarmState, lo: int, hi: int) -> SwarmState:
     return SwarmState(
         pos=s.pos[lo:hi], heading=s.heading[lo:hi], speed=s.speed[lo:hi], alive=s.alive[lo:hi],
         ammo=s.ammo[lo:hi], obstacles=s.obstacles[lo:hi], t=s.t[lo:hi], episode=s.episode[lo:hi],
+        arena=s.arena[lo:hi], seed=s.seed,
         geometry=type(g)(**{k: v[lo:hi] for k, v in vars(g).items()}))
 
 

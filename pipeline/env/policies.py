@@ -11,6 +11,7 @@ from typing import Callable
 
 import numpy as np
 
+from . import rng
 from .config import FIRE, LEFT, NOOP, NUM_ACTIONS, RIGHT, SwarmConfig
 from .state import SwarmState
 
@@ -108,10 +109,9 @@ def idle(cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray:
 
 @register_enemy("random")
 def uniform_random(cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray:
-    """Uniform primitive actions, seeded from the arena clocks so it stays reproducible."""
-    from . import rng
+    """Uniform primitive actions, from the arena's own stream so runs stay reproducible."""
     own, _ = _sides(cfg, side)
     m = state.alive[:, own].shape[1]
-    u = rng.uniform(side + 7919, np.arange(state.num_envs)[:, None], state.episode[:, None],
-                    state.t[:, None], np.arange(m)[None, :], 99)
+    u = rng.uniform(state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None],
+                    np.arange(m)[None, :], rng.TEAM_POLICY + side)
     return np.minimum((u * NUM_ACTIONS).astype(np.int64), NUM_ACTIONS - 1)

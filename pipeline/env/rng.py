@@ -12,6 +12,7 @@ import numpy as np
 
 # Purposes of a draw; each gets its own stream.
 JITTER_X, JITTER_Y, JITTER_HEADING, OBSTACLE_X, OBSTACLE_Y, SHOT = range(1, 7)
+TEAM_POLICY = 10  # + side: scripted random team policies
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)

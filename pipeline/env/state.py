@@ -40,6 +40,8 @@ class SwarmState:
     obstacles: np.ndarray  # [E, K, 3] f64, (x, y, radius); K = cfg.obstacle_slots
     t: np.ndarray          # [E] i32, steps taken in the current episode
     episode: np.ndarray    # [E] i64, index of the current episode of each arena
+    arena: np.ndarray      # [E] i64, the arena's id in its stream: draws depend on (seed, arena, episode)
+    seed: int              # the stream's seed
     geometry: Geometry
 
     @property
@@ -54,7 +56,9 @@ def team_of(cfg: SwarmConfig) -> np.ndarray:
 
 def wrap_angle(a: np.ndarray) -> np.ndarray:
     """Into [-pi, pi)."""
-    return np.mod(a + np.pi, 2 * np.pi) - np.pi
+    w = np.mod(a + np.pi, 2 * np.pi) - np.pi
+    # Just below -pi the sum rounds up to 2 pi and the result to +pi: fold it back.
+    return np.where(w >= np.pi, -np.pi, w)
 
 
 def compute_geometry(cfg: SwarmConfig, pos: np.ndarray, heading: np.ndarray, alive: np.ndarray,

@@ -1,0 +1,23 @@
+"""Rerun recordings of episodes and training curves (DESIGN.md section 8).
+
+Imports of rerun itself are deferred to the writers, so playing an episode stays light.
+"""
+
+from .episode import (
+    EpisodeTrace,
+    default_recording_id,
+    label_path,
+    make_policy,
+    play_episode,
+    policy_names,
+    random_policy,
+    scripted_policy,
+    team_path,
+    write_curves,
+    write_recording,
+)
+from .read import entity_paths, rows_per_entity
+
+__all__ = ["EpisodeTrace", "default_recording_id", "entity_paths", "label_path", "make_policy",
+           "play_episode", "policy_names", "random_policy", "rows_per_entity", "scripted_policy",
+           "team_path", "write_curves", "write_recording"]

@@ -1,0 +1,61 @@
+"""Reading `.rrd` files back (tests and sanity checks), with `rerun.chunk.RrdReader`.
+
+Entity paths are returned without the leading "/" that rerun adds, i.e. as they were logged.
+"""
+
+from __future__ import annotations
+
+import os
+from collections import defaultdict
+
+
+def chunks(path: str | os.PathLike) -> list:
+    """Every chunk of the file's first recording, in file order."""
+    import rerun as rr
+    return list(rr.chunk.RrdReader(path).stream())
+
+
+def _entity(chunk) -> str:
+    return chunk.entity_path.lstrip("/")
+
+
+def entity_paths(path: str | os.PathLike) -> set[str]:
+    """Every entity that holds data, property entities (`__properties/...`) included."""
+    return {_entity(c) for c in chunks(path) if not c.is_empty}
+
+
+def static_entities(path: str | os.PathLike) -> set[str]:
+    return {_entity(c) for c in chunks(path) if c.is_static}
+
+
+def rows_per_entity(path: str | os.PathLike, timeline: str = "step") -> dict[str, int]:
+    """Rows on `timeline` per entity (static rows do not count)."""
+    rows: dict[str, int] = defaultdict(int)
+    for c in chunks(path):
+        if timeline in c.timeline_names:
+            rows[_entity(c)] += c.num_rows
+    return dict(rows)
+
+
+def column(path: str | os.PathLike, entity: str, component: str,
+           timeline: str | None = "step") -> list[tuple[int | None, object]]:
+    """(time, value) of every row of `entity` that has `component` (e.g. "Points2D:labels"),
+    sorted by `timeline`; the time is None for static rows or with timeline=None."""
+    out = []
+    for c in chunks(path):
+        if _entity(c) != entity.lstrip("/"):
+            continue
+        batch = c.to_record_batch()
+        if component not in batch.schema.names:
+            continue
+        values = batch.column(component).to_pylist()
+        times = (batch.column(timeline).to_pylist() if timeline and timeline in batch.schema.names
+                 else [None] * len(values))
+        out += [(t, v) for t, v in zip(times, values) if v is not None]
+    return sorted(out, key=lambda tv: (tv[0] is not None, tv[0] if tv[0] is not None else 0))
+
+
+def recording_ids(path: str | os.PathLike) -> list[tuple[str, str]]:
+    """(application_id, recording_id) of each recording in the file."""
+    import rerun as rr
+    return [(s.application_id, s.recording_id) for s in rr.chunk.RrdReader(path).recordings()]
