@@ -24,8 +24,12 @@ def play(cfg: SwarmConfig, red_policy: str, episodes: int, seed: int = CALIBRATI
     length = np.zeros(episodes, np.int32)
     red_lost = np.zeros(episodes, np.int32)
     blue_lost = np.zeros(episodes, np.int32)
+    n = cfg.n_per_team
+    crashes = np.zeros((episodes, 2), np.int32)   # red, blue
     while not finished.all():
         out = sim.step(np.asarray(policy(cfg, sim.state, 0), np.int64))
+        crashed = out.transition.crashed
+        crashes += np.stack([crashed[:, :n].sum(1), crashed[:, n:].sum(1)], 1)
         new = out.done & ~finished
         outcome[new], length[new] = out.outcome[new], out.length[new]
         red_lost[new], blue_lost[new] = out.red_lost[new], out.blue_lost[new]
@@ -36,6 +40,7 @@ def play(cfg: SwarmConfig, red_policy: str, episodes: int, seed: int = CALIBRATI
         "win_rate": float(np.mean(outcome > 0)), "draw_rate": float(np.mean(outcome == 0)),
         "loss_rate": float(np.mean(outcome < 0)), "mean_length": float(length.mean()),
         "red_lost": float(red_lost.mean()), "blue_lost": float(blue_lost.mean()),
+        "red_crashed": float(crashes[:, 0].mean()), "blue_crashed": float(crashes[:, 1].mean()),
     }
 
 

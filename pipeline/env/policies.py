@@ -58,19 +58,36 @@ def bearing_to_point(state: SwarmState, members: slice, point: np.ndarray) -> np
     return np.arctan2(np.sin(ang), np.cos(ang))
 
 
-def would_hit_obstacle(cfg: SwarmConfig, state: SwarmState, members: slice) -> np.ndarray:
-    """[E, n] the current course meets an obstacle within `enemy_lookahead_steps` steps."""
+def would_hit_obstacle(cfg: SwarmConfig, state: SwarmState, members: slice,
+                       actions: np.ndarray | None = None) -> np.ndarray:
+    """[E, n] the course flown after `actions` (default: hold course) meets an obstacle within
+    `enemy_lookahead_steps` steps. By eq. 1 the next move still follows the current heading;
+    a turn chosen now bends only the moves after it."""
     if state.obstacles.shape[1] == 0 or cfg.enemy_lookahead_steps == 0:
         return np.zeros(state.pos[:, members, 0].shape, bool)
-    k = np.arange(1, cfg.enemy_lookahead_steps + 1)                               # [L]
-    v = (state.speed[:, members] * cfg.dt)[..., None] * k                         # [E, n, L]
+    k = np.arange(cfg.enemy_lookahead_steps)                                      # [L]
+    v = (state.speed[:, members] * cfg.dt)[..., None]                              # [E, n, 1]
     h = state.heading[:, members, None]
-    px = state.pos[:, members, 0, None] + v * np.cos(h)
-    py = state.pos[:, members, 1, None] + v * np.sin(h)
+    if actions is not None:
+        h2 = h + (np.where(actions == LEFT, 1.0, np.where(actions == RIGHT, -1.0, 0.0)) * cfg.phi_max)[..., None]
+    else:
+        h2 = h
+    px = state.pos[:, members, 0, None] + v * np.cos(h) + v * k * np.cos(h2)
+    py = state.pos[:, members, 1, None] + v * np.sin(h) + v * k * np.sin(h2)
     ox = state.obstacles[:, None, None, :, 0] - px[..., None]                      # [E, n, L, K]
     oy = state.obstacles[:, None, None, :, 1] - py[..., None]
     reach = (state.obstacles[:, None, None, :, 2] + cfg.uav_radius) ** 2
     return (ox * ox + oy * oy < reach).any(axis=(2, 3))
+
+
+def away_from_obstacle(state: SwarmState, members: slice) -> np.ndarray:
+    """[E, n] LEFT when the nearest obstacle's centre lies to the right of the heading, else RIGHT."""
+    d = state.obstacles[:, None, :, :2] - state.pos[:, members, None, :]             # [E, n, K, 2]
+    nearest = np.argmin((d * d).sum(-1), axis=2)[..., None, None]
+    d = np.take_along_axis(d, nearest, 2)[:, :, 0]
+    h = state.heading[:, members]
+    side = d[..., 1] * np.cos(h) - d[..., 0] * np.sin(h)        # > 0: centre on my left
+    return np.where(side > 0, RIGHT, LEFT)
 
 
 def pursue(cfg: SwarmConfig, state: SwarmState, side: int, engage_range: float) -> np.ndarray:
@@ -86,7 +103,9 @@ def pursue(cfg: SwarmConfig, state: SwarmState, side: int, engage_range: float) 
     to_home = bearing_to_point(state, own, home_of_enemy(cfg, side))
     actions = steer(cfg, np.where(engaged, to_enemy, to_home))
     actions = np.where(can_fire, FIRE, actions)
-    return np.where(would_hit_obstacle(cfg, state, own), LEFT, actions)
+    if state.obstacles.shape[1] == 0:
+        return actions
+    return np.where(would_hit_obstacle(cfg, state, own, actions), away_from_obstacle(state, own), actions)
 
 
 @register_enemy("heuristic")

@@ -57,7 +57,7 @@ def random_actions(steps, num_envs, n, seed=1):
                                  CLOSE.replace(state_mode="concat", p_kill=0.8)],
                          ids=["heuristic", "obstacles", "random-enemy", "concat"])
 def test_arena_trajectories_do_not_depend_on_the_batch_size(cfg):
-    steps = 70
+    steps = 100
     acts = random_actions(steps, 64, cfg.n_per_team)
     arenas = np.array([0, 5])
     small = trajectory(cfg, 8, 7, acts, arenas)

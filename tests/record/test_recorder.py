@@ -35,8 +35,9 @@ def macro_labels(view, state):
 
 @pytest.fixture(scope="module")
 def episode():
-    """A heuristic-red episode with at least one kill and one crash."""
-    policy = scripted_policy(CFG, "heuristic")
+    """An episode with at least one kill and one crash: red flies straight ("idle"), so it
+    meets obstacles the blue heuristic steers around, and blue shoots it down."""
+    policy = scripted_policy(CFG, "idle")
     for seed in range(30):
         trace = play_episode(CFG, policy, seed, labels_fn=macro_labels)
         if trace.shot_down.any() and trace.crashed.any():
