@@ -13,7 +13,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -m pip install --quiet -e '.[dev,ray]'
 	touch $(STAMP)
 
 test: $(STAMP)
@@ -29,7 +29,7 @@ figures: $(STAMP)
 	$(PY) -m pipeline figures
 
 status: $(STAMP)
-	$(PY) -m pipeline status
+	$(PY) -m pipeline status --profile $(PROFILE)
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -16,6 +16,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "bench": ("pipeline.bench", "simulator and training throughput, measured side by side"),
     "train": ("pipeline.agents.cli", "train one learner run"),
     "record": ("pipeline.record.cli", "record one episode to a Rerun .rrd file"),
+    "reproduce": ("pipeline.engine.cli", "run every stage not cached yet (profiles smoke, quick, paper)"),
+    "status": ("pipeline.engine.status_cli", "done, partial and missing runs per stage"),
 }
 
 

@@ -1,0 +1,23 @@
+"""The stage graph, the content-addressed run cache and the executors behind `reproduce`.
+
+A stage (stages/<name>.py) declares runs; the engine computes each run once, caches it under
+results/cache/<key>/, resumes it after a kill, and fans runs out over a local process pool
+or a Ray cluster. See spec.py (what a stage declares), cache.py (the run directory),
+profiles.py (budgets), graph.py (execution), executors.py (where runs execute).
+
+Public names:
+    RunSpec, Stage, StageContext     spec.py
+    RunContext                       cache.py: what a run function gets
+    Profile, get_profile, PROFILES   profiles.py
+    build_plan, reproduce            graph.py
+"""
+
+from .cache import RunContext
+from .graph import Plan, Summary, build_plan, check_configs, execute, plan_status, reproduce
+from .profiles import BUDGET_KEYS, PROFILES, Profile, get_profile
+from .spec import RunSpec, Stage, StageContext
+
+__all__ = [
+    "BUDGET_KEYS", "PROFILES", "Plan", "Profile", "RunContext", "RunSpec", "Stage", "StageContext", "Summary",
+    "build_plan", "check_configs", "execute", "get_profile", "plan_status", "reproduce",
+]

@@ -1,0 +1,107 @@
+"""`python -m pipeline reproduce`: run every stage that is not cached yet.
+
+    python -m pipeline reproduce --profile {smoke,quick,paper} [--executor local|ray] [--jobs N]
+                                 [--stages S ...] [--results DIR] [--set KEY=VALUE ...]
+
+The stages come from the registry `stages.ALL` (a list of `Stage`s, or of modules that each
+expose `STAGE`). A bad profile, stage, `--set` key or config key is one error line and exit
+code 2, before anything is written. `status_cli` shares the arguments below.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import shlex
+import sys
+from pathlib import Path
+from types import ModuleType
+
+from .profiles import PROFILES, Profile, get_profile, parse_overrides
+from .spec import Stage
+
+DEFAULT_RESULTS = Path("results")
+DEFAULT_REGISTRY = "stages"
+
+
+def add_common_arguments(p: argparse.ArgumentParser, profile_default: str = "paper") -> None:
+    p.add_argument("--profile", default=profile_default, metavar="{" + ",".join(PROFILES) + "}",
+                   help=f"budgets: {', '.join(PROFILES)} (default {profile_default})")
+    p.add_argument("--stages", nargs="+", metavar="STAGE",
+                   help="only these stages (and the runs they consume); default every stage")
+    p.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help="results directory (default results/)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a config value in every run that has KEY (dotted for nested keys, "
+                        "a budget key changes the budget); repeatable")
+    p.add_argument("--stages-module", default=DEFAULT_REGISTRY, metavar="MODULE",
+                   help="the module whose ALL lists the stages (default: stages)")
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_common_arguments(p)
+    p.add_argument("--executor", choices=("local", "ray"), default="local",
+                   help="local process pool (default) or a Ray cluster")
+    p.add_argument("--jobs", type=int, default=None,
+                   help="runs at once (default: the CPUs of this machine, or of the Ray cluster)")
+    p.add_argument("--ray-address", default=None,
+                   help="Ray cluster to join ('auto' for the running one); default starts a local Ray")
+    p.add_argument("--keep-checkpoints", action="store_true", help="keep ckpt/ of finished runs")
+
+
+def load_stages(module_name: str = DEFAULT_REGISTRY) -> list[Stage]:
+    """The stage registry: `<module>.ALL`, a list of Stage objects or modules exposing STAGE."""
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name and module_name.startswith(err.name):
+            raise ValueError(f"no stage registry: cannot import {module_name!r}") from None
+        raise
+    registry = getattr(module, "ALL", None)
+    if registry is None:
+        raise ValueError(f"no stage registry: {module_name} must define ALL = [...] "
+                         f"(the stages in order, e.g. stages/__init__.py)")
+    stages = []
+    for item in registry:
+        stage = getattr(item, "STAGE", None) if isinstance(item, ModuleType) else item
+        if not isinstance(stage, Stage):
+            raise ValueError(f"{module_name}.ALL: {item!r} is neither a Stage nor a module exposing STAGE")
+        stages.append(stage)
+    return stages
+
+
+def resolve_common(args: argparse.Namespace) -> tuple[list[Stage], Profile]:
+    profile = get_profile(args.profile, parse_overrides(args.overrides))
+    return load_stages(args.stages_module), profile
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import graph
+
+    if args.jobs is not None and args.jobs < 1:
+        print(f"error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
+        return 2
+    try:
+        stages, profile = resolve_common(args)
+        plan = graph.build_plan(stages, profile, args.stages)
+        graph.check_configs(plan)
+        if args.executor == "ray":
+            from .executors import _import_ray
+
+            _import_ray()
+    except (ValueError, RuntimeError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+    def executor():
+        from .executors import make_executor
+
+        return make_executor(args.executor, args.jobs, address=args.ray_address)
+
+    command = "python -m pipeline " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+    try:
+        summary = graph.execute(plan, args.results, executor, args.jobs, command=command,
+                                keep_checkpoints=args.keep_checkpoints)
+    except RuntimeError as err:  # the results lock, a missing Ray
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return summary.exit_code

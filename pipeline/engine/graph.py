@@ -1,0 +1,331 @@
+"""The stage graph: collect the declared runs, deduplicate them by key, order them by their
+inputs, and execute what is not done yet.
+
+    plan = build_plan(stages, profile, select=None)     # pure: validates, writes nothing
+    check_configs(plan)                                 # imports run functions, asks them
+    summary = execute(plan, results, executor, jobs)    # runs missing and partial runs
+    table = plan_status(plan, results)                  # done / partial / missing per stage
+
+A run starts as soon as every run it consumes is done, with at most `jobs` in flight. A run
+that fails is reported with its log file; runs that do not depend on it go on; the runs
+downstream of it are not started; the exit code is non-zero. `reproduce(...)` does all four.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import sys
+from collections import defaultdict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Iterable, TextIO
+
+from . import cache
+from .executors import Executor, make_executor
+from .profiles import BUDGET_KEYS, Profile, has_path
+from .progress import Progress
+from .spec import RunSpec, Stage, StageContext, resolve
+from .worker import Job, RunResult
+
+LOCK = ".lock"
+LINKS_DIR = "runs"
+
+
+@dataclass
+class Plan:
+    profile: Profile
+    stages: list[Stage]                 # the selected stages, in registry order
+    declared: dict[str, list[str]]      # stage name -> keys of the runs it declares (or pulls in)
+    runs: dict[str, RunSpec]            # key -> spec, inputs before the runs that consume them
+
+    def consumers(self) -> dict[str, list[str]]:
+        out: dict[str, list[str]] = defaultdict(list)
+        for key, spec in self.runs.items():
+            for inp in spec.inputs.values():
+                out[inp.key()].append(key)
+        return out
+
+
+def build_plan(stages: Iterable[Stage], profile: Profile, select: Iterable[str] | None = None) -> Plan:
+    """Collect and check the runs of the selected stages (all by default) and of everything
+    upstream of them. Raises ValueError on any inconsistency; touches no file."""
+    stages = list(stages)
+    by_name: dict[str, Stage] = {}
+    for stage in stages:
+        if not isinstance(stage, Stage):
+            raise ValueError(f"stage registry: {stage!r} is not a Stage")
+        if stage.name in by_name:
+            raise ValueError(f"stage registry: two stages are named {stage.name!r}")
+        by_name[stage.name] = stage
+    if select:
+        select = list(select)
+        unknown = [s for s in select if s not in by_name]
+        if unknown:
+            raise ValueError(f"unknown stage(s) {', '.join(map(repr, unknown))} (known: {', '.join(by_name)})")
+        chosen = [s for s in stages if s.name in select]
+    else:
+        chosen = stages
+
+    runs: dict[str, RunSpec] = {}
+    label_key: dict[str, str] = {}
+    declared: dict[str, list[str]] = {s.name: [] for s in stages}
+
+    def visit(spec: RunSpec, path: tuple[str, ...]) -> None:
+        key = spec.key()
+        other = label_key.setdefault(spec.label, key)
+        if other != key:
+            raise ValueError(f"run {spec.label} is declared twice with different contents "
+                             f"(keys {other} and {key}): give the runs different names")
+        if key in runs:
+            return
+        if key in path:  # pragma: no cover - impossible with immutable specs, kept as a guard
+            raise ValueError(f"run {spec.label} consumes itself")
+        for inp in spec.inputs.values():
+            visit(inp, path + (key,))
+        runs[key] = spec
+
+    for stage in chosen:
+        try:
+            specs = stage.runs(profile)
+        except ValueError as err:
+            raise ValueError(f"stage {stage.name}: {err}") from None
+        if not isinstance(specs, (list, tuple)) or not all(isinstance(s, RunSpec) for s in specs):
+            raise ValueError(f"stage {stage.name}: runs(profile) must return a list of RunSpec")
+        for spec in specs:
+            visit(spec, ())
+            if spec.key() not in declared[stage.name]:
+                declared[stage.name].append(spec.key())
+    # runs pulled in from upstream only: listed under their own stage label
+    claimed = {k for keys in declared.values() for k in keys}
+    for key, spec in runs.items():
+        if key not in claimed:
+            declared.setdefault(spec.stage, []).append(key)
+            claimed.add(key)
+    declared = {name: keys for name, keys in declared.items() if keys}
+    for name, keys in declared.items():
+        seen_names: dict[str, str] = {}
+        for key in keys:
+            other = seen_names.setdefault(runs[key].name, key)
+            if other != key:
+                raise ValueError(f"stage {name} declares two different runs named {runs[key].name!r} "
+                                 f"({runs[other].label} and {runs[key].label}): give them different names")
+
+    for dotted in profile.config_overrides:
+        if not any(has_path(spec.config, dotted) for spec in runs.values()):
+            raise ValueError(f"--set {dotted}: no run of the selected stages has a config key {dotted!r} "
+                             f"(budget keys: {', '.join(BUDGET_KEYS)})")
+    return Plan(profile=profile, stages=chosen, declared=declared, runs=runs)
+
+
+def check_configs(plan: Plan) -> None:
+    """Import every run function; where it has a `check_config(config)` attribute, call it on
+    each of its runs' configs so a bad key fails here, before anything is written."""
+    by_fn: dict[str, list[RunSpec]] = defaultdict(list)
+    for spec in plan.runs.values():
+        by_fn[spec.fn].append(spec)
+    for fn_path, specs in by_fn.items():
+        fn = resolve(fn_path)
+        check = getattr(fn, "check_config", None)
+        if check is None:
+            continue
+        for spec in specs:
+            try:
+                check(spec.config)
+            except (ValueError, TypeError, KeyError) as err:
+                raise ValueError(f"run {spec.label}: bad config: {err}") from None
+
+
+def plan_status(plan: Plan, results: str | os.PathLike, verify: bool = True) -> dict[str, cache.RunState]:
+    return {key: cache.inspect(cache.run_dir(results, key), key, verify) for key in plan.runs}
+
+
+@dataclass
+class Summary:
+    ran: list[RunResult] = field(default_factory=list)       # every run executed this time
+    failed: list[RunResult] = field(default_factory=list)
+    blocked: list[tuple[str, str, str]] = field(default_factory=list)  # (key, label, why)
+    after_errors: list[str] = field(default_factory=list)
+    cached: int = 0                                          # runs already done at the start
+    interrupted: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return not (self.failed or self.blocked or self.after_errors or self.interrupted)
+
+    @property
+    def exit_code(self) -> int:
+        return 130 if self.interrupted else (0 if self.ok else 1)
+
+
+class ResultsLock:
+    """One reproduce at a time per results directory (released by the kernel if killed)."""
+
+    def __init__(self, results: Path):
+        self.path = cache.cache_root(results) / LOCK
+        self._fd: int | None = None
+
+    def __enter__(self) -> "ResultsLock":
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(self._fd)
+            raise RuntimeError(f"another reproduce is running on {self.path.parent.parent}; "
+                               f"wait for it or use another --results") from None
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self._fd is not None:
+            fcntl.flock(self._fd, fcntl.LOCK_UN)
+            os.close(self._fd)
+
+
+def _link_runs(plan: Plan, results: Path, keys: Iterable[str]) -> None:
+    """results/runs/<profile>/<stage>/<name> -> ../../../cache/<key> for every stage that
+    declares the run: a convenience for humans browsing, never read by the engine."""
+    base = results / LINKS_DIR / plan.profile.name
+    keys = set(keys)
+    for stage_name, stage_keys in plan.declared.items():
+        for key in (k for k in stage_keys if k in keys):
+            link = base / stage_name / plan.runs[key].name
+            try:
+                link.parent.mkdir(parents=True, exist_ok=True)
+                target = os.path.relpath(cache.run_dir(results, key), link.parent)
+                if link.is_symlink() and os.readlink(link) == target:
+                    continue
+                tmp = link.with_name(f".{link.name}.tmp")
+                if tmp.is_symlink() or tmp.exists():
+                    tmp.unlink()
+                os.symlink(target, tmp)
+                os.replace(tmp, link)
+            except OSError:
+                return  # a file system without symlinks: the links are a convenience only
+
+
+def execute(plan: Plan, results: str | os.PathLike, executor: str | Executor | Callable[[], Executor] = "local",
+            jobs: int | None = None, stream: TextIO | None = None, command: str | None = None,
+            keep_checkpoints: bool = False, tty: bool | None = None, interval: float = 2.0) -> Summary:
+    """Execute every run of the plan that is not done; then each selected stage's `after`."""
+    results = Path(results).resolve()
+    stream = stream or sys.stderr
+    command = command if command is not None else " ".join(sys.argv)
+    summary = Summary()
+    with ResultsLock(results):
+        states = plan_status(plan, results)
+        todo = [k for k in plan.runs if states[k].state != "done"]
+        summary.cached = len(plan.runs) - len(todo)
+        display = Progress(total=len(plan.runs), done=summary.cached, stream=stream, tty=tty, interval=interval)
+        for key in todo:
+            if states[key].state == "partial" and states[key].reason.startswith("corrupt"):
+                display.note(f"{plan.runs[key].label} ({key}) is {states[key].reason}; running it again")
+        if todo:
+            _run_todo(plan, results, todo, states, executor, jobs, display, command, keep_checkpoints, summary)
+        display.close()
+        finished = {r.key for r in summary.ran if r.ok}
+        _link_runs(plan, results, [k for k in plan.runs if k not in todo or k in finished])
+        if not summary.interrupted:
+            _run_after_hooks(plan, results, summary)
+    _report(plan, summary, stream)
+    return summary
+
+
+def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cache.RunState], executor,
+              jobs: int | None, display: Progress, command: str, keep_checkpoints: bool, summary: Summary) -> None:
+    consumers = plan.consumers()
+    pending = set(todo)
+    done = {k for k in plan.runs if states[k].state == "done"}
+    ready = [k for k in todo if all(i.key() in done for i in plan.runs[k].inputs.values())]
+    ready_set = set(ready)
+    if isinstance(executor, str):
+        ex: Executor = make_executor(executor, jobs)
+    elif callable(executor) and not hasattr(executor, "submit"):
+        ex = executor()
+    else:
+        ex = executor  # type: ignore[assignment]
+    limit = max(1, min(jobs or ex.jobs, ex.jobs))
+    in_flight: dict[object, str] = {}
+    cancel = False
+    try:
+        while ready or in_flight:
+            while ready and len(in_flight) < limit:
+                key = ready.pop(0)
+                spec = plan.runs[key]
+                display.started(key, spec.label, cache.run_dir(results, key))
+                in_flight[ex.submit(Job(spec, str(results), command, keep_checkpoints))] = key
+            for handle, res in ex.wait(list(in_flight), timeout=min(display.interval, 2.0)):
+                key = in_flight.pop(handle)
+                pending.discard(key)
+                summary.ran.append(res)
+                display.finished(key, res.ok, res.seconds, res.error, res.log)
+                if res.ok:
+                    done.add(key)
+                    for nxt in consumers.get(key, []):
+                        if (nxt in pending and nxt not in ready_set
+                                and all(i.key() in done for i in plan.runs[nxt].inputs.values())):
+                            ready.append(nxt)
+                            ready_set.add(nxt)
+                else:
+                    summary.failed.append(res)
+                    _block_downstream(plan, key, consumers, pending, summary)
+            display.tick()
+    except KeyboardInterrupt:
+        summary.interrupted = cancel = True
+        display.note(f"interrupted: {len(in_flight)} run(s) in flight left partial; run again to resume them")
+    except BaseException:
+        cancel = True
+        raise
+    finally:
+        ex.close(cancel=cancel)
+
+
+def _block_downstream(plan: Plan, failed: str, consumers: dict[str, list[str]], pending: set[str],
+                      summary: Summary) -> None:
+    stack = list(consumers.get(failed, []))
+    while stack:
+        key = stack.pop()
+        if key not in pending:
+            continue
+        pending.discard(key)
+        summary.blocked.append((key, plan.runs[key].label, f"its input {plan.runs[failed].label} failed"))
+        stack.extend(consumers.get(key, []))
+
+
+def _run_after_hooks(plan: Plan, results: Path, summary: Summary) -> None:
+    bad = {r.key for r in summary.failed} | {key for key, _, _ in summary.blocked}
+    for stage in plan.stages:
+        if stage.after is None:
+            continue
+        keys = plan.declared.get(stage.name, [])
+        if any(k in bad for k in keys):
+            summary.after_errors.append(f"stage {stage.name}: not finished (some of its runs failed)")
+            continue
+        ctx = StageContext(results=results, profile=plan.profile,
+                           runs=[(plan.runs[k], cache.run_dir(results, k)) for k in keys])
+        try:
+            stage.after(ctx)
+        except Exception as err:  # noqa: BLE001 - reported, the exit code says it
+            summary.after_errors.append(f"stage {stage.name}: after() failed: {type(err).__name__}: {err}")
+
+
+def _report(plan: Plan, summary: Summary, stream: TextIO) -> None:
+    ran_ok = sum(r.ok for r in summary.ran)
+    stream.write(f"reproduce ({plan.profile.name}): {len(plan.runs)} runs, {summary.cached} already done, "
+                 f"{ran_ok} run now, {len(summary.failed)} failed, {len(summary.blocked)} not started\n")
+    for res in summary.failed:
+        stream.write(f"error: run {res.label} ({res.key}) failed: {res.error}\n       log: {res.log}\n")
+    for _, label, why in summary.blocked:
+        stream.write(f"error: run {label} not started: {why}\n")
+    for text in summary.after_errors:
+        stream.write(f"error: {text}\n")
+    stream.flush()
+
+
+def reproduce(stages: Iterable[Stage], profile: Profile, results: str | os.PathLike,
+              executor: str | Executor | Callable[[], Executor] = "local", jobs: int | None = None,
+              select: Iterable[str] | None = None, **kwargs) -> Summary:
+    """build_plan + check_configs (both raise ValueError before anything is written) + execute."""
+    plan = build_plan(stages, profile, select)
+    check_configs(plan)
+    return execute(plan, results, executor, jobs, **kwargs)

@@ -1,0 +1,148 @@
+"""Profiles: smoke, quick, paper. They change budgets, never the graph's shape.
+
+A profile is a budget dict. A stage builds each run's config from a base config that names
+every key its run function reads, then calls `profile.apply(base)`:
+
+    1. every key of `base` that is a budget key takes the profile's value
+       (`profile.apply(base, steps="env_steps")` maps a config key onto a budget key of
+       another name);
+    2. every `--set KEY=VALUE` override whose KEY is in the config takes VALUE
+       (KEY may be dotted, `learner.lr_actor`, to reach into a nested dict).
+
+Keys are replaced, never added. `profile.seeds` is the list of seeds a grid spans.
+An unknown profile, budget key or override key is a ValueError that names it; the graph
+checks override keys against every run's config before anything is written.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+# budget key -> what it means (every profile sets every key)
+BUDGET_KEYS: dict[str, str] = {
+    "seeds": "training seeds per configuration: seeds 0 .. seeds-1",
+    "env_steps": "environment steps (arena-steps) of one learner training run",
+    "skill_env_steps": "environment steps of one skill-pretraining run",
+    "eval_every": "environment steps between two evaluations of the greedy policy",
+    "eval_episodes": "episodes per evaluation, on the fixed evaluation seeds",
+}
+
+# [ours] The paper's x-axes end near 1M environment steps; quick keeps every figure's shape
+# in minutes, smoke only proves the graph runs end to end.
+PROFILES: dict[str, dict[str, int]] = {
+    "smoke": {"seeds": 2, "env_steps": 2_000, "skill_env_steps": 1_000, "eval_every": 1_000, "eval_episodes": 4},
+    "quick": {"seeds": 5, "env_steps": 100_000, "skill_env_steps": 30_000, "eval_every": 10_000,
+              "eval_episodes": 20},
+    "paper": {"seeds": 5, "env_steps": 1_000_000, "skill_env_steps": 300_000, "eval_every": 25_000,
+              "eval_episodes": 100},
+}
+
+
+def _check_budget(name: str, budget: Mapping[str, Any]) -> None:
+    unknown = sorted(set(budget) - set(BUDGET_KEYS))
+    if unknown:
+        raise ValueError(f"profile {name!r}: unknown budget key(s) {', '.join(unknown)} "
+                         f"(known: {', '.join(BUDGET_KEYS)})")
+    missing = sorted(set(BUDGET_KEYS) - set(budget))
+    if missing:
+        raise ValueError(f"profile {name!r}: missing budget key(s) {', '.join(missing)}")
+    for key, value in budget.items():
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise ValueError(f"profile {name!r}: budget {key} must be a positive integer, got {value!r}")
+
+
+def parse_overrides(items: list[str] | None) -> dict[str, Any]:
+    """`["lr=1e-3", "tag=x"]` -> {"lr": 0.001, "tag": "x"}; a value is JSON when it parses, else a string."""
+    out: dict[str, Any] = {}
+    for item in items or []:
+        key, sep, text = item.partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            value = json.loads(text)
+        except json.JSONDecodeError:
+            value = text
+        out[key] = value
+    return out
+
+
+@dataclass(frozen=True)
+class Profile:
+    """A named budget plus the command line's `--set` overrides."""
+
+    name: str
+    budget: Mapping[str, int]
+    overrides: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def seeds(self) -> list[int]:
+        return list(range(self.budget["seeds"]))
+
+    def __getitem__(self, key: str) -> int:
+        if key not in self.budget:
+            raise ValueError(f"unknown budget key {key!r} (known: {', '.join(BUDGET_KEYS)})")
+        return self.budget[key]
+
+    @property
+    def config_overrides(self) -> dict[str, Any]:
+        """The overrides that are not budget keys (those went into `budget`)."""
+        return {k: v for k, v in self.overrides.items() if k not in BUDGET_KEYS}
+
+    def apply(self, base: Mapping[str, Any], **aliases: str) -> dict[str, Any]:
+        """`base` with its budget keys and the overrides it names replaced (module docstring)."""
+        for config_key, budget_key in aliases.items():
+            if budget_key not in self.budget:
+                raise ValueError(f"apply({config_key}={budget_key!r}): unknown budget key {budget_key!r} "
+                                 f"(known: {', '.join(BUDGET_KEYS)})")
+            if config_key not in base:
+                raise ValueError(f"apply({config_key}={budget_key!r}): the base config has no key {config_key!r}")
+        config = copy.deepcopy(dict(base))
+        for key in config:
+            budget_key = aliases.get(key, key)
+            if budget_key in self.budget and budget_key != "seeds":
+                config[key] = self.budget[budget_key]
+        for dotted, value in self.config_overrides.items():
+            _set_path(config, dotted, value)
+        return config
+
+
+def _set_path(config: dict, dotted: str, value: Any) -> bool:
+    """Set `config[a][b]` for "a.b" when that path exists; report whether it did."""
+    *parents, last = dotted.split(".")
+    node: Any = config
+    for part in parents:
+        if not isinstance(node, dict) or part not in node:
+            return False
+        node = node[part]
+    if not isinstance(node, dict) or last not in node:
+        return False
+    node[last] = copy.deepcopy(value)
+    return True
+
+
+def has_path(config: Mapping[str, Any], dotted: str) -> bool:
+    node: Any = config
+    for part in dotted.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
+def get_profile(name: str, overrides: Mapping[str, Any] | None = None,
+                profiles: Mapping[str, Mapping[str, int]] = PROFILES) -> Profile:
+    """The profile `name` with the overrides applied; budget keys among them replace the budget."""
+    if name not in profiles:
+        raise ValueError(f"unknown profile {name!r} (known: {', '.join(profiles)})")
+    budget = dict(profiles[name])
+    _check_budget(name, budget)
+    overrides = dict(overrides or {})
+    for key in overrides:
+        if key in BUDGET_KEYS:
+            budget[key] = overrides[key]
+    _check_budget(name, budget)
+    return Profile(name=name, budget=budget, overrides=overrides)

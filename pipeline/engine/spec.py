@@ -1,0 +1,186 @@
+"""What a stage declares: runs (`RunSpec`) and the stage itself (`Stage`).
+
+A run is a pure function call `fn(config, seed, ctx)` named by an importable dotted path, so
+a spec pickles to a local worker process or a Ray worker unchanged. Its cache key is a hash
+of everything that determines its outputs:
+
+    key = sha256(canonical JSON of {fn, config, seed, {input name: input key}, code_version})[:16]
+
+The stage and run names are labels, not part of the key: two stages that declare the same
+call (h-MADDPG, n = 5, no obstacles, seed 0) get one key and the run is computed once.
+Upstream runs are consumed by value (`inputs` holds their specs), so changing a value in an
+upstream config changes the key of every run downstream of it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .profiles import Profile
+
+KEY_LENGTH = 16  # hex digits of the sha256 kept in a key (64 bits)
+_FN_PATH = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
+_NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.=+-]*$")
+
+
+def canonical_json(obj: Any) -> str:
+    """The one JSON text of `obj` that the key hashes: sorted keys, no whitespace, no NaN."""
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False, ensure_ascii=True)
+
+
+def _jsonable(config: Any, where: str) -> Any:
+    try:
+        text = canonical_json(config)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"{where}: the config must be plain JSON (dicts, lists, str, int, finite float, "
+                         f"bool, None): {err}") from None
+    return json.loads(text)
+
+
+def resolve(fn_path: str) -> Callable:
+    """Import `module:attr` (attr may be dotted) and return the callable it names."""
+    module_name, _, attr = fn_path.partition(":")
+    try:
+        obj: Any = importlib.import_module(module_name)
+    except ImportError as err:
+        raise ValueError(f"run function {fn_path!r}: cannot import module {module_name!r}: {err}") from err
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise ValueError(f"run function {fn_path!r}: module {module_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    if not callable(obj):
+        raise ValueError(f"run function {fn_path!r} is not callable")
+    return obj
+
+
+@dataclass(frozen=True, eq=False)
+class RunSpec:
+    """One run: `fn(config, seed, ctx)`, its upstream runs and a code version.
+
+    stage, name   labels: where the run shows up in progress and `status` (results/runs/...)
+    fn            "package.module:function", importable in every worker
+    config        the resolved configuration (JSON; tuples become lists)
+    seed          the run's seed (a plain int)
+    inputs        upstream runs it consumes, by the name the run looks them up with
+    code_version  bump it when the code behind `fn` changes what it writes
+    """
+
+    stage: str
+    name: str
+    fn: str
+    config: dict
+    seed: int = 0
+    inputs: dict[str, "RunSpec"] = field(default_factory=dict)
+    code_version: str = "1"
+
+    def __post_init__(self) -> None:
+        where = f"run {self.stage}/{self.name}"
+        for label, value in (("stage", self.stage), ("name", self.name)):
+            if not isinstance(value, str) or not _NAME.match(value):
+                raise ValueError(f"{where}: {label} {value!r} must be a non-empty name of letters, digits "
+                                 f"and _ . = + - (it becomes a path)")
+        if not isinstance(self.fn, str) or not _FN_PATH.match(self.fn):
+            raise ValueError(f"{where}: fn {self.fn!r} must be an importable path 'package.module:function'")
+        if not isinstance(self.config, dict):
+            raise ValueError(f"{where}: config must be a dict, got {type(self.config).__name__}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ValueError(f"{where}: seed must be an int, got {self.seed!r}")
+        if not isinstance(self.code_version, str) or not self.code_version:
+            raise ValueError(f"{where}: code_version must be a non-empty string")
+        for input_name, spec in self.inputs.items():
+            if not isinstance(spec, RunSpec):
+                raise ValueError(f"{where}: input {input_name!r} must be a RunSpec, got {type(spec).__name__}")
+            if not _NAME.match(input_name):
+                raise ValueError(f"{where}: input name {input_name!r} must be a plain name")
+        object.__setattr__(self, "config", _jsonable(self.config, where))
+        object.__setattr__(self, "inputs", dict(sorted(self.inputs.items())))
+        object.__setattr__(self, "_key", self._compute_key())
+
+    def _compute_key(self) -> str:
+        identity = {
+            "fn": self.fn,
+            "config": self.config,
+            "seed": self.seed,
+            "inputs": {name: spec.key() for name, spec in self.inputs.items()},
+            "code_version": self.code_version,
+        }
+        return hashlib.sha256(canonical_json(identity).encode()).hexdigest()[:KEY_LENGTH]
+
+    def key(self) -> str:
+        """The content address of the run's outputs (results/cache/<key>/)."""
+        return self._key  # type: ignore[attr-defined]
+
+    @property
+    def label(self) -> str:
+        return f"{self.stage}/{self.name}"
+
+    def to_json(self) -> dict:
+        """What spec.json records (besides the command): enough to read the run without code."""
+        return {
+            "key": self.key(), "stage": self.stage, "name": self.name, "fn": self.fn,
+            "config": self.config, "seed": self.seed, "code_version": self.code_version,
+            "inputs": {name: spec.key() for name, spec in self.inputs.items()},
+        }
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, RunSpec) and other.key() == self.key()
+
+    def __hash__(self) -> int:
+        return hash(self.key())
+
+    def __repr__(self) -> str:
+        return f"RunSpec({self.label}, key={self.key()})"
+
+
+@dataclass(frozen=True)
+class StageContext:
+    """What a stage's `after` hook gets: its own runs, all done, and where results go."""
+
+    results: Path
+    profile: "Profile"
+    runs: list[tuple[RunSpec, Path]]  # (spec, run directory) in declaration order
+
+
+@dataclass(frozen=True)
+class Stage:
+    """A stage: a name, a code version and a pure declaration of its runs.
+
+    runs(profile) -> list[RunSpec]
+        the grid of configs x seeds, built with `profile.apply(base)` and `profile.seeds`;
+        upstream runs go into each spec's `inputs` (call the upstream stage's helpers to build
+        them, so both sides agree on one key). Must not touch the disk.
+    after(ctx: StageContext) -> None, optional
+        runs in the driver once every run of the stage is done: cheap work that reads the
+        runs' directories (publish a figure, gather a table). It runs on every reproduce,
+        so anything expensive belongs in a run instead.
+    """
+
+    name: str
+    code_version: str
+    runs: Callable[["Profile"], list[RunSpec]]
+    after: Callable[[StageContext], None] | None = None
+    doc: str = ""
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not _NAME.match(self.name):
+            raise ValueError(f"stage name {self.name!r} must be a plain name")
+        if not callable(self.runs):
+            raise ValueError(f"stage {self.name}: runs must be callable (profile -> list[RunSpec])")
+        if self.after is not None and not callable(self.after):
+            raise ValueError(f"stage {self.name}: after must be callable or None")
+
+    def run(self, name: str, fn: str, config: dict, seed: int = 0,
+            inputs: dict[str, RunSpec] | None = None) -> RunSpec:
+        """A RunSpec labelled with this stage and carrying its code version.
+
+        A stage that needs a run another stage owns (the sweep's n = 5 is train_high's
+        run) builds it with the owner's helper, so both get the same key: one run."""
+        return RunSpec(stage=self.name, name=name, fn=fn, config=config, seed=seed,
+                       inputs=dict(inputs or {}), code_version=self.code_version)

@@ -1,0 +1,57 @@
+"""`python -m pipeline status`: which runs are done, partial or missing, stage by stage.
+
+    python -m pipeline status [--profile P] [--stages S ...] [--results DIR] [--set KEY=VALUE ...]
+
+It computes the same keys `reproduce` would (same profile, same --set) and looks each run
+directory up; a run counts as done only when its DONE manifest matches its files (--fast
+compares sizes only). Nothing is written.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .cli import add_common_arguments, resolve_common
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_common_arguments(p)
+    p.add_argument("--summary", action="store_true", help="counts per stage only, no run list")
+    p.add_argument("--fast", action="store_true", help="check output sizes, not checksums")
+
+
+def _steps(state) -> str:
+    if state.env_steps is None:
+        return ""
+    return f"{state.env_steps:,}" + (f" / {state.total:,}" if state.total else "") + " env steps"
+
+
+def run(args: argparse.Namespace) -> int:
+    from . import graph
+
+    try:
+        stages, profile = resolve_common(args)
+        plan = graph.build_plan(stages, profile, args.stages)
+    except ValueError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    states = graph.plan_status(plan, args.results, verify=not args.fast)
+    out = sys.stdout
+
+    def counts(keys) -> str:
+        tally = {s: sum(states[k].state == s for k in keys) for s in ("done", "partial", "missing")}
+        return ", ".join(f"{n} {s}" for s, n in tally.items())
+
+    out.write(f"status (profile {profile.name}, {args.results}/cache): {len(plan.runs)} runs: "
+              f"{counts(plan.runs)}\n")
+    width = max((len(plan.runs[k].name) for keys in plan.declared.values() for k in keys), default=0)
+    for stage_name, keys in plan.declared.items():
+        out.write(f"\n{stage_name}: {len(keys)} runs: {counts(keys)}\n")
+        if args.summary:
+            continue
+        for key in keys:
+            st = states[key]
+            detail = "  ".join(x for x in (_steps(st), st.reason) if x)
+            out.write(f"  {st.state:<8} {plan.runs[key].name:<{width}}  {key}  {detail}".rstrip() + "\n")
+    return 0

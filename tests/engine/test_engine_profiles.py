@@ -1,0 +1,100 @@
+"""Profiles change budgets only; a bad profile, budget or config key is one clear error that
+is raised before anything is written."""
+
+from __future__ import annotations
+
+import io
+import shutil
+
+import pytest
+
+from pipeline.cli import main
+from pipeline.engine import BUDGET_KEYS, PROFILES, build_plan, check_configs, get_profile
+from pipeline.engine.profiles import parse_overrides
+from pipeline.engine.toy import toy_stages
+
+TOY = ["--stages-module", "pipeline.engine.toy"]
+
+
+def test_every_profile_sets_every_budget_key():
+    for name in PROFILES:
+        assert set(get_profile(name).budget) == set(BUDGET_KEYS)
+    assert get_profile("smoke")["env_steps"] < get_profile("quick")["env_steps"] < get_profile("paper")["env_steps"]
+
+
+def test_apply_replaces_budget_keys_and_overrides_never_adds():
+    p = get_profile("quick", {"lr": 0.5, "net.hidden": 64, "eval_episodes": 7})
+    base = {"env_steps": 1, "steps": 1, "lr": 1.0, "net": {"hidden": 128}, "eval_episodes": 100, "other": 3}
+    out = p.apply(base, steps="skill_env_steps")
+    assert out == {"env_steps": 100_000, "steps": 30_000, "lr": 0.5, "net": {"hidden": 64},
+                   "eval_episodes": 7, "other": 3}
+    assert base["net"] == {"hidden": 128}                     # the base is not mutated
+    assert p.apply({"x": 1}) == {"x": 1}
+    assert get_profile("smoke", {"seeds": 3}).seeds == [0, 1, 2]
+
+
+def test_profiles_shape_the_grid_by_budget_only():
+    smoke, quick = (build_plan(toy_stages(), get_profile(n)) for n in ("smoke", "quick"))
+    assert {s.name.rsplit("_s", 1)[0] for s in smoke.runs.values()} == \
+           {s.name.rsplit("_s", 1)[0] for s in quick.runs.values()}
+    assert not set(smoke.runs) & set(quick.runs)                # budgets are in the keys
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda: get_profile("bogus"), "unknown profile 'bogus'"),
+    (lambda: get_profile("smoke", {"seeds": 0}), "seeds must be a positive integer"),
+    (lambda: get_profile("smoke", profiles={"smoke": {"seeds": 1, "env_stepz": 1}}), "unknown budget key"),
+    (lambda: get_profile("smoke")["nope"], "unknown budget key 'nope'"),
+    (lambda: get_profile("smoke").apply({"steps": 1}, steps="nope"), "unknown budget key 'nope'"),
+    (lambda: parse_overrides(["novalue"]), "expected KEY=VALUE"),
+    (lambda: build_plan(toy_stages(), get_profile("smoke", {"stepz": 3})), "--set stepz: no run"),
+    (lambda: check_configs(build_plan(toy_stages(tweak={"count_x2_s0": {"stepz": 3}}), get_profile("smoke"))),
+     r"run roots/count_x2_s0: bad config: unknown config key\(s\) stepz"),
+])
+def test_bad_names_are_one_clear_error(call, message):
+    with pytest.raises(ValueError, match=message):
+        call()
+
+
+BAD_INPUT = [
+    (["--profile", "bogus"], "error: unknown profile 'bogus' (known: smoke, quick, paper)"),
+    (["--profile", "smoke", "--set", "stepz=3"], "error: --set stepz: no run of the selected stages"),
+    (["--profile", "smoke", "--stages", "nope"], "error: unknown stage(s) 'nope'"),
+]
+CONFIG_CHECK = (["--profile", "smoke", "--set", "steps=0"],
+                "error: run roots/count_x1_s0: bad config: steps must be >= 1")
+
+
+@pytest.fixture(scope="module")
+def cached(tmp_path_factory):
+    """A results directory holding the done roots stage."""
+    from pipeline.engine import execute
+
+    results = tmp_path_factory.mktemp("cached") / "results"
+    execute(build_plan(toy_stages(), get_profile("smoke"), ["roots"]), results, "local", 2, stream=io.StringIO())
+    return results
+
+
+@pytest.mark.parametrize("command, argv, message",
+                         [("reproduce", *case) for case in BAD_INPUT + [CONFIG_CHECK]] +
+                         [("status", *case) for case in BAD_INPUT])
+def test_cli_bad_input_writes_nothing(tmp_path, capsys, snapshot, cached, command, argv, message):
+    results = tmp_path / "results"
+    shutil.copytree(cached, results, symlinks=True)   # an existing cache must stay as it is
+    before = snapshot(results)
+    code = main([command, *argv, *TOY, "--results", str(results)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert len(err) == 1 and err[0].startswith(message)
+    assert snapshot(results) == before
+
+    fresh = tmp_path / "fresh"
+    assert main([command, *argv, *TOY, "--results", str(fresh)]) == 2
+    assert not fresh.exists()
+
+
+def test_missing_registry_is_a_clear_error(tmp_path, capsys):
+    assert main(["reproduce", "--profile", "smoke", "--stages-module", "no_such_registry",
+                 "--results", str(tmp_path / "r")]) == 2
+    assert "no stage registry" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
