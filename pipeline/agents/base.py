@@ -1,0 +1,224 @@
+"""The DDPG family on discrete actions, shared by i-DDPG and MADDPG (paper sections 3.4, 4.3-4.5).
+
+One actor and one critic are shared by every red UAV (parameter sharing with an agent
+one-hot). The actor outputs logits over the primitive actions; acting samples them
+(Gumbel-max, i.e. the softmax policy) or takes the argmax (greedy evaluation), and the
+actor loss differentiates the critic through a straight-through Gumbel-softmax sample.
+
+The learners differ in one hook, `critic_input`: what the critic sees besides the agent
+one-hot, as a list of parts (the critic's first layer acts on their concatenation). It
+receives the joint action as [B, n, n, A], row i being what agent i's critic sees (slot j is
+agent j's one-hot action; in the actor loss slot i is agent i's Gumbel sample and the other
+slots are the replayed actions), or as [B, 1, n, A] when it is the same for every agent.
+
+Masks (paper section 4.4), each a switch:
+- action masking: unavailable actions get logit -inf (forward and backward), in acting, in
+  the target and in the actor loss; off, the logits are used as they are.
+- death masking: where an agent is dead, its critic observation/state input is a zero
+  vector and its slot of every joint action is zeros, and its samples carry no actor loss.
+  Its samples do carry critic loss [ours]: the dead UAV still receives the team's win
+  bonus, and training Q(dead) keeps the bootstrapped target of the step in which a UAV
+  dies meaningful (off: `critic_on_dead=False` weights the critic loss by the alive flags).
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, fields
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from .buffer import Batch
+from .gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, sample_actions
+from .networks import Actor, Critic
+
+
+@dataclass(frozen=True)
+class DDPGConfig:
+    """Hyperparameters of a DDPG-family learner; defaults are the paper's (section 5.1)."""
+
+    lr_actor: float = 4e-4
+    """Adam learning rate of the actor (paper)."""
+    lr_critic: float = 1e-3
+    """Adam learning rate of the critic (paper)."""
+    gamma: float = 0.95
+    """Discount factor (paper)."""
+    batch_size: int = 256
+    """Transitions per update, each with all n red agents, so B x n critic rows (paper: 256)."""
+    buffer_size: int = 500_000
+    """Replay capacity in transitions (arena-steps) (paper)."""
+    update_every: int = 100
+    """Environment steps (arena-steps) per gradient update (paper: every 100 steps)."""
+    tau: float = 0.01
+    """Soft target update rate [ours]."""
+    hidden: tuple[int, ...] = (128, 128)
+    """Hidden layer widths of actor and critic (paper: 2 x 128)."""
+    gumbel_temperature: float = 1.0
+    """Temperature of the straight-through Gumbel-softmax in the actor loss [ours]."""
+    logit_reg: float = 1e-3
+    """Weight of the mean squared logit in the actor loss [ours, MADDPG reference code]."""
+    grad_clip: float = 0.5
+    """Global gradient-norm clip of both networks [ours, MADDPG reference code]."""
+    learning_starts: int = 5_000
+    """Environment steps collected before the first update [ours]."""
+    action_mask: bool = True
+    """Mask unavailable actions' logits with -inf (paper section 4.4)."""
+    death_mask: bool = True
+    """Zero dead agents' critic inputs and drop their actor loss (paper section 4.4)."""
+    critic_on_dead: bool = True
+    """Dead agents' samples still train the critic (their target is the win bonus) [ours]."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.type in ("float", "int") and (isinstance(value, bool) or not isinstance(value, (int, float))):
+                raise ValueError(f"DDPGConfig.{f.name} must be a number, got {value!r}")
+            if f.type == "bool" and not isinstance(value, bool):
+                raise ValueError(f"DDPGConfig.{f.name} must be a bool, got {value!r}")
+        for name in ("batch_size", "buffer_size", "update_every"):
+            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
+                raise ValueError(f"DDPGConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
+        if not 0 < self.tau <= 1 or not 0 <= self.gamma <= 1:
+            raise ValueError("DDPGConfig: need 0 < tau <= 1 and 0 <= gamma <= 1")
+        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+
+
+class DDPGLearner:
+    """Shared-parameter DDPG over discrete actions; subclasses define what the critic sees."""
+
+    name = "ddpg"
+    uses_state = False
+    """Whether `critic_input` reads the global state (the buffer keeps it only then)."""
+
+    def __init__(self, cfg: DDPGConfig, n_agents: int, obs_dim: int, state_dim: int,
+                 n_actions: int, seed: int):
+        self.cfg, self.n, self.n_actions = cfg, n_agents, n_actions
+        self.obs_dim, self.state_dim = obs_dim, state_dim
+        with torch.random.fork_rng(devices=[]):        # seeded init, global generator untouched
+            torch.manual_seed(seed)
+            self.actor = Actor(obs_dim, n_agents, n_actions, cfg.hidden)
+            self.critic = Critic(self.critic_part_dims(), n_agents, cfg.hidden)
+        self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
+        self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)
+        self.generator = torch.Generator().manual_seed(seed)      # Gumbel noise of the updates
+        self.rng = np.random.default_rng([seed, 1])                # exploration while acting
+        self._eye = torch.eye(n_agents, dtype=torch.bool)[None, :, :, None]
+
+    # ---- the hook --------------------------------------------------------------------
+    def critic_part_dims(self) -> list[int]:
+        """Feature sizes of the parts `critic_input` returns."""
+        raise NotImplementedError
+
+    def critic_input(self, obs: torch.Tensor, state: torch.Tensor | None,
+                     joint: torch.Tensor) -> list[torch.Tensor]:
+        """obs [B, n, obs_dim], state [B, n, state_dim], joint [B, n or 1, n, A] -> parts
+        [B, n or 1, d_k] whose concatenation is what agent i's critic sees."""
+        raise NotImplementedError
+
+    # ---- acting ----------------------------------------------------------------------
+    def act(self, view, explore: bool) -> np.ndarray:
+        """Actions [E, n] for a RedView: a softmax-policy sample, or the argmax when greedy."""
+        with torch.no_grad():
+            logits = self.actor(torch.from_numpy(np.ascontiguousarray(view.obs, np.float32)))
+            logits = masked_logits(logits, self._mask(torch.from_numpy(view.action_mask))).numpy()
+        if explore:
+            return sample_actions(logits, self.rng)
+        return logits.argmax(-1)
+
+    def _mask(self, mask: torch.Tensor) -> torch.Tensor | None:
+        return mask if self.cfg.action_mask else None
+
+    # ---- learning, in the paper's order ----------------------------------------------
+    def update(self, b: Batch) -> dict[str, float]:
+        """One gradient step: target, critic loss, actor loss, soft target update."""
+        with torch.no_grad():
+            y = self.target(b)
+        critic_loss, q = self.critic_loss(b, y)
+        self._step(self.critic_opt, self.critic, critic_loss)
+        actor_loss, reg = self.actor_loss(b)
+        self._step(self.actor_opt, self.actor, actor_loss + self.cfg.logit_reg * reg)
+        self._polyak(self.actor, self.actor_target)
+        self._polyak(self.critic, self.critic_target)
+        return {"loss/critic": critic_loss.item(), "loss/actor": actor_loss.item(),
+                "q/mean": q.detach().mean().item()}
+
+    def target(self, b: Batch) -> torch.Tensor:
+        """y [B, n] = r_i + gamma * (1 - done) * Q'(s'_i, a'_1..a'_n), a'_j ~ target actor (eq. 5)."""
+        next_logits = masked_logits(self.actor_target(b.next_obs), self._mask(b.next_action_mask))
+        next_action = F.one_hot(gumbel_sample(next_logits, self.generator), self.n_actions).float()
+        q_next = self.critic_target(self._critic_x(b.next_obs, b.next_state, next_action,
+                                                   self._live(b.next_alive)))
+        return b.reward + self.cfg.gamma * (1.0 - b.done)[:, None] * q_next
+
+    def critic_loss(self, b: Batch, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Mean squared TD error of Q on the replayed joint action, and Q [B, n]."""
+        live = self._live(b.alive)
+        q = self.critic(self._critic_x(b.obs, b.state, self._one_hot(b.action), live))
+        weight = live if not self.cfg.critic_on_dead else torch.ones_like(live)
+        return (weight * (q - y) ** 2).sum() / weight.sum().clamp(min=1.0), q
+
+    def actor_loss(self, b: Batch) -> tuple[torch.Tensor, torch.Tensor]:
+        """-Q of agent i's straight-through Gumbel sample, the others' replayed actions in its
+        critic input (eq. 4), averaged over live agents; and the mean squared logit."""
+        live = self._live(b.alive)
+        logits = self.actor(b.obs)
+        pi = gumbel_softmax_st(masked_logits(logits, self._mask(b.action_mask)), self.generator,
+                               self.cfg.gumbel_temperature)
+        joint = torch.where(self._eye, pi[:, None], self._one_hot(b.action)[:, None])   # [B, n, n, A]
+        self.critic.requires_grad_(False)       # the actor loss needs no critic weight gradients
+        try:
+            q_pi = self.critic(self._critic_x(b.obs, b.state, joint, live))
+        finally:
+            self.critic.requires_grad_(True)
+        n_live = live.sum().clamp(min=1.0)
+        reg = (live[..., None] * logits ** 2).sum() / (n_live * self.n_actions)
+        return -(live * q_pi).sum() / n_live, reg
+
+    def _live(self, alive: torch.Tensor) -> torch.Tensor:
+        """The death mask as weights [B, n]: alive flags, or all ones when death masking is off."""
+        return alive.float() if self.cfg.death_mask else torch.ones(alive.shape)
+
+    def _one_hot(self, action: torch.Tensor) -> torch.Tensor:
+        return F.one_hot(action, self.n_actions).float()
+
+    def _critic_x(self, obs, state, action, live) -> list[torch.Tensor]:
+        """Death-masked critic input parts. `action` is the joint action [B, n, A], the same
+        for every agent, or a per-agent joint action [B, n, n, A]."""
+        if action.dim() == 3:
+            action = action[:, None]                                               # [B, 1, n, A]
+        if self.cfg.death_mask:
+            action = action * live[:, None, :, None]
+            obs = obs * live[..., None]
+            state = state * live[..., None] if state is not None else None
+        return self.critic_input(obs, state, action)
+
+    def _step(self, opt: torch.optim.Optimizer, net: torch.nn.Module, loss: torch.Tensor) -> None:
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        if self.cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(net.parameters(), self.cfg.grad_clip)
+        opt.step()
+
+    @torch.no_grad()
+    def _polyak(self, net: torch.nn.Module, target: torch.nn.Module) -> None:
+        for p, t in zip(net.parameters(), target.parameters()):
+            t.lerp_(p, self.cfg.tau)
+
+    # ---- persistence -----------------------------------------------------------------
+    def state_dict(self) -> dict:
+        return {
+            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "generator": self.generator.get_state(), "rng": self.rng.bit_generator.state,
+        }
+
+    def load_state_dict(self, d: dict) -> None:
+        for name in ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt"):
+            getattr(self, name).load_state_dict(d[name])
+        self.generator.set_state(d["generator"])
+        self.rng.bit_generator.state = d["rng"]

@@ -1,0 +1,77 @@
+"""`python -m pipeline train`: one learner run on primitive actions, resumable.
+
+    python -m pipeline train --algo {iddpg,maddpg} --scale {3,5,10} [--obstacles] --seed S --steps N --out DIR
+
+Running the same command again with the same --out resumes from the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from pipeline.env import SwarmConfig
+
+from . import LEARNERS
+from .base import DDPGConfig
+from .train import TrainConfig
+
+DEFAULTS = TrainConfig()
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--algo", choices=sorted(LEARNERS), required=True)
+    p.add_argument("--scale", type=int, choices=(3, 5, 10), required=True, help="UAVs per team")
+    p.add_argument("--obstacles", action="store_true", help="two obstacle discs per episode")
+    p.add_argument("--seed", type=int, default=DEFAULTS.seed)
+    p.add_argument("--steps", type=int, default=DEFAULTS.steps, help="environment steps (arena-steps)")
+    p.add_argument("--out", required=True, help="run folder (resumed when it holds a checkpoint)")
+    p.add_argument("--num-envs", type=int, default=DEFAULTS.num_envs, help="arenas stepped at once")
+    p.add_argument("--eval-every", type=int, default=DEFAULTS.eval_every, help="environment steps between evaluations")
+    p.add_argument("--eval-episodes", type=int, default=DEFAULTS.eval_episodes, help="fixed evaluation episodes")
+    p.add_argument("--ckpt-every", type=int, default=DEFAULTS.ckpt_every, help="environment steps between checkpoints")
+    p.add_argument("--threads", type=int, default=DEFAULTS.threads, help="torch threads")
+    p.add_argument("--state", choices=("agent_specific", "concat"), default="agent_specific",
+                   help="critic state: agent-specific global state or concatenated observations")
+    p.add_argument("--enemy", default=DEFAULTS.env.enemy, help="blue team policy (a registered name)")
+    p.add_argument("--no-action-mask", action="store_true", help="ablation: actor logits unmasked")
+    p.add_argument("--no-death-mask", action="store_true", help="ablation: dead agents not masked")
+    p.add_argument("--no-record", action="store_true", help="skip the final Rerun recordings")
+    p.add_argument("--keep-checkpoint", action="store_true", help="keep ckpt/ (with the replay) after the end")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a learner hyperparameter, e.g. --set update_every=20 (repeatable)")
+
+
+def learner_config(overrides: list[str], **switches) -> DDPGConfig:
+    types = {f.name: f.type for f in dataclasses.fields(DDPGConfig)}
+    values = dict(switches)
+    for item in overrides:
+        name, _, raw = item.partition("=")
+        if name not in types:
+            raise SystemExit(f"--set {item}: unknown learner field; known: {', '.join(sorted(types))}")
+        kind = types[name]
+        if kind == "bool":
+            values[name] = raw.lower() in ("1", "true", "yes", "on")
+        elif kind == "int":
+            values[name] = int(raw)
+        elif kind == "float":
+            values[name] = float(raw)
+        else:
+            values[name] = tuple(int(x) for x in raw.split(","))
+    return DDPGConfig(**values)
+
+
+def run(args: argparse.Namespace) -> int:
+    from .train import train
+
+    env = SwarmConfig(n_per_team=args.scale, obstacles=args.obstacles, state_mode=args.state, enemy=args.enemy)
+    learner = learner_config(args.set, action_mask=not args.no_action_mask, death_mask=not args.no_death_mask)
+    cfg = TrainConfig(algo=args.algo, seed=args.seed, steps=args.steps, num_envs=args.num_envs,
+                      eval_every=args.eval_every, eval_episodes=args.eval_episodes, ckpt_every=args.ckpt_every, threads=args.threads,
+                      record=not args.no_record, keep_checkpoint=args.keep_checkpoint, env=env, learner=learner)
+    table = train(cfg, args.out, progress=not args.no_progress)
+    last = table.iloc[-1]
+    print(f"{cfg.algo} {args.scale}v{args.scale} seed {args.seed}: {int(last.env_steps)} env steps, "
+          f"win rate {last.win_rate:.2f} (best {table.win_rate.max():.2f}); table {args.out}/eval.parquet")
+    return 0

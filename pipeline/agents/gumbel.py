@@ -1,0 +1,51 @@
+"""Discrete actions for DDPG-family learners: masked logits and Gumbel-softmax sampling.
+
+Masking (paper section 4.4): an unavailable action's logit is -inf in the forward pass, so
+its probability is exactly 0 and it is never sampled; `torch.where` passes no gradient to
+the masked entries, and softmax has zero derivative at a zero probability, so the backward
+pass is masked as well.
+
+Straight-through Gumbel-softmax (Jang et al. 2017): the forward value is the one-hot of
+argmax(logits + g), g ~ Gumbel(0, 1), i.e. an exact sample of softmax(logits); the gradient
+is that of softmax((logits + g) / temperature).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+def masked_logits(logits: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Logits [..., A] with unavailable actions (mask == 0) set to -inf; `None` = no mask."""
+    if mask is None:
+        return logits
+    return torch.where(mask.bool(), logits, torch.full_like(logits, -torch.inf))
+
+
+def gumbel_noise(shape, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Standard Gumbel draws; the uniform is kept inside (0, 1) so the logs stay finite."""
+    u = torch.rand(shape, generator=generator).clamp_(1e-10, 1.0 - 1e-7)
+    return -torch.log(-torch.log(u))
+
+
+def gumbel_softmax_st(logits: torch.Tensor, generator: torch.Generator | None = None,
+                      temperature: float = 1.0) -> torch.Tensor:
+    """[..., A] one-hot sample (forward) carrying the soft sample's gradient (backward).
+
+    `logits` must already be masked; a row with every entry -inf is an error of the caller.
+    """
+    y = (logits + gumbel_noise(logits.shape, generator)) / temperature
+    soft = torch.softmax(y, dim=-1)
+    hard = torch.nn.functional.one_hot(y.argmax(-1), logits.shape[-1]).to(soft.dtype)
+    return hard - soft.detach() + soft
+
+
+def gumbel_sample(logits: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Int actions [...] drawn from softmax(logits) by Gumbel-max (no gradient)."""
+    return (logits + gumbel_noise(logits.shape, generator)).argmax(-1)
+
+
+def sample_actions(logits: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Gumbel-max sampling of int actions [...] from masked numpy logits [..., A]."""
+    return np.argmax(logits + rng.gumbel(size=logits.shape).astype(logits.dtype), axis=-1)

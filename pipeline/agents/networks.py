@@ -1,0 +1,88 @@
+"""Actor and critic networks: MLPs with 2 hidden layers of 128 (paper section 5.1).
+
+Parameter sharing (paper section 4.3): one actor and one critic serve every red UAV; the
+agent's one-hot identity is appended to both inputs [ours], so the shared networks can still
+tell the agents apart. Inputs are batch-first with the agent axis second: [B, n, features].
+
+The first layer of each network is a `PartsLinear`: a Linear layer over the concatenation
+(parts..., agent one-hot), computed part by part, so the concatenation is never built and a
+part that is the same for every agent (the joint action in the critic target) may be given
+once as [B, 1, d] and broadcast. Its parameters are those of the plain Linear layer.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import torch
+from torch import nn
+
+
+class PartsLinear(nn.Module):
+    """y = W [x_1, ..., x_k, onehot(agent)] + b for parts x_k [B, n or 1, d_k] -> [B, n, out].
+
+    W is kept as one contiguous block per part (a sliced weight would slow the matmul by a
+    third), initialised as `nn.Linear` initialises the whole W (bound 1 / sqrt(fan_in)).
+    """
+
+    def __init__(self, part_dims: Sequence[int], n_agents: int, out_dim: int):
+        super().__init__()
+        full = nn.Linear(sum(part_dims) + n_agents, out_dim)
+        blocks = torch.split(full.weight.detach(), list(part_dims) + [n_agents], dim=1)
+        self.weights = nn.ParameterList(nn.Parameter(w.contiguous()) for w in blocks[:-1])
+        self.agent = nn.Parameter(blocks[-1].t().contiguous())      # [n, out]: the one-hot's columns
+        self.bias = nn.Parameter(full.bias.detach().clone())
+        self.part_dims = tuple(part_dims)
+
+    def forward(self, parts: Sequence[torch.Tensor]) -> torch.Tensor:
+        if len(parts) != len(self.part_dims):
+            raise ValueError(f"expected {len(self.part_dims)} input parts, got {len(parts)}")
+        y = None
+        for x, w in zip(parts, self.weights):
+            if x.shape[-1] != w.shape[1]:
+                raise ValueError(f"input part has {x.shape[-1]} features, expected {w.shape[1]}")
+            term = (x.reshape(-1, x.shape[-1]) @ w.t()).reshape(*x.shape[:-1], -1)   # 2-D matmul
+            y = term if y is None else y + term
+        return y + (self.agent + self.bias)
+
+
+class MLP(nn.Module):
+    """PartsLinear, then ReLU and Linear layers; hidden widths from `hidden`."""
+
+    def __init__(self, part_dims: Sequence[int], n_agents: int, out_dim: int, hidden: Sequence[int]):
+        super().__init__()
+        widths = list(hidden) + [out_dim]
+        self.first = PartsLinear(part_dims, n_agents, widths[0])
+        self.rest = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
+
+    def forward(self, parts: Sequence[torch.Tensor]) -> torch.Tensor:
+        x = self.first(parts)
+        lead = x.shape[:-1]
+        x = x.reshape(-1, x.shape[-1])        # 2-D from here: faster matmuls than [B, n, d]
+        for layer in self.rest:
+            x = layer(torch.relu(x))
+        return x.reshape(*lead, -1)
+
+
+class Actor(nn.Module):
+    """o_i (+ agent one-hot) -> unmasked logits over the discrete actions."""
+
+    def __init__(self, obs_dim: int, n_agents: int, n_actions: int, hidden: Sequence[int]):
+        super().__init__()
+        self.net = MLP([obs_dim], n_agents, n_actions, hidden)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """obs [B, n, obs_dim] -> logits [B, n, n_actions]."""
+        return self.net([obs])
+
+
+class Critic(nn.Module):
+    """The parts the learner's `critic_input` hook returns (+ agent one-hot) -> Q."""
+
+    def __init__(self, part_dims: Sequence[int], n_agents: int, hidden: Sequence[int]):
+        super().__init__()
+        self.net = MLP(part_dims, n_agents, 1, hidden)
+
+    def forward(self, parts: Sequence[torch.Tensor]) -> torch.Tensor:
+        """parts [B, n or 1, d_k] -> Q [B, n]."""
+        return self.net(parts).squeeze(-1)

@@ -1,0 +1,339 @@
+"""One learner run: collect from E arenas at once, update, evaluate, checkpoint, resume.
+
+Order of one iteration: the actors act on the view of every arena (a softmax-policy
+sample), the batched simulator steps, the transitions go to the replay buffer, and then the
+learner takes its gradient steps: one per `update_every` environment steps, where an
+environment step is one arena-step, so E / update_every updates per batched step with the
+fractional remainder carried over. Every `eval_every` environment steps the greedy policy
+plays the fixed evaluation episodes (`evaluate.py`) and a row is added to the run's table;
+every `ckpt_every` environment steps (and at the end with `keep_checkpoint`) a checkpoint
+is written.
+
+Run folder:
+  config.json      the resolved configuration
+  eval.parquet     one row per evaluation (written atomically after each one)
+  ckpt/            checkpoint.pt (weights, optimisers, every generator's state, the
+                   simulator's arenas, counters, the table) and the replay rows in chunks;
+                   removed when the run ends unless `keep_checkpoint`
+  eval_episode.rrd, curves.rrd   Rerun recordings written after the final evaluation
+  final.pt         the final learner state and table (verified format), written last: its
+                   presence marks the run complete, and running it again returns the table
+
+A killed run started again with the same folder resumes from `ckpt/checkpoint.pt`; on CPU
+with the same seed it ends with the same weights as an uninterrupted run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from pipeline.env import RedView, SwarmBatch, SwarmConfig
+
+from . import checkpoint as ckpt
+from . import make_learner
+from .base import DDPGConfig, DDPGLearner
+from .buffer import ReplayBuffer
+from .evaluate import eval_seed, evaluate
+
+TRAIN_SEED_STRIDE = 1000   # [ours] simulator seed of training = 1000 * seed + 1 (see evaluate.py)
+
+
+def train_sim_seed(seed: int) -> int:
+    return TRAIN_SEED_STRIDE * seed + 1
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """One run: a learner, a scenario, a seed and the loop's budgets."""
+
+    algo: str = "maddpg"
+    """Learner name, a key of `pipeline.agents.LEARNERS`."""
+    seed: int = 0
+    """Seeds the networks, exploration and replay sampling; the simulator gets 1000 * seed + 1."""
+    steps: int = 1_000_000
+    """Environment steps (arena-steps) to train for [ours]."""
+    num_envs: int = 64
+    """Arenas the collector steps at once [ours]."""
+    eval_every: int = 25_000
+    """Environment steps between evaluations of the greedy policy [ours]."""
+    eval_episodes: int = 100
+    """Fixed evaluation episodes per evaluation (DESIGN.md section 6)."""
+    ckpt_every: int = 100_000
+    """Environment steps between checkpoints [ours]."""
+    threads: int = 1
+    """torch intra-op threads (several runs share the machine's cores)."""
+    record: bool = True
+    """After the final evaluation, write Rerun recordings of one evaluation episode and the curves."""
+    keep_checkpoint: bool = False
+    """Keep ckpt/ (replay included, GBs at 10v10) after the run ends, so it can be extended."""
+    env: SwarmConfig = field(default_factory=SwarmConfig)
+    """The scenario (switch `state_mode="concat"` for the concatenated-observation ablation)."""
+    learner: DDPGConfig = field(default_factory=DDPGConfig)
+    """Learner hyperparameters and the masking switches."""
+
+    def __post_init__(self) -> None:
+        for name in ("steps", "num_envs", "eval_every", "eval_episodes", "ckpt_every", "threads"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"TrainConfig.{name} must be a positive integer, got {value!r}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"TrainConfig.seed must be a non-negative integer, got {self.seed!r}")
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainConfig":
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ValueError(f"unknown TrainConfig field(s): {', '.join(unknown)}")
+        d = dict(d)
+        if "env" in d:
+            d["env"] = SwarmConfig.from_dict(d["env"])
+        if "learner" in d:
+            d["learner"] = DDPGConfig(**d["learner"])
+        return cls(**d)
+
+
+def _identity(cfg_dict: dict) -> dict:
+    """The part of a config a checkpoint must match to be resumed (the budget may grow)."""
+    return {k: v for k, v in cfg_dict.items() if k not in ("steps", "record", "keep_checkpoint")}
+
+
+class Run:
+    """The live objects of a run and their checkpointing."""
+
+    def __init__(self, cfg: TrainConfig, out: Path):
+        self.cfg, self.out, self.ckpt_dir = cfg, out, out / "ckpt"
+        self.sim = SwarmBatch(cfg.env, num_envs=cfg.num_envs, seed=train_sim_seed(cfg.seed))
+        self.view: RedView = self.sim.reset()
+        self.learner: DDPGLearner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed)
+        state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if self.learner.uses_state else "none"
+        self.buffer = ReplayBuffer(cfg.learner.buffer_size, cfg.num_envs, self.learner.n, self.learner.obs_dim,
+                                   self.learner.state_dim, self.learner.n_actions, state=state)
+        self.sample_rng = np.random.default_rng([cfg.seed, 2])
+        self.env_steps = self.credit = self.updates = 0
+        self.update_time = 0.0
+        self.window = _fresh_window()
+        self.table: list[dict] = []
+        self.chunks: list[dict] = []
+
+    # ---- checkpoints -----------------------------------------------------------------
+    def save(self) -> None:
+        b = self.buffer
+        oldest = max(0, b.written - b.rows)
+        start = max(self.chunks[-1]["stop"] if self.chunks else 0, oldest)
+        if b.written > start:
+            entry = ckpt.save_arrays(b.export_rows(start, b.written),
+                                     self.ckpt_dir / f"buffer_{start:010d}_{b.written:010d}.npz")
+            self.chunks.append({**entry, "start": start, "stop": b.written})
+        self.chunks = [c for c in self.chunks if c["stop"] > oldest]
+        ckpt.save({
+            "config": self.cfg.to_dict(), "env_steps": self.env_steps, "credit": self.credit,
+            "updates": self.updates, "update_time": self.update_time, "window": self.window,
+            "table": self.table, "learner": self.learner.state_dict(),
+            "sample_rng": self.sample_rng.bit_generator.state, "sim": _dump(self.sim.state),
+            "view": _dump(self.view), "buffer": {"written": b.written, "chunks": self.chunks},
+        }, self.ckpt_dir / "checkpoint.pt")
+        keep = {c["file"] for c in self.chunks}
+        for stale in self.ckpt_dir.glob("buffer_*.npz"):
+            if stale.name not in keep:
+                stale.unlink()
+
+    def load(self) -> bool:
+        path = self.ckpt_dir / "checkpoint.pt"
+        if not path.exists():
+            return False
+        d = ckpt.load(path)
+        if _identity(d["config"]) != _identity(self.cfg.to_dict()):
+            raise ValueError(f"checkpoint {path} belongs to a different configuration; "
+                             f"use another --out or delete {self.ckpt_dir}")
+        self.env_steps, self.credit, self.updates = d["env_steps"], d["credit"], d["updates"]
+        self.update_time, self.window, self.table = d["update_time"], d["window"], d["table"]
+        self.learner.load_state_dict(d["learner"])
+        self.sample_rng.bit_generator.state = d["sample_rng"]
+        try:
+            self.sim.state = _restore(self.sim.state, d["sim"])
+            self.view = _restore(self.view, d["view"])
+        except (KeyError, TypeError) as exc:
+            raise ckpt.CheckpointError(f"checkpoint {path} holds a simulator state this version of "
+                                       f"pipeline.env cannot restore ({exc!r}); delete {self.ckpt_dir}") from exc
+        oldest = max(0, d["buffer"]["written"] - self.buffer.rows)
+        for entry in d["buffer"]["chunks"]:
+            rows = ckpt.load_arrays(self.ckpt_dir, entry)
+            skip = max(0, oldest - entry["start"])
+            self.buffer.import_rows(entry["start"] + skip, {k: v[skip:] for k, v in rows.items()})
+        if self.buffer.written != d["buffer"]["written"]:
+            raise ckpt.CheckpointError(f"checkpoint {path}: replay chunks end at row {self.buffer.written}, "
+                                       f"expected {d['buffer']['written']}")
+        self.chunks = d["buffer"]["chunks"]
+        return True
+
+    # ---- the loop --------------------------------------------------------------------
+    def collect_and_learn(self) -> None:
+        """One batched step of every arena and the updates it pays for."""
+        cfg, lcfg = self.cfg, self.cfg.learner
+        actions = self.learner.act(self.view, explore=True)
+        out = self.sim.step(actions)
+        self.buffer.add(self.view, actions, out.reward, out.done)
+        self.view = out.view
+        self.env_steps += cfg.num_envs
+        self.window["episodes"] += int(out.done.sum())
+        self.window["wins"] += int((out.done & (out.outcome > 0)).sum())
+        if self.env_steps > lcfg.learning_starts and len(self.buffer) >= lcfg.batch_size:
+            self.credit += cfg.num_envs
+        while self.credit >= lcfg.update_every:
+            self.credit -= lcfg.update_every
+            t0 = time.perf_counter()
+            metrics = self.learner.update(self.buffer.sample(lcfg.batch_size, self.sample_rng))
+            seconds = time.perf_counter() - t0
+            self.updates += 1
+            self.update_time += seconds
+            w = self.window
+            w["updates"], w["update_time"] = w["updates"] + 1, w["update_time"] + seconds
+            for k, v in metrics.items():
+                w["sums"][k] = w["sums"].get(k, 0.0) + v
+
+    def evaluate(self, wall: float) -> dict:
+        cfg, w = self.cfg, self.window
+        row = {"env_steps": self.env_steps,
+               **evaluate(cfg.env, lambda v: self.learner.act(v, explore=False), cfg.eval_episodes)}
+        row.update({
+            "train_episodes": w["episodes"], "train_win_rate": w["wins"] / w["episodes"] if w["episodes"] else float("nan"),
+            "updates": self.updates, **{k: s / w["updates"] for k, s in w["sums"].items()},
+            "update_time_s": w["update_time"], "wall_time_s": wall,
+            "algo": cfg.algo, "n_per_team": cfg.env.n_per_team, "obstacles": cfg.env.obstacles, "seed": cfg.seed,
+        })
+        self.table.append(row)
+        self.window = _fresh_window()
+        _write_table(self.table, self.out / "eval.parquet")
+        return row
+
+
+def _fresh_window() -> dict:
+    return {"episodes": 0, "wins": 0, "updates": 0, "update_time": 0.0, "sums": {}}
+
+
+def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
+          on_checkpoint: Callable[[int], None] | None = None) -> pd.DataFrame:
+    """Run (or resume) `cfg` in folder `out`; returns the evaluation table.
+
+    `on_checkpoint(env_steps)` is called after each checkpoint is committed.
+    """
+    # Every CPU kernel used here is deterministic; torch.use_deterministic_algorithms would
+    # add nothing but a 2 s import of torch._inductor. The resume tests check bit equality.
+    torch.set_num_threads(cfg.threads)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    finished = _finished_table(cfg, out)
+    if finished is not None:
+        return finished
+    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    run = Run(cfg, out)
+    run.load()
+    start_wall = time.perf_counter() - (run.table[-1]["wall_time_s"] if run.table else 0.0)
+    if not run.table:
+        run.evaluate(0.0)
+    bar = tqdm(total=cfg.steps, initial=min(run.env_steps, cfg.steps), unit="step", unit_scale=True,
+               disable=not progress, dynamic_ncols=True, desc=f"{cfg.algo} {cfg.env.n_per_team}v{cfg.env.n_per_team}")
+    bar.set_postfix(win=f"{run.table[-1]['win_rate']:.2f}")
+
+    def checkpoint() -> None:
+        run.save()
+        if on_checkpoint is not None:
+            on_checkpoint(run.env_steps)
+
+    e = cfg.num_envs
+    while run.env_steps < cfg.steps:
+        run.collect_and_learn()
+        bar.update(min(run.env_steps, cfg.steps) - bar.n)
+        if run.env_steps // cfg.eval_every > (run.env_steps - e) // cfg.eval_every and run.env_steps < cfg.steps:
+            row = run.evaluate(time.perf_counter() - start_wall)
+            bar.set_postfix(win=f"{row['win_rate']:.2f}", updates=run.updates)
+        if run.env_steps // cfg.ckpt_every > (run.env_steps - e) // cfg.ckpt_every and run.env_steps < cfg.steps:
+            checkpoint()
+    if run.table[-1]["env_steps"] != run.env_steps:
+        row = run.evaluate(time.perf_counter() - start_wall)
+        bar.set_postfix(win=f"{row['win_rate']:.2f}", updates=run.updates)
+    if cfg.keep_checkpoint:
+        checkpoint()
+    bar.close()
+    table = pd.DataFrame(run.table)
+    if cfg.record:
+        write_recordings(run, table)
+    ckpt.save({"config": cfg.to_dict(), "env_steps": run.env_steps, "learner": run.learner.state_dict(),
+               "table": run.table}, out / "final.pt")          # written last: the run is complete
+    if not cfg.keep_checkpoint:
+        shutil.rmtree(run.ckpt_dir, ignore_errors=True)
+    return table
+
+
+def _finished_table(cfg: TrainConfig, out: Path) -> pd.DataFrame | None:
+    """The table of a completed run of `cfg` in `out`, or None when there is work to do."""
+    path = out / "final.pt"
+    if not path.exists():
+        return None
+    final = ckpt.load(path)
+    if _identity(final["config"]) != _identity(cfg.to_dict()):
+        raise ValueError(f"{path} belongs to a different configuration; use another --out")
+    if final["env_steps"] >= cfg.steps:
+        return pd.DataFrame(final["table"])
+    if not (out / "ckpt" / "checkpoint.pt").exists():
+        raise ValueError(f"{out} holds a finished run of {final['env_steps']} env steps whose checkpoint "
+                         f"was not kept (TrainConfig.keep_checkpoint); it cannot be extended to {cfg.steps}")
+    return None
+
+
+def write_recordings(run: Run, table: pd.DataFrame) -> None:
+    """Evaluation episode 0 (arena 0 of the evaluation seed) under the greedy policy, and
+    the curves of the table, as Rerun recordings beside the table."""
+    from pipeline.record import play_episode, write_curves, write_recording
+
+    env = run.cfg.env
+
+    def policy(view: RedView, state) -> np.ndarray:
+        return run.learner.act(view, explore=False)
+
+    policy.__name__ = run.cfg.algo
+    trace = play_episode(env, policy, seed=eval_seed(env), arena=0)
+    write_recording(trace, env, run.out / "eval_episode.rrd")
+    write_curves(table.drop(columns=["n_per_team", "seed"]), run.out / "curves.rrd")
+
+
+def _write_table(rows: list[dict], path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    pd.DataFrame(rows).to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def _dump(obj):
+    """A (nested) dataclass of numpy arrays and plain scalars -> nested dict of tensors/scalars."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _dump(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, (bool, int, float, str, np.generic)):
+        return obj.item() if isinstance(obj, np.generic) else obj
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.array(obj))
+    raise TypeError(f"cannot checkpoint a {type(obj).__name__} field")
+
+
+def _restore(template, d):
+    """Inverse of `_dump`, using `template`'s (nested) dataclass types."""
+    if dataclasses.is_dataclass(template):
+        return type(template)(**{f.name: _restore(getattr(template, f.name), d[f.name]) for f in fields(template)})
+    if isinstance(template, np.ndarray):
+        return d.numpy()
+    return type(template)(d)
