@@ -124,10 +124,14 @@ def run(args: argparse.Namespace) -> int:
             print(f"pettingzoo parallel_env {n}v{n}: {rate:,.0f} env-steps/s (single env)")
         print()
     if "train" in args.only:
-        try:
-            from pipeline.agents.bench import run_training_bench
-        except ImportError:
-            print("training throughput: pipeline.agents not available yet")
-        else:
-            run_training_bench(args.seconds)
+        from pipeline.agents.bench import training_throughput
+
+        print("training (collect + store + updates at the paper's rate, 64 arenas, one thread):")
+        rows = [training_throughput(algo, n, seconds=max(5.0, 5 * args.seconds))
+                for n in (3, 10) for algo in ("iddpg", "maddpg")]
+        table = pd.DataFrame(rows)[["algo", "scale", "env_steps_per_s", "env_steps_per_cpu_s",
+                                    "update_share", "load_avg_1min"]]
+        print(table.to_string(index=False, float_format=lambda v: f"{v:,.2f}" if v < 10 else f"{v:,.0f}"))
+        worst = table[table.scale == 10].env_steps_per_s.min()
+        print(f"\n10v10 training: {worst:,.0f} env-steps/s for the slower learner (goal >= 5,000)")
     return 0

@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "record": ("pipeline.record.cli", "record one episode to a Rerun .rrd file"),
     "reproduce": ("pipeline.engine.cli", "run every stage not cached yet (profiles smoke, quick, paper)"),
     "status": ("pipeline.engine.status_cli", "done, partial and missing runs per stage"),
+    "figures": ("pipeline.report.cli", "regenerate every figure and table from results/"),
 }
 
 

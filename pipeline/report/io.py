@@ -1,0 +1,59 @@
+"""Atomic writers for the report's outputs: a reader sees the old file or the new one.
+
+Every output is written to a temporary file beside its destination and renamed onto it with
+`os.replace`, so an interrupted `python -m pipeline figures` never leaves a torn PNG, CSV or
+parquet file. CSVs use one float format and no index, and PNGs carry no metadata, so the
+same table gives byte-identical files.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import uuid
+from pathlib import Path
+
+import pandas as pd
+
+PNG_DPI = 150                       # fixed, so regenerated figures are byte-identical
+PNG_METADATA = {"Software": None}   # matplotlib writes its version here otherwise
+CSV_FLOAT = "%.6g"
+
+
+def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
+    """Write `data` to `path` atomically (temporary file in the same folder, then rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_text(path: str | os.PathLike, text: str) -> Path:
+    return write_bytes(path, text.encode())
+
+
+def write_csv(path: str | os.PathLike, df: pd.DataFrame) -> Path:
+    """The table as CSV: no index, floats as %.6g, missing values as empty fields."""
+    return write_text(path, df.to_csv(index=False, float_format=CSV_FLOAT, na_rep="", lineterminator="\n"))
+
+
+def write_parquet(path: str | os.PathLike, df: pd.DataFrame) -> Path:
+    buf = io.BytesIO()
+    df.to_parquet(buf, index=False)
+    return write_bytes(path, buf.getvalue())
+
+
+def save_png(path: str | os.PathLike, fig) -> Path:
+    """A matplotlib Figure (with an Agg canvas attached) as a metadata-free PNG at PNG_DPI."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=PNG_DPI, metadata=PNG_METADATA)
+    return write_bytes(path, buf.getvalue())
