@@ -17,8 +17,8 @@ from .state import SwarmState
 class StepOut:
     """The result of one `SwarmBatch.step`. Per-arena fields are [E]; per-red-UAV [E, n]."""
 
-    view: RedView          # inputs for the next action (restarted arenas show their new episode)
-    final: RedView         # the state the step reached, before any restart (for bootstrapping)
+    view: RedView | None   # inputs for the next action (restarted arenas show their new episode)
+    final: RedView | None  # the state the step reached, before any restart (for bootstrapping)
     reward: np.ndarray     # [E, n] f32 extrinsic reward of each red UAV
     done: np.ndarray       # [E] bool, episode ended with this step
     truncated: np.ndarray  # [E] bool, ended at the time limit with both teams standing
@@ -65,19 +65,24 @@ class SwarmBatch:
             self.state = restart(self.cfg, self.state, mask)
         return red_view(self.cfg, self.state)
 
-    def step(self, actions: np.ndarray) -> StepOut:
-        """Red actions [E, n] in 0..5; blue acts by `cfg.enemy`."""
+    def step(self, actions: np.ndarray, observe: bool = True) -> StepOut:
+        """Red actions [E, n] in 0..5; blue acts by `cfg.enemy`.
+
+        With `observe=False` the red view is not built (`view` and `final` are None): a caller
+        that reads only `self.state` between decisions, like the macro runner, skips the
+        step's most expensive part.
+        """
         if self.state is None:
             raise RuntimeError("SwarmBatch.step called before reset")
         red = self._check_actions(actions, "actions")
         blue = self._check_actions(self.enemy(self.cfg, self.state, 1), f"enemy policy {self.cfg.enemy!r}")
         tr = transition(self.cfg, self.state, np.concatenate([red, blue], axis=1))
-        final = red_view(self.cfg, tr.state)
         self.state = tr.state
-        view = final
+        final = view = red_view(self.cfg, tr.state) if observe else None
         if self.autoreset and tr.done.any():
             self.state = restart(self.cfg, tr.state, tr.done)
-            view = _rows_replaced(final, red_view_rows(self.cfg, self.state, tr.done), tr.done)
+            if observe:
+                view = _rows_replaced(final, red_view_rows(self.cfg, self.state, tr.done), tr.done)
         n = self.cfg.n_per_team
         return StepOut(view=view, final=final, reward=tr.reward[:, :n], done=tr.done,
                        truncated=tr.truncated, outcome=tr.outcome, red_lost=tr.red_lost,

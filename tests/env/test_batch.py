@@ -359,3 +359,15 @@ def test_random_enemy_follows_the_batch_seed():
     c = SwarmBatch(cfg, num_envs=2, seed=0, first_arena=2)
     c.reset()
     assert np.array_equal(policy(cfg, a.state, 1)[2:], policy(cfg, c.state, 1))
+
+
+def test_step_without_observing_moves_the_same_state():
+    cfg = SwarmConfig(n_per_team=3, obstacles=True)
+    a, b = SwarmBatch(cfg, num_envs=4, seed=3), SwarmBatch(cfg, num_envs=4, seed=3)
+    a.reset(), b.reset()
+    acts = np.random.default_rng(0).integers(0, 6, (60, 4, 3))
+    for k in range(60):
+        oa, ob = a.step(acts[k]), b.step(acts[k], observe=False)
+        assert ob.view is None and ob.final is None
+        assert np.array_equal(oa.reward, ob.reward) and np.array_equal(oa.done, ob.done)
+    assert np.array_equal(a.state.pos, b.state.pos) and np.array_equal(a.state.episode, b.state.episode)

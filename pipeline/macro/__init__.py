@@ -1,0 +1,22 @@
+"""The five macro actions and the hierarchy glue (DESIGN.md section 5; paper sections 3.3, 4).
+
+- `macros`: ids, availability masks, primitive subsets, targets, intrinsic rewards;
+- `intrinsic`: the scale-independent intrinsic observation of the low level;
+- `scripted`: a human-rule low level per macro;
+- `references`: macro-level reference policies (expert, escape-then-chase, chase-fire, random);
+- `runner`: `MacroBatch`, macros every `interval` primitive steps over a SwarmBatch;
+- `calibrate`: win/draw/loss of the reference policies.
+"""
+
+from .intrinsic import FEATURES as INTRINSIC_FEATURES, INTRINSIC_DIM, intrinsic_observation
+from .macros import (CHASE, CRUISE, ESCAPE, FIRE, MACRO_NAMES, NUM_MACROS, SUBSETS, SUPPORT, Targets,
+                     intrinsic_reward, low_level_mask, macro_mask, macro_targets)
+from .references import REFERENCES, ExpertRules, chase_fire, escape_then_chase, expert, random_policy
+from .runner import MacroBatch, MacroController, MacroStepOut, MacroView, PrimitiveStep
+from .scripted import scripted_low_level
+
+__all__ = ["CHASE", "CRUISE", "ESCAPE", "FIRE", "INTRINSIC_DIM", "INTRINSIC_FEATURES", "MACRO_NAMES",
+           "NUM_MACROS", "REFERENCES", "SUBSETS", "SUPPORT", "ExpertRules", "MacroBatch", "MacroController", "MacroStepOut",
+           "MacroView", "PrimitiveStep", "Targets", "chase_fire", "escape_then_chase", "expert",
+           "intrinsic_observation", "intrinsic_reward", "low_level_mask", "macro_mask", "macro_targets",
+           "random_policy", "scripted_low_level"]
