@@ -3,8 +3,7 @@ action masks and death masks, as pure functions of the state.
 
 Sizes depend only on the scale n and the obstacle count, never on who is alive or seen:
   own features      OWN = 8
-  other-UAV slots   M - 1 = 2n - 1, PAIR = 12 features each, stored feature-major:
-                    for each feature, its value in every slot
+  other-UAV slots   M - 1 = 2n - 1, PAIR = 12 features each (slot after slot)
   obstacle slots    n_obstacles (zeros when obstacles are off), OBST = 5 features each
 """
 
@@ -61,29 +60,29 @@ def _own_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
 
 
 def pair_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
-    """[E, n, PAIR, M + 1] f32: every UAV j (self included) as seen by red UAV i, and a last
-    all-zero column that empty slots point at.
+    """[E, n, M + 1, PAIR] f32: every UAV j (self included) as seen by red UAV i, and a last
+    all-zero row that empty slots point at.
 
-    Feature-major per agent, so that gathering slots copies runs of M values, not scalars.
+    Slot-major, so that gathering a slot copies one contiguous row of PAIR values.
     """
     g = s.geometry
     n, m = cfg.n_per_team, cfg.n_agents
-    out = np.empty((s.pos.shape[0], n, PAIR, m + 1), np.float32)
+    out = np.empty((s.pos.shape[0], n, m + 1, PAIR), np.float32)
     inv_d = 1.0 / cfg.detect_range
     c, sn = np.cos(s.heading), np.sin(s.heading)
-    out[:, :, 0, :m] = s.alive[:, None, :]
-    out[:, :, 1, :m] = np.arange(m) >= n
-    out[:, :, 2, :m] = g.rel_x[:, :n] * inv_d
-    out[:, :, 3, :m] = g.rel_y[:, :n] * inv_d
-    out[:, :, 4, :m] = g.dist[:, :n] * inv_d
-    out[:, :, 5, :m] = c[:, None, :] * c[:, :n, None] + sn[:, None, :] * sn[:, :n, None]   # cos(h_j - h_i)
-    out[:, :, 6, :m] = sn[:, None, :] * c[:, :n, None] - c[:, None, :] * sn[:, :n, None]   # sin(h_j - h_i)
-    out[:, :, 7, :m] = g.bearing[:, :n] * (1 / np.pi)
-    out[:, :, 8, :m] = np.swapaxes(g.bearing[:, :, :n], 1, 2) * (1 / np.pi)
-    out[:, :, 9, :m] = ((s.speed - cfg.speed_min) / (cfg.speed_max - cfg.speed_min))[:, None, :]
-    out[:, :, 10, :m] = g.in_sector[:, :n]
-    out[:, :, 11, :m] = np.swapaxes(g.in_sector[:, :, :n], 1, 2)
-    out[..., m] = 0.0
+    out[:, :, :m, 0] = s.alive[:, None, :]
+    out[:, :, :m, 1] = np.arange(m) >= n
+    out[:, :, :m, 2] = g.rel_x[:, :n] * inv_d
+    out[:, :, :m, 3] = g.rel_y[:, :n] * inv_d
+    out[:, :, :m, 4] = g.dist[:, :n] * inv_d
+    out[:, :, :m, 5] = c[:, None, :] * c[:, :n, None] + sn[:, None, :] * sn[:, :n, None]   # cos(h_j - h_i)
+    out[:, :, :m, 6] = sn[:, None, :] * c[:, :n, None] - c[:, None, :] * sn[:, :n, None]   # sin(h_j - h_i)
+    out[:, :, :m, 7] = g.bearing[:, :n] * (1 / np.pi)
+    out[:, :, :m, 8] = np.swapaxes(g.bearing[:, :, :n], 1, 2) * (1 / np.pi)
+    out[:, :, :m, 9] = ((s.speed - cfg.speed_min) / (cfg.speed_max - cfg.speed_min))[:, None, :]
+    out[:, :, :m, 10] = g.in_sector[:, :n]
+    out[:, :, :m, 11] = np.swapaxes(g.in_sector[:, :, :n], 1, 2)
+    out[:, :, m] = 0.0
     return out
 
 
@@ -109,19 +108,18 @@ def _obstacle_features(cfg: SwarmConfig, s: SwarmState, local: bool) -> np.ndarr
 
 
 @lru_cache(maxsize=64)
-def _slot_offsets(n: int, m: int, arenas: int) -> np.ndarray:
-    """[arenas, n, PAIR, 1] offsets of the (arena, i, feature) rows of `pair_features`."""
-    rows = np.arange(arenas)[:, None, None] * n * PAIR + np.arange(n)[:, None] * PAIR + np.arange(PAIR)
-    out = rows[..., None] * (m + 1)
+def _row_offsets(n: int, m: int, arenas: int) -> np.ndarray:
+    """[arenas, n, 1] index of the first row of each (arena, i) block of `pair_features`."""
+    out = (np.arange(arenas * n) * (m + 1)).reshape(arenas, n, 1)
     out.setflags(write=False)
     return out
 
 
 def _gather_slots(pairs: np.ndarray, slot_uav: np.ndarray) -> np.ndarray:
-    """[E, n, PAIR, S] features of UAV slot_uav[e, i, k] in slot k; index M gives zeros."""
-    e, n, _, m1 = pairs.shape
-    flat = _slot_offsets(n, m1 - 1, e) + slot_uav[:, :, None, :]
-    return pairs.reshape(-1).take(flat)
+    """[E, n, S, PAIR] features of UAV slot_uav[e, i, k] in slot k; index M gives zeros."""
+    e, n, m1, p = pairs.shape
+    rows = _row_offsets(n, m1 - 1, e) + slot_uav
+    return pairs.reshape(-1, p).take(rows, axis=0)
 
 
 def local_observation(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None,
@@ -139,11 +137,9 @@ def local_observation(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None 
 
 
 @lru_cache(maxsize=64)
-def _others_offsets(n: int, m: int) -> np.ndarray:
-    """[n, PAIR, M-1] offsets, in one arena's block of `pair_features`, of every j != i in
-    index order (allies first)."""
-    others = np.array([[j for j in range(m) if j != i] for i in range(n)])             # [n, M-1]
-    out = _slot_offsets(n, m, 1)[0] + others[:, None, :]
+def _others(n: int, m: int) -> np.ndarray:
+    """[n, M-1]: for each red i, every j != i in index order (allies first)."""
+    out = np.array([[j for j in range(m) if j != i] for i in range(n)])
     out.setflags(write=False)
     return out
 
@@ -153,13 +149,12 @@ def agent_specific_state(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | No
     """[E, n, obs_dim]: own features, then every other UAV (seen or not) in a fixed order with
     alive flags, then every obstacle, all relative to agent i (paper section 4.5)."""
     n, m = cfg.n_per_team, cfg.n_agents
-    e = s.pos.shape[0]
     pairs = pair_features(cfg, s) if pairs is None else pairs
-    # One index for every arena (a static take), then dead UAVs zeroed by their alive flag:
-    # a dead UAV's stale pose is not information.
-    others = pairs.reshape(e, -1).take(_others_offsets(n, m), axis=1)                   # [E, n, PAIR, M-1]
-    others *= others[:, :, :1, :]
-    return _assemble(cfg, s, others, _obstacle_features(cfg, s, local=False), out)
+    others = _others(n, m)
+    # A dead UAV's slot points at the zero row: its stale pose is not information.
+    slot_uav = np.where(s.alive[:, others], others, m)                                  # [E, n, M-1]
+    return _assemble(cfg, s, _gather_slots(pairs, slot_uav),
+                     _obstacle_features(cfg, s, local=False), out)
 
 
 def _assemble(cfg: SwarmConfig, s: SwarmState, slots: np.ndarray, obstacles: np.ndarray,
@@ -168,7 +163,7 @@ def _assemble(cfg: SwarmConfig, s: SwarmState, slots: np.ndarray, obstacles: np.
     e, n = slots.shape[:2]
     if out is None:
         out = np.empty((e, n, obs_dim(cfg)), np.float32)
-    a, b = OWN, OWN + slots.shape[2] * slots.shape[3]
+    a, b = OWN, OWN + slots.shape[2] * slots.shape[3]   # slots [E, n, M-1, PAIR]
     out[..., :a] = _own_features(cfg, s)
     out[..., a:b] = slots.reshape(e, n, -1)
     out[..., b:] = obstacles

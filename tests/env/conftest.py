@@ -11,7 +11,7 @@ The helpers are handed out as session-scoped fixtures (hypothesis tests may use 
     enemy_registry: restores ENEMY_POLICIES after a test that registers policies.
     obs_parts(cfg, vector) -> (own [OWN], uav slots [M-1, PAIR], obstacle slots [K, OBST]):
         one row of RedView.obs or of the agent-specific RedView.state, decoded per the layout
-        in pipeline.env.observe's docstring (the UAV slots are stored feature-major).
+        in pipeline.env.observe's docstring (slot after slot).
 
 UAV indices are red 0..n-1, blue n..2n-1 (pipeline.env.state).
 """
@@ -119,7 +119,7 @@ def decode_obs(cfg: SwarmConfig, vec):
     if vec.shape != (OWN + PAIR * m1 + OBST * cfg.n_obstacles,):
         raise ValueError(f"not one observation row of this config: shape {vec.shape}")
     own = vec[:OWN]
-    slots = vec[OWN:OWN + PAIR * m1].reshape(PAIR, m1).T        # feature-major -> [slot, feature]
+    slots = vec[OWN:OWN + PAIR * m1].reshape(m1, PAIR)           # [slot, feature]
     obstacles = vec[OWN + PAIR * m1:].reshape(cfg.n_obstacles, OBST)
     return own, slots, obstacles
 
