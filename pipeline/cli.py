@@ -14,6 +14,7 @@ import sys
 COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("pipeline.env.calibrate_cli", "scripted red teams vs the enemy (DESIGN.md section 3)"),
     "bench": ("pipeline.bench", "simulator and training throughput, measured side by side"),
+    "pretrain": ("pipeline.agents.pretrain_cli", "pretrain the low-level skills of the hierarchy"),
     "train": ("pipeline.agents.cli", "train one learner run"),
     "record": ("pipeline.record.cli", "record one episode to a Rerun .rrd file"),
     "reproduce": ("pipeline.engine.cli", "run every stage not cached yet (profiles smoke, quick, paper)"),

@@ -10,6 +10,9 @@ one-hot, as a list of parts (the critic's first layer acts on their concatenatio
 receives the joint action as [B, n, n, A], row i being what agent i's critic sees (slot j is
 agent j's one-hot action; in the actor loss slot i is agent i's Gumbel sample and the other
 slots are the replayed actions), or as [B, 1, n, A] when it is the same for every agent.
+A second, smaller hook, `discount(batch)`, is each transition's bootstrap factor (gamma, zero
+where the episode ended); the h-MADDPG high level overrides it for SMDP discounting. The
+action set is the class's `action_count` (primitive actions here, macros in h-MADDPG).
 
 Masks (paper section 4.4), each a switch:
 - action masking: unavailable actions get logit -inf (forward and backward), in acting, in
@@ -29,6 +32,8 @@ from dataclasses import dataclass, fields
 import numpy as np
 import torch
 import torch.nn.functional as F
+
+from pipeline.env import NUM_ACTIONS
 
 from .buffer import Batch
 from .gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, sample_actions
@@ -91,6 +96,8 @@ class DDPGLearner:
     name = "ddpg"
     uses_state = False
     """Whether `critic_input` reads the global state (the buffer keeps it only then)."""
+    action_count = NUM_ACTIONS
+    """Size of the discrete action set (`make_learner` sizes the actor with it)."""
 
     def __init__(self, cfg: DDPGConfig, n_agents: int, obs_dim: int, state_dim: int,
                  n_actions: int, seed: int):
@@ -152,7 +159,11 @@ class DDPGLearner:
         next_action = F.one_hot(gumbel_sample(next_logits, self.generator), self.n_actions).float()
         q_next = self.critic_target(self._critic_x(b.next_obs, b.next_state, next_action,
                                                    self._live(b.next_alive)))
-        return b.reward + self.cfg.gamma * (1.0 - b.done)[:, None] * q_next
+        return b.reward + self.discount(b)[:, None] * q_next
+
+    def discount(self, b: Batch) -> torch.Tensor:
+        """[B] bootstrap factor of each transition: gamma, zero where the episode ended."""
+        return self.cfg.gamma * (1.0 - b.done)
 
     def critic_loss(self, b: Batch, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean squared TD error of Q on the replayed joint action, and Q [B, n]."""

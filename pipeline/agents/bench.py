@@ -6,6 +6,10 @@ time and per second of this process's CPU time (less sensitive to other load on 
 machine), with the share of the time spent in updates. `pipeline bench` may call it; it is also runnable:
 
     python -m pipeline.agents.bench --algo maddpg --scale 10 --seconds 20
+    python -m pipeline.agents.bench --algo hmaddpg --scale 10 --skills DIR/skills.pt
+
+For h-MADDPG an environment step is still one primitive arena-step (a macro interval of E
+arenas is up to E * interval of them); without --skills the scripted low level flies.
 """
 
 from __future__ import annotations
@@ -21,18 +25,22 @@ import torch
 
 from pipeline.env import SwarmConfig
 
+from . import HIERARCHICAL
 from .base import DDPGConfig
-from .train import Run, TrainConfig
+from .hmaddpg import HierarchyConfig
+from .train import TrainConfig, make_run
 
 
 def training_throughput(algo: str = "maddpg", scale: int = 10, seconds: float = 20.0, num_envs: int = 64,
-                        threads: int = 1, learner: DDPGConfig | None = None) -> dict:
+                        threads: int = 1, learner: DDPGConfig | None = None,
+                        hierarchy: HierarchyConfig | None = None) -> dict:
     learner = learner or DDPGConfig()
     cfg = TrainConfig(algo=algo, num_envs=num_envs, threads=threads, env=SwarmConfig(n_per_team=scale),
-                      learner=dataclasses.replace(learner, learning_starts=0), record=False)
+                      learner=dataclasses.replace(learner, learning_starts=0), record=False,
+                      hierarchy=hierarchy if algo in HIERARCHICAL else None)
     torch.set_num_threads(threads)
     with tempfile.TemporaryDirectory() as tmp:
-        run = Run(cfg, Path(tmp))
+        run = make_run(cfg, Path(tmp))
         while len(run.buffer) < 4 * learner.batch_size:          # warm up: enough rows to sample
             run.collect_and_learn()
         steps0, upd0, ut0 = run.env_steps, run.updates, run.update_time
@@ -56,8 +64,12 @@ def main() -> None:
     p.add_argument("--seconds", type=float, default=20.0)
     p.add_argument("--num-envs", type=int, default=64)
     p.add_argument("--threads", type=int, default=1)
+    p.add_argument("--skills", default=None, help="h-MADDPG: pretrained skills.pt (default: scripted low level)")
+    p.add_argument("--update-every", type=int, default=DDPGConfig().update_every)
     args = p.parse_args()
-    r = training_throughput(args.algo, args.scale, args.seconds, args.num_envs, args.threads)
+    r = training_throughput(args.algo, args.scale, args.seconds, args.num_envs, args.threads,
+                            learner=DDPGConfig(update_every=args.update_every),
+                            hierarchy=HierarchyConfig(skills=args.skills))
     print(" ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in r.items()))
 
 

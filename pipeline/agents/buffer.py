@@ -13,6 +13,10 @@ the rounding (about 5e-4 relative) is far below anything the networks resolve. W
 `state="concat"` the critic state (o_1, ..., o_n) is rebuilt from the stored observations and
 with `state="none"` (i-DDPG) it is not kept at all.
 
+For the h-MADDPG high level a row is one macro decision of every arena (its view, the macros,
+R_t summed over the interval) and, with `steps=True`, the primitive steps each transition took
+(for SMDP discounting); the next row is the next decision's view, as above.
+
 Rows are exported and imported by range, so a checkpoint writes only the rows added since
 the previous one (see `pipeline/agents/checkpoint.py`).
 """
@@ -42,13 +46,14 @@ class Batch:
     next_state: torch.Tensor | None
     next_action_mask: torch.Tensor  # [B, n, A] bool
     next_alive: torch.Tensor        # [B, n] bool
+    steps: torch.Tensor | None = None  # [B] primitive steps the transition took (macro buffers)
 
 
 class ReplayBuffer:
     """Ring of `capacity // num_envs` batched rows of `num_envs` transitions each."""
 
     def __init__(self, capacity: int, num_envs: int, n_agents: int, obs_dim: int, state_dim: int,
-                 n_actions: int, state: str = "store", dtype: str = "float16"):
+                 n_actions: int, state: str = "store", dtype: str = "float16", steps: bool = False):
         if state not in STATE_MODES:
             raise ValueError(f"state must be one of {STATE_MODES}, got {state!r}")
         if capacity < 2 * num_envs:
@@ -69,6 +74,8 @@ class ReplayBuffer:
         }
         if state == "store":
             self.arrays["state"] = np.zeros(shape + (state_dim,), fdt)
+        if steps:                                 # macro transitions: steps each one took
+            self.arrays["steps"] = np.zeros(shape[:2], np.int16)
         # Flat torch views [rows * E, ...] sharing the numpy memory, for fast gathers.
         self._flat = {k: torch.from_numpy(v.reshape((-1,) + v.shape[2:])) for k, v in self.arrays.items()}
 
@@ -80,8 +87,10 @@ class ReplayBuffer:
         """Transitions that can be sampled (the newest row waits for its next view)."""
         return max(min(self.written, self.rows) - 1, 0) * self.num_envs
 
-    def add(self, view, action: np.ndarray, reward: np.ndarray, done: np.ndarray) -> None:
-        """One batched step: the view it acted on, actions [E, n], rewards [E, n], done [E]."""
+    def add(self, view, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
+            steps: np.ndarray | None = None) -> None:
+        """One batched step: the view it acted on, actions [E, n], rewards [E, n], done [E]
+        (and, in a buffer made with `steps=True`, the primitive steps [E] it took)."""
         j = self.written % self.rows
         a = self.arrays
         a["obs"][j] = view.obs
@@ -92,6 +101,10 @@ class ReplayBuffer:
         a["action"][j] = action
         a["reward"][j] = reward
         a["done"][j] = done
+        if "steps" in a:
+            if steps is None:
+                raise ValueError("this buffer keeps the steps of each transition: pass steps=")
+            a["steps"][j] = steps
         self.written += 1
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
@@ -113,7 +126,8 @@ class ReplayBuffer:
             action_mask=get("action_mask", now), alive=get("alive", now), reward=get("reward", now),
             done=f["done"].index_select(0, now).float(), next_obs=next_obs,
             next_state=self._state(nxt, next_obs), next_action_mask=get("action_mask", nxt),
-            next_alive=get("alive", nxt))
+            next_alive=get("alive", nxt),
+            steps=f["steps"].index_select(0, now).long() if "steps" in f else None)
 
     def _state(self, idx: torch.Tensor, obs: torch.Tensor) -> torch.Tensor | None:
         if self.state_mode == "store":

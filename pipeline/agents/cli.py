@@ -1,6 +1,8 @@
-"""`python -m pipeline train`: one learner run on primitive actions, resumable.
+"""`python -m pipeline train`: one learner run, resumable.
 
     python -m pipeline train --algo {iddpg,maddpg} --scale {3,5,10} [--obstacles] --seed S --steps N --out DIR
+    python -m pipeline train --algo hmaddpg --scale {3,5,10} [--obstacles] --seed S --steps N \
+        --skills PATH/skills.pt [--interval 5] --out DIR
 
 Running the same command again with the same --out resumes from the last checkpoint.
 """
@@ -12,11 +14,13 @@ import dataclasses
 
 from pipeline.env import SwarmConfig
 
-from . import LEARNERS
+from . import HIERARCHICAL, LEARNERS
 from .base import DDPGConfig
+from .hmaddpg import REWARD_MODES, HierarchyConfig
 from .train import TrainConfig
 
 DEFAULTS = TrainConfig()
+HDEFAULTS = HierarchyConfig()
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -41,6 +45,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
                    help="override a learner hyperparameter, e.g. --set update_every=20 (repeatable)")
+    h = p.add_argument_group("hierarchy (--algo hmaddpg)")
+    h.add_argument("--skills", default=None, help="pretrained skills.pt (`python -m pipeline pretrain`); "
+                   "without it the scripted low level flies the macros")
+    h.add_argument("--interval", type=int, default=HDEFAULTS.interval, help="primitive steps per macro decision")
+    h.add_argument("--no-fire-interrupt", action="store_true",
+                   help="literal macros: Fire only when the high level chose it")
+    h.add_argument("--smdp-discount", action="store_true", help="gamma^k targets instead of eq. 7's gamma")
+    h.add_argument("--reward", choices=REWARD_MODES, default=HDEFAULTS.reward,
+                   help="each UAV's own reward (paper) or the team's mean")
 
 
 def learner_config(overrides: list[str], **switches) -> DDPGConfig:
@@ -67,9 +80,16 @@ def run(args: argparse.Namespace) -> int:
 
     env = SwarmConfig(n_per_team=args.scale, obstacles=args.obstacles, state_mode=args.state, enemy=args.enemy)
     learner = learner_config(args.set, action_mask=not args.no_action_mask, death_mask=not args.no_death_mask)
+    hierarchy = None
+    if args.algo in HIERARCHICAL:
+        hierarchy = HierarchyConfig(skills=args.skills, interval=args.interval, fire_interrupt=not args.no_fire_interrupt,
+                                    smdp_discount=args.smdp_discount, reward=args.reward)
+    elif args.skills is not None:
+        raise SystemExit(f"--skills is for --algo {'/'.join(HIERARCHICAL)}")
     cfg = TrainConfig(algo=args.algo, seed=args.seed, steps=args.steps, num_envs=args.num_envs,
                       eval_every=args.eval_every, eval_episodes=args.eval_episodes, ckpt_every=args.ckpt_every, threads=args.threads,
-                      record=not args.no_record, keep_checkpoint=args.keep_checkpoint, env=env, learner=learner)
+                      record=not args.no_record, keep_checkpoint=args.keep_checkpoint, env=env, learner=learner,
+                      hierarchy=hierarchy)
     table = train(cfg, args.out, progress=not args.no_progress)
     last = table.iloc[-1]
     print(f"{cfg.algo} {args.scale}v{args.scale} seed {args.seed}: {int(last.env_steps)} env steps, "

@@ -21,6 +21,10 @@ Run folder:
 
 A killed run started again with the same folder resumes from `ckpt/checkpoint.pt`; on CPU
 with the same seed it ends with the same weights as an uninterrupted run.
+
+The hierarchical learner (h-MADDPG) runs in `hrun.HRun`, a `Run` whose batched step is one
+macro interval of a `MacroBatch`; its environment steps are primitive arena-steps as here, so
+the budgets, the update rate and the x axes of both kinds of run compare.
 """
 
 from __future__ import annotations
@@ -41,11 +45,12 @@ from tqdm import tqdm
 
 from pipeline.env import RedView, SwarmBatch, SwarmConfig
 
+from . import HIERARCHICAL, make_learner
 from . import checkpoint as ckpt
-from . import make_learner
 from .base import DDPGConfig, DDPGLearner
 from .buffer import ReplayBuffer
 from .evaluate import eval_seed, evaluate
+from .hmaddpg import HierarchyConfig
 
 TRAIN_SEED_STRIDE = 1000   # [ours] simulator seed of training = 1000 * seed + 1 (see evaluate.py)
 
@@ -82,8 +87,15 @@ class TrainConfig:
     """The scenario (switch `state_mode="concat"` for the concatenated-observation ablation)."""
     learner: DDPGConfig = field(default_factory=DDPGConfig)
     """Learner hyperparameters and the masking switches."""
+    hierarchy: HierarchyConfig | None = None
+    """The hierarchy's settings (skills, interval, ...): h-MADDPG only, where None means the
+    defaults; None for the primitive learners."""
 
     def __post_init__(self) -> None:
+        if self.algo in HIERARCHICAL and self.hierarchy is None:
+            object.__setattr__(self, "hierarchy", HierarchyConfig())
+        if self.algo not in HIERARCHICAL and self.hierarchy is not None:
+            raise ValueError(f"TrainConfig.hierarchy is for {HIERARCHICAL}, not {self.algo!r}")
         for name in ("steps", "num_envs", "eval_every", "eval_episodes", "ckpt_every", "threads"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 1:
@@ -92,7 +104,10 @@ class TrainConfig:
             raise ValueError(f"TrainConfig.seed must be a non-negative integer, got {self.seed!r}")
 
     def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
+        d = json.loads(json.dumps(dataclasses.asdict(self)))
+        if d["hierarchy"] is None:          # primitive learners: the same dict as before it existed
+            del d["hierarchy"]
+        return d
 
     @classmethod
     def from_dict(cls, d: dict) -> "TrainConfig":
@@ -105,6 +120,8 @@ class TrainConfig:
             d["env"] = SwarmConfig.from_dict(d["env"])
         if "learner" in d:
             d["learner"] = DDPGConfig(**d["learner"])
+        if d.get("hierarchy") is not None:
+            d["hierarchy"] = HierarchyConfig(**d["hierarchy"])
         return cls(**d)
 
 
@@ -116,20 +133,50 @@ def _identity(cfg_dict: dict) -> dict:
 class Run:
     """The live objects of a run and their checkpointing."""
 
+    keeps_steps = False
+    """Whether replay rows keep the primitive steps each transition took (macro runs)."""
+
     def __init__(self, cfg: TrainConfig, out: Path):
         self.cfg, self.out, self.ckpt_dir = cfg, out, out / "ckpt"
-        self.sim = SwarmBatch(cfg.env, num_envs=cfg.num_envs, seed=train_sim_seed(cfg.seed))
-        self.view: RedView = self.sim.reset()
-        self.learner: DDPGLearner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed)
+        self.setup_sim()
+        self.learner: DDPGLearner = self.make_learner()
         state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if self.learner.uses_state else "none"
         self.buffer = ReplayBuffer(cfg.learner.buffer_size, cfg.num_envs, self.learner.n, self.learner.obs_dim,
-                                   self.learner.state_dim, self.learner.n_actions, state=state)
+                                   self.learner.state_dim, self.learner.n_actions, state=state,
+                                   steps=self.keeps_steps)
         self.sample_rng = np.random.default_rng([cfg.seed, 2])
         self.env_steps = self.credit = self.updates = 0
         self.update_time = 0.0
         self.window = _fresh_window()
         self.table: list[dict] = []
         self.chunks: list[dict] = []
+
+    # ---- what a kind of run changes --------------------------------------------------
+    def setup_sim(self) -> None:
+        """The training simulator (`self.sim`) and its first view (`self.view`)."""
+        self.sim = SwarmBatch(self.cfg.env, num_envs=self.cfg.num_envs, seed=train_sim_seed(self.cfg.seed))
+        self.view: RedView = self.sim.reset()
+
+    def make_learner(self) -> DDPGLearner:
+        return make_learner(self.cfg.algo, self.cfg.learner, self.cfg.env, self.cfg.seed)
+
+    def restore_sim(self, sim: dict, view: dict) -> None:
+        """Put a checkpoint's simulator state and view back."""
+        self.sim.state = _restore(self.sim.state, sim)
+        self.view = _restore(self.view, view)
+
+    def greedy_evaluation(self) -> dict:
+        """The greedy policy on the fixed evaluation episodes (`evaluate.py`)."""
+        cfg = self.cfg
+        return evaluate(cfg.env, lambda v: self.learner.act(v, explore=False), cfg.eval_episodes)
+
+    def episode_policy(self) -> tuple[Callable, Callable | None]:
+        """(policy, labels_fn) for `pipeline.record.play_episode`: the greedy policy, and
+        None (the recorder labels primitive actions)."""
+        def policy(view: RedView, state) -> np.ndarray:
+            return self.learner.act(view, explore=False)
+        policy.__name__ = self.cfg.algo
+        return policy, None
 
     # ---- checkpoints -----------------------------------------------------------------
     def save(self) -> None:
@@ -166,8 +213,7 @@ class Run:
         self.learner.load_state_dict(d["learner"])
         self.sample_rng.bit_generator.state = d["sample_rng"]
         try:
-            self.sim.state = _restore(self.sim.state, d["sim"])
-            self.view = _restore(self.view, d["view"])
+            self.restore_sim(d["sim"], d["view"])
         except (KeyError, TypeError) as exc:
             raise ckpt.CheckpointError(f"checkpoint {path} holds a simulator state this version of "
                                        f"pipeline.env cannot restore ({exc!r}); delete {self.ckpt_dir}") from exc
@@ -183,18 +229,27 @@ class Run:
         return True
 
     # ---- the loop --------------------------------------------------------------------
-    def collect_and_learn(self) -> None:
-        """One batched step of every arena and the updates it pays for."""
-        cfg, lcfg = self.cfg, self.cfg.learner
+    def collect_and_learn(self) -> int:
+        """One batched step of every arena and the updates it pays for; returns the
+        environment steps (arena-steps) it took."""
         actions = self.learner.act(self.view, explore=True)
         out = self.sim.step(actions)
         self.buffer.add(self.view, actions, out.reward, out.done)
         self.view = out.view
-        self.env_steps += cfg.num_envs
-        self.window["episodes"] += int(out.done.sum())
-        self.window["wins"] += int((out.done & (out.outcome > 0)).sum())
+        self.count_episodes(out.done, out.outcome)
+        return self.learn(self.cfg.num_envs)
+
+    def count_episodes(self, done: np.ndarray, outcome: np.ndarray) -> None:
+        self.window["episodes"] += int(done.sum())
+        self.window["wins"] += int((done & (outcome > 0)).sum())
+
+    def learn(self, steps: int) -> int:
+        """Count `steps` new environment steps and take the gradient steps they pay for (one
+        per `update_every`, the remainder carried over); returns `steps`."""
+        lcfg = self.cfg.learner
+        self.env_steps += steps
         if self.env_steps > lcfg.learning_starts and len(self.buffer) >= lcfg.batch_size:
-            self.credit += cfg.num_envs
+            self.credit += steps
         while self.credit >= lcfg.update_every:
             self.credit -= lcfg.update_every
             t0 = time.perf_counter()
@@ -206,11 +261,11 @@ class Run:
             w["updates"], w["update_time"] = w["updates"] + 1, w["update_time"] + seconds
             for k, v in metrics.items():
                 w["sums"][k] = w["sums"].get(k, 0.0) + v
+        return steps
 
     def evaluate(self, wall: float) -> dict:
         cfg, w = self.cfg, self.window
-        row = {"env_steps": self.env_steps,
-               **evaluate(cfg.env, lambda v: self.learner.act(v, explore=False), cfg.eval_episodes)}
+        row = {"env_steps": self.env_steps, **self.greedy_evaluation()}
         row.update({
             "train_episodes": w["episodes"], "train_win_rate": w["wins"] / w["episodes"] if w["episodes"] else float("nan"),
             "updates": self.updates, **{k: s / w["updates"] for k, s in w["sums"].items()},
@@ -225,6 +280,14 @@ class Run:
 
 def _fresh_window() -> dict:
     return {"episodes": 0, "wins": 0, "updates": 0, "update_time": 0.0, "sums": {}}
+
+
+def make_run(cfg: TrainConfig, out: Path) -> Run:
+    """The live run of `cfg`: a `Run`, or an `hrun.HRun` for a hierarchical learner."""
+    if cfg.algo in HIERARCHICAL:
+        from .hrun import HRun
+        return HRun(cfg, out)
+    return Run(cfg, out)
 
 
 def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
@@ -242,7 +305,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
     if finished is not None:
         return finished
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
-    run = Run(cfg, out)
+    run = make_run(cfg, out)
     run.load()
     start_wall = time.perf_counter() - (run.table[-1]["wall_time_s"] if run.table else 0.0)
     if not run.table:
@@ -256,14 +319,14 @@ def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
         if on_checkpoint is not None:
             on_checkpoint(run.env_steps)
 
-    e = cfg.num_envs
     while run.env_steps < cfg.steps:
+        before = run.env_steps
         run.collect_and_learn()
         bar.update(min(run.env_steps, cfg.steps) - bar.n)
-        if run.env_steps // cfg.eval_every > (run.env_steps - e) // cfg.eval_every and run.env_steps < cfg.steps:
+        if run.env_steps // cfg.eval_every > before // cfg.eval_every and run.env_steps < cfg.steps:
             row = run.evaluate(time.perf_counter() - start_wall)
             bar.set_postfix(win=f"{row['win_rate']:.2f}", updates=run.updates)
-        if run.env_steps // cfg.ckpt_every > (run.env_steps - e) // cfg.ckpt_every and run.env_steps < cfg.steps:
+        if run.env_steps // cfg.ckpt_every > before // cfg.ckpt_every and run.env_steps < cfg.steps:
             checkpoint()
     if run.table[-1]["env_steps"] != run.env_steps:
         row = run.evaluate(time.perf_counter() - start_wall)
@@ -303,12 +366,8 @@ def write_recordings(run: Run, table: pd.DataFrame) -> None:
     from pipeline.record import play_episode, write_curves, write_recording
 
     env = run.cfg.env
-
-    def policy(view: RedView, state) -> np.ndarray:
-        return run.learner.act(view, explore=False)
-
-    policy.__name__ = run.cfg.algo
-    trace = play_episode(env, policy, seed=eval_seed(env), arena=0)
+    policy, labels_fn = run.episode_policy()
+    trace = play_episode(env, policy, seed=eval_seed(env), arena=0, labels_fn=labels_fn)
     write_recording(trace, env, run.out / "eval_episode.rrd")
     write_curves(table.drop(columns=["n_per_team", "seed"]), run.out / "curves.rrd")
 

@@ -16,7 +16,7 @@ A = 6
 
 def critic_parts(learner, b, joint=None):
     """The (death-masked) critic input parts for the replayed joint action."""
-    joint = F.one_hot(b.action, A).float() if joint is None else joint
+    joint = F.one_hot(b.action, learner.n_actions).float() if joint is None else joint
     return learner._critic_x(b.obs, b.state, joint, learner._live(b.alive))
 
 
@@ -74,10 +74,11 @@ def test_death_mask_zeroes_a_dead_agents_critic_input(algo, random_batch):
         b = random_batch(learner, size=8, alive=alive)
         x, act = critic_parts(learner, b)
         act = act.expand(8, 3, act.shape[-1])
-        if algo == "maddpg":
-            slots = act.reshape(8, 3, 3, A)
+        if learner.uses_state:                                             # joint action (MADDPG, h-MADDPG)
+            a = learner.n_actions
+            slots = act.reshape(8, 3, 3, a)
             assert torch.all(slots[:, :, 1] == 0) == death_mask          # its slot in every row
-            assert torch.equal(slots[:, :, 0], F.one_hot(b.action[:, None, 0], A).float().expand(8, 3, A))
+            assert torch.equal(slots[:, :, 0], F.one_hot(b.action[:, None, 0], a).float().expand(8, 3, a))
         else:
             assert torch.all(act[:, 1] == 0) == death_mask
         assert torch.all(x[:, 1] == 0) == death_mask                       # its obs / state

@@ -1,0 +1,77 @@
+"""`python -m pipeline pretrain`: pretrain the five low-level skills and report their quality.
+
+    python -m pipeline pretrain --out DIR [--steps N] [--seed S] [--scale 3] [--no-obstacles]
+
+Writes DIR/skills.pt (the frozen skills for `train --algo hmaddpg --skills DIR/skills.pt`),
+DIR/skill_quality.parquet (pretrained vs scripted vs random on fixed episodes), the learning
+log DIR/pretrain.parquet and DIR/config.json. A folder holding a finished run of the same
+configuration is reused as it is.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+from pipeline.env import SwarmConfig
+
+from .pretrain import PretrainConfig
+
+DEFAULTS = PretrainConfig()
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("--steps", type=int, default=DEFAULTS.steps, help="environment steps (arena-steps) of collection")
+    p.add_argument("--seed", type=int, default=DEFAULTS.seed)
+    p.add_argument("--scale", type=int, default=DEFAULTS.env.n_per_team, help="UAVs per team of the training arenas")
+    p.add_argument("--no-obstacles", action="store_true", help="train in arenas without obstacles")
+    p.add_argument("--num-envs", type=int, default=DEFAULTS.num_envs, help="arenas stepped at once")
+    p.add_argument("--interval", type=int, default=DEFAULTS.interval, help="primitive steps a drawn macro is held")
+    p.add_argument("--quality-episodes", type=int, default=DEFAULTS.quality_episodes,
+                   help="episodes of the quality report (0: skip it)")
+    p.add_argument("--threads", type=int, default=DEFAULTS.threads, help="torch threads")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                   help="override a PretrainConfig field, e.g. --set gamma=0.95 (repeatable)")
+
+
+def config_from(args: argparse.Namespace) -> PretrainConfig:
+    types = {f.name: f.type for f in dataclasses.fields(PretrainConfig)}
+    values = {}
+    for item in args.set:
+        name, _, raw = item.partition("=")
+        if name not in types or name in ("env", "steps", "seed"):
+            raise SystemExit(f"--set {item}: unknown or not settable field; known: "
+                             f"{', '.join(sorted(set(types) - {'env', 'steps', 'seed'}))}")
+        kind = types[name]
+        if kind == "bool":
+            values[name] = raw.lower() in ("1", "true", "yes", "on")
+        elif kind == "int":
+            values[name] = int(raw)
+        elif kind == "float":
+            values[name] = float(raw)
+        elif name == "hidden":
+            values[name] = tuple(int(x) for x in raw.split(","))
+        else:
+            values[name] = raw
+    env = SwarmConfig(n_per_team=args.scale, obstacles=not args.no_obstacles)
+    return PretrainConfig(seed=args.seed, steps=args.steps, env=env, num_envs=args.num_envs, interval=args.interval,
+                          quality_episodes=max(args.quality_episodes, 1), threads=args.threads, **values)
+
+
+def run(args: argparse.Namespace) -> int:
+    import pandas as pd
+
+    from .pretrain import pretrain
+
+    cfg = config_from(args)
+    path, table = pretrain(cfg, args.out, progress=not args.no_progress, quality=args.quality_episodes > 0)
+    print(f"skills: {path}")
+    if table is not None:
+        cols = ["low_level", "macro", "r_int", "dist_change_m", "reached", "hits", "died"]
+        with pd.option_context("display.width", 200, "display.precision", 3):
+            print(table[~table.obstacles][cols].pivot(index="macro", columns="low_level",
+                                                      values=["r_int", "reached", "hits"]).to_string())
+        print(f"quality table: {args.out}/skill_quality.parquet")
+    return 0
