@@ -24,6 +24,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from pipeline.io import atomic_write, sha256_file
+
 FORMAT = "h-maddpg-checkpoint/1"
 
 
@@ -38,7 +40,7 @@ def save(obj: Any, path: str | os.PathLike) -> None:
     payload = buf.getbuffer()
     frame = {"format": FORMAT, "length": len(payload), "sha256": hashlib.sha256(payload).hexdigest(),
              "payload": torch.frombuffer(payload, dtype=torch.uint8)}
-    _atomic_write(Path(path), lambda f: torch.save(frame, f))
+    atomic_write(Path(path), lambda f: torch.save(frame, f))
 
 
 def load(path: str | os.PathLike) -> Any:
@@ -67,8 +69,8 @@ def load(path: str | os.PathLike) -> Any:
 def save_arrays(arrays: dict[str, np.ndarray], path: str | os.PathLike) -> dict:
     """Atomically write arrays to an `.npz`; returns {"file", "bytes", "sha256"} to keep."""
     path = Path(path)
-    _atomic_write(path, lambda f: np.savez(f, **arrays))
-    return {"file": path.name, "bytes": path.stat().st_size, "sha256": _file_sha256(path)}
+    atomic_write(path, lambda f: np.savez(f, **arrays))
+    return {"file": path.name, "bytes": path.stat().st_size, "sha256": sha256_file(path)}
 
 
 def load_arrays(folder: str | os.PathLike, entry: dict) -> dict[str, np.ndarray]:
@@ -76,37 +78,10 @@ def load_arrays(folder: str | os.PathLike, entry: dict) -> dict[str, np.ndarray]
     path = Path(folder) / entry["file"]
     if not path.is_file():
         raise CheckpointError(f"checkpoint chunk {path} is missing")
-    if path.stat().st_size != entry["bytes"] or _file_sha256(path) != entry["sha256"]:
+    if path.stat().st_size != entry["bytes"] or sha256_file(path) != entry["sha256"]:
         raise CheckpointError(f"checkpoint chunk {path} is corrupt: size or SHA-256 does not match")
     with np.load(path, allow_pickle=False) as z:
         return {k: z[k] for k in z.files}
-
-
-def _file_sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
-def _atomic_write(path: Path, write) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    fd = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 def to_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:

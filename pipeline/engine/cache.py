@@ -18,7 +18,6 @@ Anything else under an existing directory is *partial*: it resumes from its chec
 
 from __future__ import annotations
 
-import hashlib
 import json
 import os
 import shutil
@@ -26,6 +25,8 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from pipeline.io import sha256_file
 
 from .spec import RunSpec
 
@@ -77,14 +78,6 @@ def output_files(rdir: Path) -> list[str]:
                 continue
             out.append((rel_root / name).as_posix())
     return sorted(out)
-
-
-def sha256_file(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def manifest(rdir: Path) -> dict[str, dict[str, Any]]:

@@ -10,10 +10,11 @@ from __future__ import annotations
 
 import io
 import os
-import uuid
 from pathlib import Path
 
 import pandas as pd
+
+from pipeline.io import atomic_write
 
 PNG_DPI = 150                       # fixed, so regenerated figures are byte-identical
 PNG_METADATA = {"Software": None}   # matplotlib writes its version here otherwise
@@ -22,19 +23,7 @@ CSV_FLOAT = "%.6g"
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write `data` to `path` atomically (temporary file in the same folder, then rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-    try:
-        with open(tmp, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write(path, lambda f: f.write(data))
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:
