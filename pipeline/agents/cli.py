@@ -56,13 +56,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="each UAV's own reward (paper) or the team's mean")
 
 
-def learner_config(overrides: list[str], **switches) -> DDPGConfig:
-    types = {f.name: f.type for f in dataclasses.fields(DDPGConfig)}
-    values = dict(switches)
-    for item in overrides:
+def parse_overrides(cls, items: list[str], fixed: tuple[str, ...] = ()) -> dict:
+    """`--set FIELD=VALUE` items -> field values of the dataclass `cls`, typed by its fields'
+    annotations (bool, int, float, a comma-separated tuple of ints, else the string)."""
+    types = {f.name: f.type for f in dataclasses.fields(cls)}
+    settable = sorted(set(types) - set(fixed))
+    values = {}
+    for item in items:
         name, _, raw = item.partition("=")
-        if name not in types:
-            raise SystemExit(f"--set {item}: unknown learner field; known: {', '.join(sorted(types))}")
+        if name not in settable:
+            raise SystemExit(f"--set {item}: unknown or not settable {cls.__name__} field; "
+                             f"known: {', '.join(settable)}")
         kind = types[name]
         if kind == "bool":
             values[name] = raw.lower() in ("1", "true", "yes", "on")
@@ -70,9 +74,15 @@ def learner_config(overrides: list[str], **switches) -> DDPGConfig:
             values[name] = int(raw)
         elif kind == "float":
             values[name] = float(raw)
-        else:
+        elif kind.startswith("tuple"):
             values[name] = tuple(int(x) for x in raw.split(","))
-    return DDPGConfig(**values)
+        else:
+            values[name] = raw
+    return values
+
+
+def learner_config(overrides: list[str], **switches) -> DDPGConfig:
+    return DDPGConfig(**{**switches, **parse_overrides(DDPGConfig, overrides)})
 
 
 def run(args: argparse.Namespace) -> int:

@@ -11,10 +11,10 @@ configuration is reused as it is.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 from pipeline.env import SwarmConfig
 
+from .cli import parse_overrides
 from .pretrain import PretrainConfig
 
 DEFAULTS = PretrainConfig()
@@ -37,24 +37,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from(args: argparse.Namespace) -> PretrainConfig:
-    types = {f.name: f.type for f in dataclasses.fields(PretrainConfig)}
-    values = {}
-    for item in args.set:
-        name, _, raw = item.partition("=")
-        if name not in types or name in ("env", "steps", "seed"):
-            raise SystemExit(f"--set {item}: unknown or not settable field; known: "
-                             f"{', '.join(sorted(set(types) - {'env', 'steps', 'seed'}))}")
-        kind = types[name]
-        if kind == "bool":
-            values[name] = raw.lower() in ("1", "true", "yes", "on")
-        elif kind == "int":
-            values[name] = int(raw)
-        elif kind == "float":
-            values[name] = float(raw)
-        elif name == "hidden":
-            values[name] = tuple(int(x) for x in raw.split(","))
-        else:
-            values[name] = raw
+    values = parse_overrides(PretrainConfig, args.set, fixed=("env", "steps", "seed"))
     env = SwarmConfig(n_per_team=args.scale, obstacles=not args.no_obstacles)
     return PretrainConfig(seed=args.seed, steps=args.steps, env=env, num_envs=args.num_envs, interval=args.interval,
                           quality_episodes=max(args.quality_episodes, 1), threads=args.threads, **values)
