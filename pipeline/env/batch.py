@@ -89,15 +89,7 @@ class SwarmBatch:
                        blue_lost=tr.blue_lost, length=tr.state.t, transition=tr)
 
     def _check_actions(self, actions, what: str) -> np.ndarray:
-        a = np.asarray(actions)
-        shape = (self.num_envs, self.cfg.n_per_team)
-        if a.shape != shape:
-            raise ValueError(f"{what} must have shape {shape} (arenas, UAVs of a team), got {a.shape}")
-        if a.dtype.kind not in "iu":
-            raise ValueError(f"{what} must be integers, got dtype {a.dtype}")
-        if a.size and (a.min() < 0 or a.max() >= NUM_ACTIONS):
-            raise ValueError(f"{what} must be in 0..{NUM_ACTIONS - 1}, got values in {a.min()}..{a.max()}")
-        return a.astype(np.int64, copy=False)
+        return check_choices(actions, (self.num_envs, self.cfg.n_per_team), NUM_ACTIONS, what)
 
     def snapshot(self, arena: int = 0) -> dict:
         """The whole arena, both teams, red first (DESIGN.md section 9)."""
@@ -111,6 +103,18 @@ class SwarmBatch:
             "ammo": s.ammo[arena].copy(), "obstacles": s.obstacles[arena].copy(),
             "t": int(s.t[arena]),
         }
+
+
+def check_choices(values, shape: tuple[int, int], count: int, what: str) -> np.ndarray:
+    """Integer choices [arenas, UAVs of a team] in 0..count-1 as int64, or one clear error."""
+    a = np.asarray(values)
+    if a.shape != shape:
+        raise ValueError(f"{what} must have shape {shape} (arenas, UAVs of a team), got {a.shape}")
+    if a.dtype.kind not in "iu":
+        raise ValueError(f"{what} must be integers, got dtype {a.dtype}")
+    if a.size and (a.min() < 0 or a.max() >= count):
+        raise ValueError(f"{what} must be in 0..{count - 1}, got values in {a.min()}..{a.max()}")
+    return a.astype(np.int64, copy=False)
 
 
 def red_view_rows(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> RedView:

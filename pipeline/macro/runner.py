@@ -39,7 +39,7 @@ from typing import Callable
 import numpy as np
 
 from pipeline.env import SwarmBatch, SwarmConfig
-from pipeline.env.batch import StepOut
+from pipeline.env.batch import StepOut, check_choices
 from pipeline.env.dynamics import episode_over
 from pipeline.env.observe import RedView, action_mask, red_view
 from pipeline.env.state import SwarmState
@@ -143,15 +143,7 @@ class MacroBatch:
                          action_mask=red.action_mask, alive=red.alive, swarm=state)
 
     def _check_macros(self, macros) -> np.ndarray:
-        m = np.asarray(macros)
-        shape = (self.num_envs, self.cfg.n_per_team)
-        if m.shape != shape:
-            raise ValueError(f"macros must have shape {shape} (arenas, UAVs of a team), got {m.shape}")
-        if m.dtype.kind not in "iu":
-            raise ValueError(f"macros must be integers, got dtype {m.dtype}")
-        if m.size and (m.min() < 0 or m.max() >= NUM_MACROS):
-            raise ValueError(f"macros must be in 0..{NUM_MACROS - 1}, got values in {m.min()}..{m.max()}")
-        return m.astype(np.int64, copy=False)
+        return check_choices(macros, (self.num_envs, self.cfg.n_per_team), NUM_MACROS, "macros")
 
     def step(self, macros, low_level: LowLevel,
              on_step: Callable[[PrimitiveStep], None] | None = None) -> MacroStepOut:
