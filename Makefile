@@ -5,6 +5,7 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PROFILE ?= paper
+RESULTS ?= results
 
 .PHONY: install test bench reproduce figures status clean
 
@@ -23,13 +24,13 @@ bench: $(STAMP)
 	$(PY) -m pipeline bench
 
 reproduce: $(STAMP)
-	$(PY) -m pipeline reproduce --profile $(PROFILE)
+	$(PY) -m pipeline reproduce --profile $(PROFILE) --results $(RESULTS)
 
 figures: $(STAMP)
-	$(PY) -m pipeline figures
+	$(PY) -m pipeline figures --results $(RESULTS)
 
 status: $(STAMP)
-	$(PY) -m pipeline status --profile $(PROFILE)
+	$(PY) -m pipeline status --profile $(PROFILE) --results $(RESULTS)
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -36,6 +36,7 @@ import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
@@ -210,9 +211,12 @@ class SkillLearner:
 
 
 def pretrain(cfg: PretrainConfig, out: str | os.PathLike, progress: bool = True,
-             quality: bool = True) -> tuple[Path, pd.DataFrame | None]:
+             quality: bool = True, on_progress: Callable[[int], None] | None = None
+             ) -> tuple[Path, pd.DataFrame | None]:
     """Collect, learn, freeze: writes out/skills.pt, out/pretrain.parquet (the learning log) and,
-    with `quality`, out/skill_quality.parquet. A finished folder of the same config is reused."""
+    with `quality`, out/skill_quality.parquet. A finished folder of the same config is reused.
+    `on_progress(env_steps)` is called after every macro interval. There is no checkpoint: a
+    killed pretraining (minutes) starts over."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     path, qpath = out / "skills.pt", out / "skill_quality.parquet"
@@ -273,6 +277,8 @@ def pretrain(cfg: PretrainConfig, out: str | os.PathLike, progress: bool = True,
             window["updates"] += 1
         skills.refresh()
         bar.update(min(counters["env_steps"], cfg.steps) - bar.n)
+        if on_progress is not None:
+            on_progress(counters["env_steps"])
         if counters["env_steps"] >= next_log or counters["env_steps"] >= cfg.steps:
             next_log += 25_000
             u = max(window["updates"], 1)

@@ -291,10 +291,12 @@ def make_run(cfg: TrainConfig, out: Path) -> Run:
 
 
 def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
-          on_checkpoint: Callable[[int], None] | None = None) -> pd.DataFrame:
+          on_checkpoint: Callable[[int], None] | None = None,
+          on_progress: Callable[[int], None] | None = None) -> pd.DataFrame:
     """Run (or resume) `cfg` in folder `out`; returns the evaluation table.
 
-    `on_checkpoint(env_steps)` is called after each checkpoint is committed.
+    `on_checkpoint(env_steps)` is called after each checkpoint is committed,
+    `on_progress(env_steps)` after every batched step (the pipeline's progress display).
     """
     # Every CPU kernel used here is deterministic; torch.use_deterministic_algorithms would
     # add nothing but a 2 s import of torch._inductor. The resume tests check bit equality.
@@ -323,6 +325,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
         before = run.env_steps
         run.collect_and_learn()
         bar.update(min(run.env_steps, cfg.steps) - bar.n)
+        if on_progress is not None:
+            on_progress(run.env_steps)
         if run.env_steps // cfg.eval_every > before // cfg.eval_every and run.env_steps < cfg.steps:
             row = run.evaluate(time.perf_counter() - start_wall)
             bar.set_postfix(win=f"{row['win_rate']:.2f}", updates=run.updates)

@@ -5,7 +5,8 @@ every key its run function reads, then calls `profile.apply(base)`:
 
     1. every key of `base` that is a budget key takes the profile's value
        (`profile.apply(base, steps="env_steps")` maps a config key onto a budget key of
-       another name);
+       another name; a dotted config key, `**{"learner.learning_starts": "learning_starts"}`,
+       reaches into a nested dict);
     2. every `--set KEY=VALUE` override whose KEY is in the config takes VALUE
        (KEY may be dotted, `learner.lr_actor`, to reach into a nested dict).
 
@@ -28,16 +29,19 @@ BUDGET_KEYS: dict[str, str] = {
     "skill_env_steps": "environment steps of one skill-pretraining run",
     "eval_every": "environment steps between two evaluations of the greedy policy",
     "eval_episodes": "episodes per evaluation, on the fixed evaluation seeds",
+    "sweep_env_steps": "environment steps of one ablation or interval-sweep run",
+    "learning_starts": "environment steps collected before a learner's first update",
 }
 
 # [ours] The paper's x-axes end near 1M environment steps; quick keeps every figure's shape
 # in minutes, smoke only proves the graph runs end to end.
 PROFILES: dict[str, dict[str, int]] = {
-    "smoke": {"seeds": 2, "env_steps": 2_000, "skill_env_steps": 1_000, "eval_every": 1_000, "eval_episodes": 4},
-    "quick": {"seeds": 5, "env_steps": 100_000, "skill_env_steps": 30_000, "eval_every": 10_000,
-              "eval_episodes": 20},
-    "paper": {"seeds": 5, "env_steps": 1_000_000, "skill_env_steps": 300_000, "eval_every": 25_000,
-              "eval_episodes": 100},
+    "smoke": {"seeds": 2, "env_steps": 2_000, "sweep_env_steps": 2_000, "skill_env_steps": 1_000,
+              "eval_every": 1_000, "eval_episodes": 4, "learning_starts": 500},
+    "quick": {"seeds": 5, "env_steps": 50_000, "sweep_env_steps": 25_000, "skill_env_steps": 20_000,
+              "eval_every": 5_000, "eval_episodes": 20, "learning_starts": 2_000},
+    "paper": {"seeds": 5, "env_steps": 1_000_000, "sweep_env_steps": 1_000_000, "skill_env_steps": 300_000,
+              "eval_every": 25_000, "eval_episodes": 100, "learning_starts": 5_000},
 }
 
 
@@ -98,13 +102,16 @@ class Profile:
             if budget_key not in self.budget:
                 raise ValueError(f"apply({config_key}={budget_key!r}): unknown budget key {budget_key!r} "
                                  f"(known: {', '.join(BUDGET_KEYS)})")
-            if config_key not in base:
+            if not has_path(base, config_key):
                 raise ValueError(f"apply({config_key}={budget_key!r}): the base config has no key {config_key!r}")
         config = copy.deepcopy(dict(base))
         for key in config:
             budget_key = aliases.get(key, key)
             if budget_key in self.budget and budget_key != "seeds":
                 config[key] = self.budget[budget_key]
+        for dotted, budget_key in aliases.items():
+            if "." in dotted:
+                _set_path(config, dotted, self.budget[budget_key])
         for dotted, value in self.config_overrides.items():
             _set_path(config, dotted, value)
         return config

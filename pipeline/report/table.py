@@ -10,7 +10,8 @@ runs.parquet -- one row per learner run and evaluation point:
     variant      str      default | no_action_mask | no_death_mask | concat_obs | interval_<n>
                           (any lower-case name is accepted; the figures know these)
     seed         int64    the run's training seed
-    env_steps    int64    environment steps (arena-steps) at the evaluation
+    env_steps    int64    the evaluation's point on the run's grid: k * eval_every, or the
+                          budget for the last one (see `grid_steps`)
     win_rate     float64  red wins / evaluation episodes, in [0, 1]
     draw_rate    float64  in [0, 1]; win + draw + loss = 1
     loss_rate    float64  in [0, 1]
@@ -282,18 +283,23 @@ def collect_tables(run_dirs: Iterable[str | os.PathLike | tuple[str | os.PathLik
     for item in run_dirs:
         run_dir, labels = (item if isinstance(item, tuple) else (item, None))
         run_dir = Path(run_dir)
+        config = None
         if labels is None:
             spec_path = run_dir / SPEC_FILE
             try:
-                labels = labels_from_spec(json.loads(spec_path.read_text()))
+                spec = json.loads(spec_path.read_text())
+                labels = labels_from_spec(spec)
             except (OSError, ValueError) as err:
                 raise ValueError(f"run {run_dir}: cannot label it from {SPEC_FILE}: {err}") from None
+            config = spec.get("config")
         elif isinstance(labels, Mapping):
             labels = RunLabels(**labels)
         if (labels.run_key, labels.variant) in seen:
             continue
         seen.add((labels.run_key, labels.variant))
         metrics = read_metrics(run_dir)
+        if config is not None and "env_steps" in metrics.columns:
+            metrics = metrics.assign(env_steps=grid_steps(metrics["env_steps"], config))
         is_ref = labels.algorithm in REFERENCE_POLICIES
         needed = METRICS if is_ref else ("env_steps",) + METRICS
         absent = [c for c in needed if c not in metrics.columns]
@@ -311,6 +317,26 @@ def collect_tables(run_dirs: Iterable[str | os.PathLike | tuple[str | os.PathLik
     runs_df = _tidy(runs, RUN_COLUMNS, validate, empty_runs)
     refs_df = _tidy(refs, REFERENCE_COLUMNS, validate_references, empty_references)
     return runs_df, refs_df
+
+
+def grid_steps(env_steps: pd.Series, config: Mapping[str, Any]) -> pd.Series:
+    """The evaluation grid point of each evaluation of a run whose config has `eval_every` and
+    `steps` (a TrainConfig); other runs' env_steps are returned unchanged.
+
+    The training loop evaluates at the first batched step at or past k * eval_every, so the
+    env_steps it records run up to one batched step past the grid point (64 arena-steps, or
+    64 macro intervals for h-MADDPG, whose arenas take a seed-dependent number of primitive
+    steps). Seeds are averaged at equal env_steps, so their evaluations are put back on the
+    grid: floor(env_steps / eval_every) * eval_every, and the final one at the budget `steps`.
+    """
+    every, budget = config.get("eval_every"), config.get("steps")
+    if not isinstance(every, int) or not isinstance(budget, int) or every < 1:
+        return env_steps
+    actual = env_steps.to_numpy(np.int64)
+    snapped = np.where(actual >= budget, budget, actual // every * every)
+    if len(np.unique(snapped)) != len(snapped):
+        raise SchemaError(f"two evaluations of one run fall on one grid point ({list(actual)}, eval_every {every})")
+    return pd.Series(snapped, index=env_steps.index)
 
 
 def _tidy(parts: list[pd.DataFrame], columns: Mapping[str, str], check, empty) -> pd.DataFrame:

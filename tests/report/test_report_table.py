@@ -155,3 +155,13 @@ def test_load_errors_are_one_clear_message(tmp_path, runs):
     runs.drop(columns=["seed"]).to_parquet(tmp_path / RUNS_FILE)
     with pytest.raises(ReportError, match="missing column 'seed'"):
         load_runs(tmp_path)
+
+
+def test_evaluations_go_back_on_the_runs_grid():
+    from pipeline.report.table import SchemaError, grid_steps
+
+    steps = pd.Series([0, 1024, 2176, 3030, 4100])
+    assert grid_steps(steps, {"eval_every": 1000, "steps": 4000}).tolist() == [0, 1000, 2000, 3000, 4000]
+    assert grid_steps(steps, {"policy": "expert"}).tolist() == steps.tolist()     # no grid: unchanged
+    with pytest.raises(SchemaError, match="one grid point"):
+        grid_steps(pd.Series([1000, 1500]), {"eval_every": 1000, "steps": 4000})

@@ -1,0 +1,12 @@
+"""The stage registry of `python -m pipeline reproduce` (DESIGN.md section 7):
+
+    pretrain_skills -> train_high, baselines, obstacles, ablations, interval_sweep -> figures
+
+Each module is a short declaration: the runs it needs (a grid of configs x seeds built from
+the profile's budgets), the upstream runs each consumes, and what it writes. The run
+functions are in `stages/runs.py`, the shared config builders in `stages/_common.py`.
+"""
+
+from . import ablations, baselines, figures, interval_sweep, obstacles, pretrain_skills, train_high
+
+ALL = [pretrain_skills, train_high, baselines, obstacles, ablations, interval_sweep, figures]

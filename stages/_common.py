@@ -1,0 +1,80 @@
+"""What the stage declarations share: the learner and reference configs, run names, and the
+`after` hook that publishes each stage's recordings under results/recordings/<stage>/.
+
+A learner run's config is a `TrainConfig` as a dict (without its seed) in which the profile
+sets `steps` (env_steps or sweep_env_steps), `eval_every`, `eval_episodes` and the learner's
+`learning_starts`; everything else is the paper's setting or ours as documented in
+pipeline/agents/. The report labels a run from this config alone
+(pipeline.report.table.labels_from_spec): algo, env.n_per_team, env.obstacles and the
+ablation switches learner.action_mask, learner.death_mask, env.state_mode, hierarchy.interval.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+from pipeline.engine import Profile, Stage, StageContext
+from pipeline.engine.spec import RunSpec
+
+SCALES = (3, 5, 10)                       # UAVs per team: the paper's three scenarios
+ALGORITHMS = ("hmaddpg", "maddpg", "iddpg")
+REFERENCES = ("expert", "random")
+
+TRAIN = "stages.runs:train_learner"
+PRETRAIN = "stages.runs:pretrain_skills"
+REFERENCE = "stages.runs:evaluate_reference"
+COLLECT = "stages.runs:collect_results"
+
+
+def learner_config(profile: Profile, algo: str, scale: int, obstacles: bool = False,
+                   steps_budget: str = "env_steps", learner: dict | None = None, env: dict | None = None,
+                   hierarchy: dict | None = None) -> dict:
+    """The resolved config of one learner run: defaults, the changes given, then the profile."""
+    from pipeline.agents.train import TrainConfig
+    from pipeline.env import SwarmConfig
+
+    base = TrainConfig(algo=algo, env=SwarmConfig(n_per_team=scale, obstacles=obstacles)).to_dict()
+    del base["seed"]                      # the spec's seed
+    base["env"].update(env or {})
+    base["learner"].update(learner or {})
+    if hierarchy:
+        base["hierarchy"].update(hierarchy)
+    return profile.apply(base, steps=steps_budget, **{"learner.learning_starts": "learning_starts"})
+
+
+def reference_config(profile: Profile, policy: str, scale: int, obstacles: bool) -> dict:
+    from pipeline.agents.hmaddpg import HierarchyConfig
+    from pipeline.env import SwarmConfig
+
+    h = HierarchyConfig()
+    base = {"policy": policy, "env": SwarmConfig(n_per_team=scale, obstacles=obstacles).to_dict(),
+            "interval": h.interval, "fire_interrupt": h.fire_interrupt, "eval_episodes": 0}
+    return profile.apply(base)
+
+
+def run_name(algo: str, scale: int, seed: int, *tags: str) -> str:
+    """hmaddpg_3v3_s0, maddpg_10v10_obstacles_s2, hmaddpg_5v5_no_death_mask_s1, ..."""
+    return "_".join([algo, f"{scale}v{scale}", *tags, f"s{seed}"])
+
+
+def publish_recordings(ctx: StageContext) -> None:
+    """Copy each run's episode recording to results/recordings/<stage>/<run name>.rrd (a copy:
+    the cache stays the only owner of the run's files)."""
+    out = ctx.results / "recordings"
+    for spec, rdir in ctx.runs:
+        src = rdir / "eval_episode.rrd"
+        if not src.exists():
+            continue
+        dst = out / spec.stage / f"{spec.name}.rrd"
+        if dst.exists() and dst.stat().st_size == src.stat().st_size and dst.stat().st_mtime >= src.stat().st_mtime:
+            continue
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, dst)
+
+
+__all__ = ["SCALES", "ALGORITHMS", "REFERENCES", "TRAIN", "PRETRAIN", "REFERENCE", "COLLECT", "learner_config",
+           "reference_config", "run_name", "publish_recordings", "Profile", "Stage", "RunSpec", "Path"]

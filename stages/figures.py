@@ -1,0 +1,72 @@
+"""figures: the tidy tables of every learner and reference run, then Fig. 3-9 and Table 1.
+
+Runs     one `collect` run consuming every run of train_high, baselines, obstacles,
+         ablations and interval_sweep (and the skills runs, for their quality table): it
+         writes runs.parquet, references.parquet and skill_quality.parquet.
+Consumes everything above.
+Writes   (after hook, every reproduce) results/runs.parquet, results/references.parquet,
+         results/tables/skill_quality.csv, results/figures/fig3..fig9.png + .csv,
+         results/tables/table1.{csv,md}, aggregate.{csv,md} (what `python -m pipeline
+         figures` regenerates from results/ alone) and results/recordings/figures/
+         fig4_episode.rrd, a copy of the episode Fig. 4 shows.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+from . import ablations, baselines, interval_sweep, obstacles, pretrain_skills, train_high
+from ._common import COLLECT, Profile, RunSpec, Stage, StageContext
+
+UPSTREAM = (pretrain_skills, train_high, baselines, obstacles, ablations, interval_sweep)
+TABLES = ("runs.parquet", "references.parquet")
+
+
+def runs(profile: Profile) -> list[RunSpec]:
+    inputs: dict[str, RunSpec] = {}
+    for module in UPSTREAM:
+        for spec in module.STAGE.runs(profile):
+            inputs.setdefault(f"{spec.stage}.{spec.name}", spec)
+    return [STAGE.run("collect", COLLECT, profile.apply({"tables": list(TABLES)}), 0, inputs=inputs)]
+
+
+def after(ctx: StageContext) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import pandas as pd
+
+    from pipeline.report.figures import build_figures
+    from pipeline.report.recording import find_fig4_recording
+    from pipeline.report.table import load_references, load_runs
+    from pipeline.report.table1 import build_tables
+
+    (spec, rdir), = ctx.runs
+    for name in TABLES:
+        _copy(rdir / name, ctx.results / name)
+    quality = rdir / "skill_quality.parquet"
+    if quality.exists():
+        tables = ctx.results / "tables"
+        tables.mkdir(parents=True, exist_ok=True)
+        tmp = tables / f".skill_quality.csv.{os.getpid()}.tmp"
+        pd.read_parquet(quality).to_csv(tmp, index=False, float_format="%.6g")
+        os.replace(tmp, tables / "skill_quality.csv")
+    runs_table, refs = load_runs(ctx.results), load_references(ctx.results)
+    built = build_figures(runs_table, refs, ctx.results / "figures", results=ctx.results)
+    build_tables(runs_table, refs, ctx.results / "tables")
+    for warning in built.warnings:
+        print(f"figures: warning: {warning}")
+    episode = find_fig4_recording(ctx.results, runs_table)
+    if episode is not None:               # the figures stage's own recording: Fig. 4's episode
+        (ctx.results / "recordings" / "figures").mkdir(parents=True, exist_ok=True)
+        _copy(episode, ctx.results / "recordings" / "figures" / "fig4_episode.rrd")
+
+
+def _copy(src, dst) -> None:
+    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
+    shutil.copyfile(src, tmp)
+    os.replace(tmp, dst)
+
+
+STAGE = Stage("figures", "1", runs, after=after, doc=__doc__.splitlines()[0])

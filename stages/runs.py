@@ -1,0 +1,172 @@
+"""The run functions the stages declare: each is `fn(config, seed, ctx)` over a real learner.
+
+    pretrain_skills    the five low-level skills of one seed (pipeline.agents.pretrain)
+    train_learner      one i-DDPG, MADDPG or h-MADDPG run (pipeline.agents.train); h-MADDPG
+                       flies the skills of its `skills` input
+    evaluate_reference the expert or random macro policy over the pretrained skills of its
+                       `skills` input, on the learners' evaluation episodes
+    collect_results    the tidy tables (runs.parquet, references.parquet) of its inputs
+
+Each writes only into `ctx.run_dir`; the engine marks the run done after it returns. A
+config is the learner's own config as a dict (TrainConfig, PretrainConfig) without the seed,
+which is the spec's; paths to upstream artifacts are filled in here from `ctx.inputs`, so
+they are not part of any key (the input's key is). Every evaluated policy leaves an episode
+recording `*.rrd` in its run directory; the stages publish them under results/recordings/.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from pipeline.engine.cache import RunContext
+
+SKILLS_FILE = "skills.pt"
+EPISODE_FILE = "eval_episode.rrd"
+
+
+def _skills_path(ctx: RunContext) -> str:
+    if "skills" not in ctx.inputs:
+        raise ValueError("this run needs an input named 'skills' (a pretrain_skills run)")
+    path = ctx.inputs["skills"] / SKILLS_FILE
+    if not path.exists():
+        raise FileNotFoundError(f"{path}: the skills run is marked done but has no {SKILLS_FILE}")
+    return str(path)
+
+
+# ---- skills ------------------------------------------------------------------------------
+
+def pretrain_skills(config: dict, seed: int, ctx: RunContext) -> None:
+    """Pretrain the skills, then record the expert macro policy flying them (the low level's
+    recording: its labels are the macros, its motion is the skills')."""
+    from pipeline.agents.pretrain import PretrainConfig, pretrain
+
+    cfg = PretrainConfig.from_dict({**config, "seed": seed})
+    ctx.report_progress(0, total=cfg.steps)
+    path, _ = pretrain(cfg, ctx.run_dir, progress=False,
+                       on_progress=lambda steps: ctx.report_progress(steps, total=cfg.steps))
+    _record_macro_policy("expert", cfg.env, str(path), cfg.interval, cfg.fire_interrupt,
+                         ctx.run_dir / EPISODE_FILE)
+
+
+def _check_pretrain(config: dict) -> None:
+    from pipeline.agents.pretrain import PretrainConfig
+
+    PretrainConfig.from_dict({**config, "seed": 0})
+
+
+pretrain_skills.check_config = _check_pretrain  # type: ignore[attr-defined]
+
+
+# ---- learners ----------------------------------------------------------------------------
+
+def _train_config(config: dict, seed: int, skills: str | None):
+    from pipeline.agents.train import TrainConfig
+
+    d = json.loads(json.dumps(config))
+    if d.get("hierarchy") is not None:
+        d["hierarchy"]["skills"] = skills
+    return TrainConfig.from_dict({**d, "seed": seed})
+
+
+def train_learner(config: dict, seed: int, ctx: RunContext) -> None:
+    """One learner run in the run directory; a killed run resumes from ctx.checkpoint_dir
+    (the training loop's own ckpt/, which is the engine's)."""
+    from pipeline.agents.train import train
+
+    hierarchical = config.get("hierarchy") is not None
+    cfg = _train_config(config, seed, _skills_path(ctx) if hierarchical else None)
+    ctx.report_progress(0, total=cfg.steps)
+    train(cfg, ctx.run_dir, progress=False,
+          on_progress=lambda steps: ctx.report_progress(steps, total=cfg.steps))
+
+
+def _check_train(config: dict) -> None:
+    if "seed" in config:
+        raise ValueError("a learner run's config must not name a seed (the run's seed is the spec's)")
+    _train_config(config, 0, None)
+
+
+train_learner.check_config = _check_train  # type: ignore[attr-defined]
+
+
+# ---- references --------------------------------------------------------------------------
+
+REFERENCE_KEYS = {"policy", "env", "interval", "fire_interrupt", "eval_episodes"}
+
+
+def evaluate_reference(config: dict, seed: int, ctx: RunContext) -> None:
+    """One row of metrics.parquet: the reference on the evaluation episodes of `env`."""
+    import pandas as pd
+
+    from pipeline.agents.evaluate import evaluate_references
+    from pipeline.env import SwarmConfig
+    from pipeline.report.io import write_parquet
+
+    _check_reference(config)
+    env = SwarmConfig.from_dict(config["env"])
+    skills = _skills_path(ctx)
+    ctx.report_progress(0, total=1)
+    table = evaluate_references(env, skills=skills, episodes=int(config["eval_episodes"]),
+                                interval=int(config["interval"]), fire_interrupt=bool(config["fire_interrupt"]),
+                                policies=(config["policy"],))
+    write_parquet(ctx.run_dir / "metrics.parquet",
+                  pd.DataFrame(table[table["low_level"] == "pretrained"]).reset_index(drop=True))
+    # the same policy over the scripted low level, for reading the skills' cost
+    write_parquet(ctx.run_dir / "scripted.parquet",
+                  pd.DataFrame(table[table["low_level"] == "scripted"]).reset_index(drop=True))
+    _record_macro_policy(config["policy"], env, skills, int(config["interval"]), bool(config["fire_interrupt"]),
+                         ctx.run_dir / EPISODE_FILE)
+    ctx.report_progress(1, total=1)
+
+
+def _check_reference(config: dict) -> None:
+    from pipeline.env import SwarmConfig
+    from pipeline.macro import REFERENCES
+
+    unknown = sorted(set(config) - REFERENCE_KEYS)
+    missing = sorted(REFERENCE_KEYS - set(config))
+    if unknown or missing:
+        raise ValueError(f"reference config: unknown key(s) {unknown}, missing key(s) {missing}")
+    if config["policy"] not in REFERENCES:
+        raise ValueError(f"reference config: unknown policy {config['policy']!r} (known: {', '.join(REFERENCES)})")
+    SwarmConfig.from_dict(config["env"])
+
+
+evaluate_reference.check_config = _check_reference  # type: ignore[attr-defined]
+
+
+def _record_macro_policy(name: str, env, skills: str, interval: int, fire_interrupt: bool, out: Path) -> None:
+    """Evaluation episode 0 of `env` under the reference `name` over the skills, labelled."""
+    from pipeline.agents.evaluate import eval_seed
+    from pipeline.agents.skills import load_skills
+    from pipeline.macro import REFERENCES, MacroController
+    from pipeline.record import play_episode, write_recording
+
+    policy = REFERENCES[name]
+    controller = MacroController(env, policy, load_skills(skills), interval=interval, fire_interrupt=fire_interrupt)
+    trace = play_episode(env, controller, seed=eval_seed(env), arena=0, labels_fn=controller.labels)
+    write_recording(trace, env, out)
+
+
+# ---- the tables --------------------------------------------------------------------------
+
+def collect_results(config: dict, seed: int, ctx: RunContext) -> None:
+    """runs.parquet and references.parquet of every learner and reference input (labels from
+    their spec.json), and skill_quality.parquet of the skills inputs (one block per skills seed)."""
+    import pandas as pd
+
+    from pipeline.report.io import write_parquet
+    from pipeline.report.table import collect
+
+    skills = {name: d for name, d in sorted(ctx.inputs.items()) if (d / SKILLS_FILE).exists()}
+    collect([d for name, d in sorted(ctx.inputs.items()) if name not in skills], results=ctx.run_dir)
+    quality = []
+    for name, d in skills.items():
+        spec = json.loads((d / "spec.json").read_text())
+        table = pd.read_parquet(d / "skill_quality.parquet")
+        table.insert(0, "skills_seed", int(spec["seed"]))   # "seed" is the episodes' stream
+        quality.append(table)
+    if quality:
+        write_parquet(ctx.run_dir / "skill_quality.parquet", pd.concat(quality, ignore_index=True))
+    ctx.report_progress(1, total=1)

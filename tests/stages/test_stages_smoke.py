@@ -1,0 +1,91 @@
+"""`make reproduce PROFILE=smoke` end to end on the real learners (what CI runs): every stage,
+every figure, Table 1, a recording per stage; a second reproduce is all cache hits, and
+`python -m pipeline figures` regenerates the figures byte for byte from results/ alone."""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+REPO = Path(__file__).resolve().parents[2]
+FIGURES = [f"fig{k}" for k in range(3, 10)]
+TRAINING_STAGES = ["pretrain_skills", "train_high", "baselines", "obstacles", "ablations", "interval_sweep"]
+
+
+def pipeline(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
+    # the command the Makefile's `reproduce` / `figures` targets run
+    return subprocess.run([sys.executable, "-m", "pipeline", *args], cwd=REPO, capture_output=True, text=True,
+                          timeout=timeout, env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+
+
+def digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    results = tmp_path_factory.mktemp("smoke") / "results"
+    first = pipeline("reproduce", "--profile", "smoke", "--results", str(results), "--jobs", "2")
+    assert first.returncode == 0, first.stderr[-3000:]
+    return results, first
+
+
+def test_smoke_runs_every_stage(smoke):
+    results, first = smoke
+    assert "reproduce (smoke): 105 runs, 0 already done, 105 run now, 0 failed" in first.stderr
+    runs = pd.read_parquet(results / "runs.parquet")
+    seen = set(map(tuple, runs[["stage", "algorithm", "obstacles", "variant"]].drop_duplicates().to_numpy()))
+    assert {("train_high", "hmaddpg", False, "default"), ("baselines", "maddpg", False, "default"),
+            ("baselines", "iddpg", False, "default"), ("obstacles", "hmaddpg", True, "default"),
+            ("ablations", "hmaddpg", False, "no_action_mask"), ("ablations", "hmaddpg", False, "concat_obs"),
+            ("interval_sweep", "hmaddpg", False, "interval_1")} <= seen
+    assert sorted(runs["scale"].unique()) == [3, 5, 10] and sorted(runs["seed"].unique()) == [0, 1]
+    # 0, 1000, 2000 env steps: the smoke budget's evaluation grid (pipeline.report.table.grid_steps)
+    assert sorted(runs["env_steps"].unique()) == [0, 1000, 2000]
+    refs = pd.read_parquet(results / "references.parquet")
+    assert len(refs) == 2 * 3 * 2 * 2            # policies x scales x obstacles x seeds
+
+
+def test_smoke_writes_every_figure_table_and_recording(smoke):
+    results, _ = smoke
+    for name in FIGURES:
+        assert (results / "figures" / f"{name}.png").stat().st_size > 10_000, name
+        assert (results / "figures" / f"{name}.csv").stat().st_size > 0, name
+    table1 = pd.read_csv(results / "tables" / "table1.csv")
+    assert list(table1.columns) == ["scale", "obstacles", "algorithm", "win_rate_mean", "ci95_low", "ci95_high",
+                                    "seeds", "paper_win_rate"]
+    assert len(table1) == 3 * 2 * 5 and set(table1["seeds"]) == {2}
+    for name in ("table1.md", "aggregate.csv", "aggregate.md", "skill_quality.csv"):
+        assert (results / "tables" / name).stat().st_size > 0, name
+    for stage in TRAINING_STAGES + ["figures"]:
+        assert list((results / "recordings" / stage).glob("*.rrd")), stage
+
+
+def test_the_recordings_carry_the_macro_labels(smoke):
+    from pipeline.macro import MACRO_NAMES
+    from pipeline.record import read
+
+    results, _ = smoke
+    for path, agent in ((results / "recordings" / "train_high" / "hmaddpg_3v3_s0.rrd", 0),
+                        (results / "recordings" / "obstacles" / "expert_10v10_obstacles_s1.rrd", 9)):
+        labels = read.column(path, f"labels/red_{agent}", "TextLog:text")
+        assert labels and labels[0][0] == 0, path
+        assert all(text[0] in MACRO_NAMES for _, text in labels), labels[:5]
+
+
+def test_second_reproduce_is_all_cache_hits_and_figures_regenerate_identically(smoke):
+    results, _ = smoke
+    before = {p.name: digest(p) for p in sorted((results / "figures").glob("*"))}
+    second = pipeline("reproduce", "--profile", "smoke", "--results", str(results), "--jobs", "2")
+    assert second.returncode == 0, second.stderr[-2000:]
+    assert "105 runs, 105 already done, 0 run now, 0 failed" in second.stderr
+    again = pipeline("figures", "--results", str(results))
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert {p.name: digest(p) for p in sorted((results / "figures").glob("*"))} == before
+    status = pipeline("status", "--profile", "smoke", "--results", str(results))
+    assert "105 runs: 105 done, 0 partial, 0 missing" in status.stdout + status.stderr
