@@ -6,13 +6,15 @@ inputs, and execute what is not done yet.
     summary = execute(plan, results, executor, jobs)    # runs missing and partial runs
     table = plan_status(plan, results)                  # done / partial / missing per stage
 
-A run starts as soon as every run it consumes is done, with at most `jobs` in flight. A run
+A run starts as soon as every run it consumes is done, with at most `jobs` in flight; among
+the runs ready to start, the first in plan order (the stages' registry order) goes first. A run
 that fails is reported with its log file; runs that do not depend on it go on; the runs
 downstream of it are not started; the exit code is non-zero. `reproduce(...)` does all four.
 """
 
 from __future__ import annotations
 
+import bisect
 import fcntl
 import os
 import sys
@@ -236,6 +238,7 @@ def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cach
     consumers = plan.consumers()
     pending = set(todo)
     done = {k for k in plan.runs if states[k].state == "done"}
+    order = {k: i for i, k in enumerate(plan.runs)}
     ready = [k for k in todo if all(i.key() in done for i in plan.runs[k].inputs.values())]
     ready_set = set(ready)
     if isinstance(executor, str):
@@ -264,7 +267,9 @@ def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cach
                     for nxt in consumers.get(key, []):
                         if (nxt in pending and nxt not in ready_set
                                 and all(i.key() in done for i in plan.runs[nxt].inputs.values())):
-                            ready.append(nxt)
+                            # start runs in plan order (stage registry order), so a run
+                            # whose inputs just finished goes before later stages' runs
+                            bisect.insort(ready, nxt, key=order.__getitem__)
                             ready_set.add(nxt)
                 else:
                     summary.failed.append(res)

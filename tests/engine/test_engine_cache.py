@@ -195,3 +195,22 @@ def test_one_reproduce_at_a_time(tmp_path, capsys):
         code = main(["reproduce", "--profile", "smoke", "--stages-module", "pipeline.engine.toy",
                      "--results", str(tmp_path)])
     assert code == 2 and "another reproduce is running" in capsys.readouterr().err
+
+
+def test_a_run_whose_inputs_finish_starts_before_later_stages_runs(tmp_path, toy_reproduce):
+    import re
+
+    from pipeline.engine import Stage
+    from pipeline.engine.toy import COUNT, SUM
+
+    def count(stage, name, profile):
+        return stage.run(name, COUNT, profile.apply({"steps": 1, "scale": 1, "env_steps": 0, "tag": name}), 0)
+
+    first = Stage("first", "1", lambda p: [count(first, "a", p)])
+    second = Stage("second", "1", lambda p: [second.run("b", SUM, p.apply({"weight": 1.0}), 0,
+                                                        inputs={"a": count(first, "a", p)})])
+    third = Stage("third", "1", lambda p: [count(third, "c", p), count(third, "d", p)])
+    summary, plan, err = toy_reproduce(tmp_path, jobs=1, stages=[first, second, third])
+    assert summary.exit_code == 0
+    # b waits for a, then goes before the third stage's runs, which were ready all along
+    assert re.findall(r"start (\S+) ", err) == ["first/a", "second/b", "third/c", "third/d"]
