@@ -93,9 +93,9 @@ class ReplayBuffer:
         (and, in a buffer made with `steps=True`, the primitive steps [E] it took)."""
         j = self.written % self.rows
         a = self.arrays
-        a["obs"][j] = view.obs
+        _store(a["obs"][j], view.obs)
         if self.state_mode == "store":
-            a["state"][j] = view.state
+            _store(a["state"][j], view.state)
         a["action_mask"][j] = view.action_mask
         a["alive"][j] = view.alive
         a["action"][j] = action
@@ -158,3 +158,13 @@ class ReplayBuffer:
                                  f"expected {self.arrays[k].dtype}(*, {self.arrays[k].shape[1:]})")
             self.arrays[k][idx] = v
         self.written = max(self.written, start + count)
+
+
+def _store(dst: np.ndarray, src: np.ndarray) -> None:
+    """dst[...] = src. float32 -> float16 goes through torch: its vectorised conversion is
+    about 20x faster than numpy's and rounds the same way (IEEE round-to-nearest-even)."""
+    src = np.asarray(src)
+    if src.dtype == np.float32 and dst.dtype == np.float16 and src.shape == dst.shape:
+        torch.from_numpy(dst).copy_(torch.from_numpy(src))
+    else:
+        dst[...] = src
