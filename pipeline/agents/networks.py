@@ -41,9 +41,20 @@ class PartsLinear(nn.Module):
         for x, w in zip(parts, self.weights):
             if x.shape[-1] != w.shape[1]:
                 raise ValueError(f"input part has {x.shape[-1]} features, expected {w.shape[1]}")
-            term = (x.reshape(-1, x.shape[-1]) @ w.t()).reshape(*x.shape[:-1], -1)   # 2-D matmul
-            y = term if y is None else y + term
-        return y + (self.agent + self.bias)
+            # matmul folds a contiguous [B, rows, d] into one 2-D matmul, and its result is no
+            # view, so the sums below can be taken in place (an expanded part is copied first,
+            # as reshape would copy it)
+            term = torch.matmul(x.contiguous(), w.t())
+            y = term if y is None else _add(y, term)
+        return _add(y, self.agent + self.bias)
+
+
+def _add(y: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
+    """y + other, in place when y already has the broadcast shape (the same sums, one
+    [B, n, out] pass less); autograd needs neither operand of an addition."""
+    if y.shape == torch.broadcast_shapes(y.shape, other.shape):
+        return y.add_(other)
+    return y + other
 
 
 class MLP(nn.Module):
@@ -58,9 +69,10 @@ class MLP(nn.Module):
     def forward(self, parts: Sequence[torch.Tensor]) -> torch.Tensor:
         x = self.first(parts)
         lead = x.shape[:-1]
-        x = x.reshape(-1, x.shape[-1])        # 2-D from here: faster matmuls than [B, n, d]
         for layer in self.rest:
-            x = layer(torch.relu(x))
+            # ReLU in place: no layer here keeps its output for the backward pass (ReLU keeps
+            # its own result); 2-D from here: faster matmuls than [B, n, d]
+            x = layer(torch.relu_(x).reshape(-1, x.shape[-1]))
         return x.reshape(*lead, -1)
 
 
