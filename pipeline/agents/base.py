@@ -10,6 +10,8 @@ one-hot, as a list of parts (the critic's first layer acts on their concatenatio
 receives the joint action as [B, n, n, A], row i being what agent i's critic sees (slot j is
 agent j's one-hot action; in the actor loss slot i is agent i's Gumbel sample and the other
 slots are the replayed actions), or as [B, 1, n, A] when it is the same for every agent.
+`uses_state` and `uses_obs` say which of obs and state the hook reads (only those are kept
+in the buffer and death-masked).
 A second, smaller hook, `discount(batch)`, is each transition's bootstrap factor (gamma, zero
 where the episode ended); the h-MADDPG high level overrides it for SMDP discounting. The
 action set is the class's `action_count` (primitive actions here, macros in h-MADDPG).
@@ -96,6 +98,8 @@ class DDPGLearner:
     name = "ddpg"
     uses_state = False
     """Whether `critic_input` reads the global state (the buffer keeps it only then)."""
+    uses_obs = True
+    """Whether `critic_input` reads the observations (death masking skips them otherwise)."""
     action_count = NUM_ACTIONS
     """Size of the discrete action set (`make_learner` sizes the actor with it)."""
 
@@ -179,10 +183,13 @@ class DDPGLearner:
         logits = self.actor(b.obs)
         pi = gumbel_softmax_st(masked_logits(logits, self._mask(b.action_mask)), self.generator,
                                self.cfg.gumbel_temperature)
-        joint = torch.where(self._eye, pi[:, None], self._one_hot(b.action)[:, None])   # [B, n, n, A]
+        replay = self._one_hot(b.action)
+        if self.cfg.death_mask:                 # mask slot j before the [B, n, n, A] joint is built
+            pi, replay = pi * live[..., None], replay * live[..., None]
+        joint = torch.where(self._eye, pi[:, None], replay[:, None])                    # [B, n, n, A]
         self.critic.requires_grad_(False)       # the actor loss needs no critic weight gradients
         try:
-            q_pi = self.critic(self._critic_x(b.obs, b.state, joint, live))
+            q_pi = self.critic(self._critic_parts(b.obs, b.state, joint, live))
         finally:
             self.critic.requires_grad_(True)
         n_live = live.sum().clamp(min=1.0)
@@ -203,9 +210,15 @@ class DDPGLearner:
             action = action[:, None]                                               # [B, 1, n, A]
         if self.cfg.death_mask:
             action = action * live[:, None, :, None]
-            obs = obs * live[..., None]
+        return self._critic_parts(obs, state, action, live)
+
+    def _critic_parts(self, obs, state, joint, live) -> list[torch.Tensor]:
+        """`critic_input` of the death-masked obs and state; `joint` [B, n or 1, n, A] is
+        already masked. Observations the critic does not read are not masked (MADDPG)."""
+        if self.cfg.death_mask:
+            obs = obs * live[..., None] if self.uses_obs else obs
             state = state * live[..., None] if state is not None else None
-        return self.critic_input(obs, state, action)
+        return self.critic_input(obs, state, joint)
 
     def _step(self, opt: torch.optim.Optimizer, net: torch.nn.Module, loss: torch.Tensor) -> None:
         opt.zero_grad(set_to_none=True)
@@ -216,8 +229,7 @@ class DDPGLearner:
 
     @torch.no_grad()
     def _polyak(self, net: torch.nn.Module, target: torch.nn.Module) -> None:
-        for p, t in zip(net.parameters(), target.parameters()):
-            t.lerp_(p, self.cfg.tau)
+        torch._foreach_lerp_(list(target.parameters()), list(net.parameters()), self.cfg.tau)
 
     # ---- persistence -----------------------------------------------------------------
     def state_dict(self) -> dict:

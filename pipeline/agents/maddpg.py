@@ -17,6 +17,7 @@ from .base import DDPGLearner
 class MADDPG(DDPGLearner):
     name = "maddpg"
     uses_state = True
+    uses_obs = False
 
     def critic_part_dims(self) -> list[int]:
         return [self.state_dim, self.n * self.n_actions]
