@@ -162,7 +162,7 @@ class DDPGLearner:
         next_logits = masked_logits(self.actor_target(b.next_obs), self._mask(b.next_action_mask))
         next_action = F.one_hot(gumbel_sample(next_logits, self.generator), self.n_actions).float()
         q_next = self.critic_target(self._critic_x(b.next_obs, b.next_state, next_action,
-                                                   self._live(b.next_alive)))
+                                                   self._live(b.next_alive), b.state_zeroed))
         return b.reward + self.discount(b)[:, None] * q_next
 
     def discount(self, b: Batch) -> torch.Tensor:
@@ -172,7 +172,7 @@ class DDPGLearner:
     def critic_loss(self, b: Batch, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean squared TD error of Q on the replayed joint action, and Q [B, n]."""
         live = self._live(b.alive)
-        q = self.critic(self._critic_x(b.obs, b.state, self._one_hot(b.action), live))
+        q = self.critic(self._critic_x(b.obs, b.state, self._one_hot(b.action), live, b.state_zeroed))
         weight = live if not self.cfg.critic_on_dead else torch.ones_like(live)
         return (weight * (q - y) ** 2).sum() / weight.sum().clamp(min=1.0), q
 
@@ -189,7 +189,7 @@ class DDPGLearner:
         joint = torch.where(self._eye, pi[:, None], replay[:, None])                    # [B, n, n, A]
         self.critic.requires_grad_(False)       # the actor loss needs no critic weight gradients
         try:
-            q_pi = self.critic(self._critic_parts(b.obs, b.state, joint, live))
+            q_pi = self.critic(self._critic_parts(b.obs, b.state, joint, live, b.state_zeroed))
         finally:
             self.critic.requires_grad_(True)
         n_live = live.sum().clamp(min=1.0)
@@ -203,21 +203,22 @@ class DDPGLearner:
     def _one_hot(self, action: torch.Tensor) -> torch.Tensor:
         return F.one_hot(action, self.n_actions).float()
 
-    def _critic_x(self, obs, state, action, live) -> list[torch.Tensor]:
+    def _critic_x(self, obs, state, action, live, state_zeroed: bool = False) -> list[torch.Tensor]:
         """Death-masked critic input parts. `action` is the joint action [B, n, A], the same
-        for every agent, or a per-agent joint action [B, n, n, A]."""
+        for every agent, or a per-agent joint action [B, n, n, A]; `state_zeroed`: the state
+        is already masked (the replay buffer did it, `Batch.state_zeroed`)."""
         if action.dim() == 3:
             action = action[:, None]                                               # [B, 1, n, A]
         if self.cfg.death_mask:
             action = action * live[:, None, :, None]
-        return self._critic_parts(obs, state, action, live)
+        return self._critic_parts(obs, state, action, live, state_zeroed)
 
-    def _critic_parts(self, obs, state, joint, live) -> list[torch.Tensor]:
+    def _critic_parts(self, obs, state, joint, live, state_zeroed: bool = False) -> list[torch.Tensor]:
         """`critic_input` of the death-masked obs and state; `joint` [B, n or 1, n, A] is
         already masked. Observations the critic does not read are not masked (MADDPG)."""
         if self.cfg.death_mask:
             obs = obs * live[..., None] if self.uses_obs else obs
-            state = state * live[..., None] if state is not None else None
+            state = state * live[..., None] if state is not None and not state_zeroed else state
         return self.critic_input(obs, state, joint)
 
     def _step(self, opt: torch.optim.Optimizer, net: torch.nn.Module, loss: torch.Tensor) -> None:

@@ -11,7 +11,9 @@ Observations and states are stored as float16 by default [ours] to halve the mem
 (10v10 at 500k transitions: 4.9 GB instead of 9.8 GB); features are normalised to O(1), so
 the rounding (about 5e-4 relative) is far below anything the networks resolve. With
 `state="concat"` the critic state (o_1, ..., o_n) is rebuilt from the stored observations and
-with `state="none"` (i-DDPG) it is not kept at all.
+with `state="none"` (i-DDPG) it is not kept at all. With `zero_dead_state` a sampled stored
+state is zero where its agent is dead (the learner's death mask, applied to the gathered
+float16 rows: the same values, for a fraction of the cost of masking the float32 batch).
 
 For the h-MADDPG high level a row is one macro decision of every arena (its view, the macros,
 R_t summed over the interval) and, with `steps=True`, the primitive steps each transition took
@@ -47,19 +49,22 @@ class Batch:
     next_action_mask: torch.Tensor  # [B, n, A] bool
     next_alive: torch.Tensor        # [B, n] bool
     steps: torch.Tensor | None = None  # [B] primitive steps the transition took (macro buffers)
+    state_zeroed: bool = False      # state/next_state already hold zeros where the agent is dead
 
 
 class ReplayBuffer:
     """Ring of `capacity // num_envs` batched rows of `num_envs` transitions each."""
 
     def __init__(self, capacity: int, num_envs: int, n_agents: int, obs_dim: int, state_dim: int,
-                 n_actions: int, state: str = "store", dtype: str = "float16", steps: bool = False):
+                 n_actions: int, state: str = "store", dtype: str = "float16", steps: bool = False,
+                 zero_dead_state: bool = False):
         if state not in STATE_MODES:
             raise ValueError(f"state must be one of {STATE_MODES}, got {state!r}")
         if capacity < 2 * num_envs:
             raise ValueError(f"capacity {capacity} must hold at least two rows of {num_envs} arenas")
         self.rows = capacity // num_envs
         self.num_envs, self.n_agents, self.state_mode = num_envs, n_agents, state
+        self.zero_dead_state = zero_dead_state and state == "store"
         self.obs_dim, self.state_dim = obs_dim, state_dim
         self.written = 0                 # batched rows ever added
         shape = (self.rows, num_envs, n_agents)
@@ -127,11 +132,15 @@ class ReplayBuffer:
             done=f["done"].index_select(0, now).float(), next_obs=next_obs,
             next_state=self._state(nxt, next_obs), next_action_mask=get("action_mask", nxt),
             next_alive=get("alive", nxt),
-            steps=f["steps"].index_select(0, now).long() if "steps" in f else None)
+            steps=f["steps"].index_select(0, now).long() if "steps" in f else None,
+            state_zeroed=self.zero_dead_state)
 
     def _state(self, idx: torch.Tensor, obs: torch.Tensor) -> torch.Tensor | None:
         if self.state_mode == "store":
-            return self._flat["state"].index_select(0, idx).float()
+            state = self._flat["state"].index_select(0, idx)
+            if self.zero_dead_state:          # x * 1 = x and x * 0 = +-0, in float16 as in float32
+                state.mul_(self._flat["alive"].index_select(0, idx)[..., None])
+            return state.float()
         if self.state_mode == "concat":
             b, n, d = obs.shape
             return obs.reshape(b, 1, n * d).expand(b, n, n * d)

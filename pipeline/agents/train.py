@@ -143,7 +143,7 @@ class Run:
         state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if self.learner.uses_state else "none"
         self.buffer = ReplayBuffer(cfg.learner.buffer_size, cfg.num_envs, self.learner.n, self.learner.obs_dim,
                                    self.learner.state_dim, self.learner.n_actions, state=state,
-                                   steps=self.keeps_steps)
+                                   steps=self.keeps_steps, zero_dead_state=cfg.learner.death_mask)
         self.sample_rng = np.random.default_rng([cfg.seed, 2])
         self.env_steps = self.credit = self.updates = 0
         self.update_time = 0.0
