@@ -10,6 +10,8 @@ one-hot, as a list of parts (the critic's first layer acts on their concatenatio
 receives the joint action as [B, n, n, A], row i being what agent i's critic sees (slot j is
 agent j's one-hot action; in the actor loss slot i is agent i's Gumbel sample and the other
 slots are the replayed actions), or as [B, 1, n, A] when it is the same for every agent.
+`uses_state` and `uses_obs` say which of obs and state the hook reads (only those are kept
+in the buffer and death-masked).
 A second, smaller hook, `discount(batch)`, is each transition's bootstrap factor (gamma, zero
 where the episode ended); the h-MADDPG high level overrides it for SMDP discounting. The
 action set is the class's `action_count` (primitive actions here, macros in h-MADDPG).
@@ -96,6 +98,8 @@ class DDPGLearner:
     name = "ddpg"
     uses_state = False
     """Whether `critic_input` reads the global state (the buffer keeps it only then)."""
+    uses_obs = True
+    """Whether `critic_input` reads the observations (death masking skips them otherwise)."""
     action_count = NUM_ACTIONS
     """Size of the discrete action set (`make_learner` sizes the actor with it)."""
 
@@ -158,7 +162,7 @@ class DDPGLearner:
         next_logits = masked_logits(self.actor_target(b.next_obs), self._mask(b.next_action_mask))
         next_action = F.one_hot(gumbel_sample(next_logits, self.generator), self.n_actions).float()
         q_next = self.critic_target(self._critic_x(b.next_obs, b.next_state, next_action,
-                                                   self._live(b.next_alive)))
+                                                   self._live(b.next_alive), b.state_zeroed))
         return b.reward + self.discount(b)[:, None] * q_next
 
     def discount(self, b: Batch) -> torch.Tensor:
@@ -168,7 +172,7 @@ class DDPGLearner:
     def critic_loss(self, b: Batch, y: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Mean squared TD error of Q on the replayed joint action, and Q [B, n]."""
         live = self._live(b.alive)
-        q = self.critic(self._critic_x(b.obs, b.state, self._one_hot(b.action), live))
+        q = self.critic(self._critic_x(b.obs, b.state, self._one_hot(b.action), live, b.state_zeroed))
         weight = live if not self.cfg.critic_on_dead else torch.ones_like(live)
         return (weight * (q - y) ** 2).sum() / weight.sum().clamp(min=1.0), q
 
@@ -179,10 +183,13 @@ class DDPGLearner:
         logits = self.actor(b.obs)
         pi = gumbel_softmax_st(masked_logits(logits, self._mask(b.action_mask)), self.generator,
                                self.cfg.gumbel_temperature)
-        joint = torch.where(self._eye, pi[:, None], self._one_hot(b.action)[:, None])   # [B, n, n, A]
+        replay = self._one_hot(b.action)
+        if self.cfg.death_mask:                 # mask slot j before the [B, n, n, A] joint is built
+            pi, replay = pi * live[..., None], replay * live[..., None]
+        joint = torch.where(self._eye, pi[:, None], replay[:, None])                    # [B, n, n, A]
         self.critic.requires_grad_(False)       # the actor loss needs no critic weight gradients
         try:
-            q_pi = self.critic(self._critic_x(b.obs, b.state, joint, live))
+            q_pi = self.critic(self._critic_parts(b.obs, b.state, joint, live, b.state_zeroed))
         finally:
             self.critic.requires_grad_(True)
         n_live = live.sum().clamp(min=1.0)
@@ -196,16 +203,23 @@ class DDPGLearner:
     def _one_hot(self, action: torch.Tensor) -> torch.Tensor:
         return F.one_hot(action, self.n_actions).float()
 
-    def _critic_x(self, obs, state, action, live) -> list[torch.Tensor]:
+    def _critic_x(self, obs, state, action, live, state_zeroed: bool = False) -> list[torch.Tensor]:
         """Death-masked critic input parts. `action` is the joint action [B, n, A], the same
-        for every agent, or a per-agent joint action [B, n, n, A]."""
+        for every agent, or a per-agent joint action [B, n, n, A]; `state_zeroed`: the state
+        is already masked (the replay buffer did it, `Batch.state_zeroed`)."""
         if action.dim() == 3:
             action = action[:, None]                                               # [B, 1, n, A]
         if self.cfg.death_mask:
             action = action * live[:, None, :, None]
-            obs = obs * live[..., None]
-            state = state * live[..., None] if state is not None else None
-        return self.critic_input(obs, state, action)
+        return self._critic_parts(obs, state, action, live, state_zeroed)
+
+    def _critic_parts(self, obs, state, joint, live, state_zeroed: bool = False) -> list[torch.Tensor]:
+        """`critic_input` of the death-masked obs and state; `joint` [B, n or 1, n, A] is
+        already masked. Observations the critic does not read are not masked (MADDPG)."""
+        if self.cfg.death_mask:
+            obs = obs * live[..., None] if self.uses_obs else obs
+            state = state * live[..., None] if state is not None and not state_zeroed else state
+        return self.critic_input(obs, state, joint)
 
     def _step(self, opt: torch.optim.Optimizer, net: torch.nn.Module, loss: torch.Tensor) -> None:
         opt.zero_grad(set_to_none=True)
@@ -216,8 +230,7 @@ class DDPGLearner:
 
     @torch.no_grad()
     def _polyak(self, net: torch.nn.Module, target: torch.nn.Module) -> None:
-        for p, t in zip(net.parameters(), target.parameters()):
-            t.lerp_(p, self.cfg.tau)
+        torch._foreach_lerp_(list(target.parameters()), list(net.parameters()), self.cfg.tau)
 
     # ---- persistence -----------------------------------------------------------------
     def state_dict(self) -> dict:
