@@ -26,9 +26,15 @@ def test_apply_replaces_budget_keys_and_overrides_never_adds():
     p = get_profile("quick", {"lr": 0.5, "net.hidden": 64, "eval_episodes": 7})
     base = {"env_steps": 1, "steps": 1, "lr": 1.0, "net": {"hidden": 128}, "eval_episodes": 100, "other": 3}
     out = p.apply(base, steps="skill_env_steps")
-    assert out == {"env_steps": 100_000, "steps": 30_000, "lr": 0.5, "net": {"hidden": 64},
-                   "eval_episodes": 7, "other": 3}
+    quick = PROFILES["quick"]
+    assert out == {"env_steps": quick["env_steps"], "steps": quick["skill_env_steps"], "lr": 0.5,
+                   "net": {"hidden": 64}, "eval_episodes": 7, "other": 3}
     assert base["net"] == {"hidden": 128}                     # the base is not mutated
+    # a dotted alias reaches into a nested dict; the override still wins over the budget
+    nested = p.apply({"net": {"hidden": 1, "warmup": 1}}, **{"net.warmup": "learning_starts"})
+    assert nested == {"net": {"hidden": 64, "warmup": quick["learning_starts"]}}
+    with pytest.raises(ValueError, match="the base config has no key 'net.nope'"):
+        p.apply({"net": {}}, **{"net.nope": "learning_starts"})
     assert p.apply({"x": 1}) == {"x": 1}
     assert get_profile("smoke", {"seeds": 3}).seeds == [0, 1, 2]
 
