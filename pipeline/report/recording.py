@@ -13,7 +13,8 @@ Where Fig. 4's recording comes from (`find_fig4_recording`), first match wins:
      ascending): the episode recordings in its run directory results/cache/<run_key>/*.rrd,
      then any results/recordings/<stage>/*<run_key>*.rrd;
   3. any results/recordings/**/*.rrd (sorted by path) whose recording is a 3v3 episode without
-     obstacles and whose recording name starts with "hmaddpg" (the policy's name).
+     obstacles and whose recording name starts with "hmaddpg" or "macro:hmaddpg" (the
+     policy's name; the second is what the training loop's macro controller writes).
 An "episode recording" is one with an `arena/red/uavs` entity (curves.rrd is not).
 """
 
@@ -146,7 +147,8 @@ def _matches(path: Path, name_check: bool) -> bool:
         return False
     if cfg is None or cfg.n_per_team != 3 or cfg.obstacles:
         return False
-    return not name_check or name.split(" ", 1)[0] == HMADDPG_NAME
+    # the policy's name: "hmaddpg", or "macro:hmaddpg" from the macro controller it flies as
+    return not name_check or name.split(" ", 1)[0].removeprefix("macro:") == HMADDPG_NAME
 
 
 def fig4_candidates(results: str | os.PathLike, runs: pd.DataFrame) -> Iterable[tuple[Path, bool]]:

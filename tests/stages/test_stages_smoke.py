@@ -89,3 +89,21 @@ def test_second_reproduce_is_all_cache_hits_and_figures_regenerate_identically(s
     assert {p.name: digest(p) for p in sorted((results / "figures").glob("*"))} == before
     status = pipeline("status", "--profile", "smoke", "--results", str(results))
     assert "105 runs: 105 done, 0 partial, 0 missing" in status.stdout + status.stderr
+
+
+def test_figures_regenerate_from_the_published_results_alone(smoke, tmp_path):
+    """What a fresh clone has: the tables and the published recordings, no cache."""
+    import shutil
+
+    results, _ = smoke
+    clone = tmp_path / "results"
+    clone.mkdir()
+    for name in ("runs.parquet", "references.parquet"):
+        shutil.copy(results / name, clone / name)
+    shutil.copytree(results / "recordings" / "figures", clone / "recordings" / "figures")
+    out = pipeline("figures", "--results", str(clone))
+    assert out.returncode == 0 and "warning" not in out.stderr, out.stderr[-2000:]
+    for path in sorted((results / "figures").glob("*")):
+        assert digest(clone / "figures" / path.name) == digest(path), path.name
+    for name in ("table1.csv", "table1.md", "aggregate.csv", "aggregate.md"):
+        assert digest(clone / "tables" / name) == digest(results / "tables" / name), name
