@@ -20,6 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reproduce": ("pipeline.engine.cli", "run every stage not cached yet (profiles smoke, quick, paper)"),
     "status": ("pipeline.engine.status_cli", "done, partial and missing runs per stage"),
     "figures": ("pipeline.report.cli", "regenerate every figure and table from results/"),
+    "finals": ("pipeline.report.finals", "final win rates of every finished run in the cache (mid-run too)"),
 }
 
 

@@ -107,3 +107,16 @@ def test_figures_regenerate_from_the_published_results_alone(smoke, tmp_path):
         assert digest(clone / "figures" / path.name) == digest(path), path.name
     for name in ("table1.csv", "table1.md", "aggregate.csv", "aggregate.md"):
         assert digest(clone / "tables" / name) == digest(results / "tables" / name), name
+
+
+def test_finals_lists_every_finished_configuration(smoke):
+    results, _ = smoke
+    out = pipeline("finals", "--results", str(results))
+    assert out.returncode == 0, out.stderr[-2000:]
+    finals = pd.read_csv(results / "tables" / "finals.csv")
+    # 3 scales x (no obstacles: 3 learners + 3 ablations + 4 intervals; obstacles: 3 learners)
+    # and 3 scales x 2 obstacle settings x 2 references
+    assert len(finals) == 3 * (3 + 3 + 4 + 3) + 3 * 2 * 2
+    assert set(finals["seeds"]) == {2}
+    assert set(finals.loc[finals["variant"] != "reference", "env_steps"]) == {2000}
+    assert "| 10v10 | yes | hmaddpg | default | 2,000 |" in out.stdout

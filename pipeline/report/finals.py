@@ -1,0 +1,90 @@
+"""`python -m pipeline finals`: the final win rates of every finished run in the cache, per
+configuration and seed, while the graph is still running (or after).
+
+The figures stage needs every run of the profile; this reads whatever learner and reference
+runs are done under results/cache/ (their DONE manifest), labels them from their spec.json as
+the report does, and writes
+
+    results/tables/finals.csv   one row per (algorithm, scale, obstacles, variant): seeds,
+                                each seed's final rate, the mean and its Student-t 95% CI
+    results/tables/finals.md    the same as a table
+
+A learner's final rate is the mean of its last 3 evaluations (Table 1's rule); a reference has
+one evaluation. Runs of different budgets are not mixed: `env_steps` (the budget of the
+learner runs in the row) is part of the key, so a quick run and a paper run of one
+configuration land in two rows. (References are keyed without their episode count: keep
+one profile per results folder, as `reproduce` does.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from . import stats
+from .io import write_bytes
+from .table import collect_tables
+
+RUN_FUNCTIONS = ("train_learner", "evaluate_reference")
+KEYS = ["algorithm", "scale", "obstacles", "variant", "env_steps"]
+
+
+def finished_runs(results: Path) -> list[Path]:
+    """Run directories under results/cache with a DONE manifest whose run is a learner or a reference."""
+    out = []
+    for done in sorted((results / "cache").glob("*/DONE")):
+        spec = json.loads((done.parent / "spec.json").read_text())
+        if spec["fn"].rsplit(":", 1)[-1] in RUN_FUNCTIONS:
+            out.append(done.parent)
+    return out
+
+
+def finals(results: Path) -> pd.DataFrame:
+    runs, refs = collect_tables(finished_runs(results))
+    rows = []
+    if not runs.empty:
+        budget = runs.groupby(["run_key"])["env_steps"].transform("max")
+        scores = stats.final_scores(runs.assign(budget=budget), KEYS[:-1] + ["budget"])
+        for key, part in scores.groupby(KEYS[:-1] + ["budget"], sort=True):
+            rows.append(_row(dict(zip(KEYS, key)), part.sort_values("seed")))
+    for key, part in refs.groupby(["algorithm", "scale", "obstacles"], sort=True):
+        rows.append(_row({**dict(zip(KEYS[:3], key)), "variant": "reference", "env_steps": 0},
+                         part.sort_values("seed").rename(columns={"win_rate": "score"})))
+    return pd.DataFrame(rows, columns=KEYS + ["seeds", "per_seed", "mean", "ci95_low", "ci95_high"])
+
+
+def _row(labels: dict, part: pd.DataFrame) -> dict:
+    mean, low, high, n = stats.t_interval(part["score"].to_numpy())
+    per_seed = " / ".join(f"{s}:{v:.2f}" for s, v in zip(part["seed"], part["score"]))
+    return {**labels, "seeds": n, "per_seed": per_seed, "mean": mean, "ci95_low": low, "ci95_high": high}
+
+
+def to_markdown(df: pd.DataFrame) -> str:
+    lines = ["# Final win rates of the finished runs (`python -m pipeline finals`)", "",
+             "Mean of each seed's last 3 evaluations (references: their one evaluation), "
+             "Student-t 95% CI over seeds.", "",
+             "| scale | obstacles | algorithm | variant | env steps | seeds (seed:rate) | mean [95% CI] |",
+             "| --- | --- | --- | --- | --- | --- | --- |"]
+    for r in df.itertuples():
+        lines.append(f"| {r.scale}v{r.scale} | {'yes' if r.obstacles else 'no'} | {r.algorithm} | {r.variant} | "
+                     f"{f'{r.env_steps:,}' if r.env_steps else '-'} | {r.per_seed} | {r.mean:.0%} [{r.ci95_low:.0%}, {r.ci95_high:.0%}] |")
+    return "\n".join(lines) + "\n"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--results", type=Path, default=Path("results"), help="the results folder (default: results)")
+
+
+def run(args: argparse.Namespace) -> int:
+    results = Path(args.results)
+    if not (results / "cache").is_dir():
+        raise SystemExit(f"error: {results / 'cache'} does not exist: nothing has run yet")
+    df = finals(results).sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
+    tables = results / "tables"
+    write_bytes(tables / "finals.csv", df.to_csv(index=False, float_format="%.4f").encode())
+    write_bytes(tables / "finals.md", to_markdown(df).encode())
+    print(to_markdown(df), end="")
+    return 0
