@@ -14,6 +14,10 @@ one evaluation. Runs of different budgets are not mixed: `env_steps` (the budget
 learner runs in the row) is part of the key, so a quick run and a paper run of one
 configuration land in two rows. (References are keyed without their episode count: keep
 one profile per results folder, as `reproduce` does.)
+
+With `--tables` it also writes results/runs.parquet and references.parquet of those runs, so
+`python -m pipeline figures` draws what is done so far (the figures stage replaces both with
+the whole graph's tables when it runs).
 """
 
 from __future__ import annotations
@@ -25,8 +29,8 @@ from pathlib import Path
 import pandas as pd
 
 from . import stats
-from .io import write_bytes
-from .table import collect_tables
+from .io import write_bytes, write_parquet
+from .table import REFERENCES_FILE, RUNS_FILE, collect_tables
 
 RUN_FUNCTIONS = ("train_learner", "evaluate_reference")
 KEYS = ["algorithm", "scale", "obstacles", "variant", "env_steps"]
@@ -42,8 +46,11 @@ def finished_runs(results: Path) -> list[Path]:
     return out
 
 
-def finals(results: Path) -> pd.DataFrame:
+def finals(results: Path, write_tables: bool = False) -> pd.DataFrame:
     runs, refs = collect_tables(finished_runs(results))
+    if write_tables:
+        write_parquet(results / RUNS_FILE, runs)
+        write_parquet(results / REFERENCES_FILE, refs)
     rows = []
     if not runs.empty:
         budget = runs.groupby(["run_key"])["env_steps"].transform("max")
@@ -76,13 +83,15 @@ def to_markdown(df: pd.DataFrame) -> str:
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--results", type=Path, default=Path("results"), help="the results folder (default: results)")
+    p.add_argument("--tables", action="store_true",
+                   help="also write results/runs.parquet and references.parquet of the finished runs")
 
 
 def run(args: argparse.Namespace) -> int:
     results = Path(args.results)
     if not (results / "cache").is_dir():
         raise SystemExit(f"error: {results / 'cache'} does not exist: nothing has run yet")
-    df = finals(results).sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
+    df = finals(results, write_tables=args.tables).sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
     tables = results / "tables"
     write_bytes(tables / "finals.csv", df.to_csv(index=False, float_format="%.4f").encode())
     write_bytes(tables / "finals.md", to_markdown(df).encode())

@@ -111,8 +111,11 @@ def test_figures_regenerate_from_the_published_results_alone(smoke, tmp_path):
 
 def test_finals_lists_every_finished_configuration(smoke):
     results, _ = smoke
-    out = pipeline("finals", "--results", str(results))
+    before = pd.read_parquet(results / "runs.parquet")
+    out = pipeline("finals", "--results", str(results), "--tables")
     assert out.returncode == 0, out.stderr[-2000:]
+    # with every run finished, its tables are the figures stage's
+    pd.testing.assert_frame_equal(pd.read_parquet(results / "runs.parquet"), before)
     finals = pd.read_csv(results / "tables" / "finals.csv")
     # 3 scales x (no obstacles: 3 learners + 3 ablations + 4 intervals; obstacles: 3 learners)
     # and 3 scales x 2 obstacle settings x 2 references
