@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import os
 import shutil
-from pathlib import Path
 
 from pipeline.engine import Profile, Stage, StageContext
 from pipeline.engine.spec import RunSpec
@@ -77,4 +76,4 @@ def publish_recordings(ctx: StageContext) -> None:
 
 
 __all__ = ["SCALES", "ALGORITHMS", "REFERENCES", "TRAIN", "PRETRAIN", "REFERENCE", "COLLECT", "learner_config",
-           "reference_config", "run_name", "publish_recordings", "Profile", "Stage", "RunSpec", "Path"]
+           "reference_config", "run_name", "publish_recordings", "Profile", "Stage", "StageContext", "RunSpec"]
