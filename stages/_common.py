@@ -11,11 +11,9 @@ ablation switches learner.action_mask, learner.death_mask, env.state_mode, hiera
 
 from __future__ import annotations
 
-import os
-import shutil
-
 from pipeline.engine import Profile, Stage, StageContext
 from pipeline.engine.spec import RunSpec
+from pipeline.io import copy_atomic
 
 SCALES = (3, 5, 10)                       # UAVs per team: the paper's three scenarios
 ALGORITHMS = ("hmaddpg", "maddpg", "iddpg")
@@ -69,10 +67,7 @@ def publish_recordings(ctx: StageContext) -> None:
         dst = out / spec.stage / f"{spec.name}.rrd"
         if dst.exists() and dst.stat().st_size == src.stat().st_size and dst.stat().st_mtime >= src.stat().st_mtime:
             continue
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
-        shutil.copyfile(src, tmp)
-        os.replace(tmp, dst)
+        copy_atomic(src, dst)
 
 
 __all__ = ["SCALES", "ALGORITHMS", "REFERENCES", "TRAIN", "PRETRAIN", "REFERENCE", "COLLECT", "learner_config",

@@ -13,8 +13,8 @@ Writes   (after hook, every reproduce) results/runs.parquet, results/references.
 
 from __future__ import annotations
 
-import os
-import shutil
+from pipeline.io import copy_atomic
+from pipeline.report.io import write_text
 
 from . import ablations, baselines, interval_sweep, obstacles, pretrain_skills, train_high
 from ._common import COLLECT, Profile, RunSpec, Stage, StageContext
@@ -44,14 +44,11 @@ def after(ctx: StageContext) -> None:
 
     (spec, rdir), = ctx.runs
     for name in TABLES:
-        _copy(rdir / name, ctx.results / name)
+        copy_atomic(rdir / name, ctx.results / name)
     quality = rdir / "skill_quality.parquet"
     if quality.exists():
-        tables = ctx.results / "tables"
-        tables.mkdir(parents=True, exist_ok=True)
-        tmp = tables / f".skill_quality.csv.{os.getpid()}.tmp"
-        pd.read_parquet(quality).to_csv(tmp, index=False, float_format="%.6g")
-        os.replace(tmp, tables / "skill_quality.csv")
+        write_text(ctx.results / "tables" / "skill_quality.csv",
+                   pd.read_parquet(quality).to_csv(index=False, float_format="%.6g"))
     runs_table, refs = load_runs(ctx.results), load_references(ctx.results)
     built = build_figures(runs_table, refs, ctx.results / "figures", results=ctx.results)
     build_tables(runs_table, refs, ctx.results / "tables")
@@ -59,14 +56,7 @@ def after(ctx: StageContext) -> None:
         print(f"figures: warning: {warning}")
     episode = find_fig4_recording(ctx.results, runs_table)
     if episode is not None:               # the figures stage's own recording: Fig. 4's episode
-        (ctx.results / "recordings" / "figures").mkdir(parents=True, exist_ok=True)
-        _copy(episode, ctx.results / "recordings" / "figures" / "fig4_episode.rrd")
-
-
-def _copy(src, dst) -> None:
-    tmp = dst.with_name(f".{dst.name}.{os.getpid()}.tmp")
-    shutil.copyfile(src, tmp)
-    os.replace(tmp, dst)
+        copy_atomic(episode, ctx.results / "recordings" / "figures" / "fig4_episode.rrd")
 
 
 STAGE = Stage("figures", "1", runs, after=after, doc=__doc__.splitlines()[0])
