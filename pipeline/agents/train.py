@@ -44,6 +44,7 @@ import torch
 from tqdm import tqdm
 
 from pipeline.env import RedView, SwarmBatch, SwarmConfig
+from pipeline.io import sha256_file
 
 from . import HIERARCHICAL, make_learner
 from . import checkpoint as ckpt
@@ -125,9 +126,28 @@ class TrainConfig:
         return cls(**d)
 
 
-def _identity(cfg_dict: dict) -> dict:
-    """The part of a config a checkpoint must match to be resumed (the budget may grow)."""
-    return {k: v for k, v in cfg_dict.items() if k not in ("steps", "record", "keep_checkpoint")}
+def _identity(cfg_dict: dict, skills_sha256: str | None = None) -> dict:
+    """The part of a config a checkpoint must match to be resumed (the budget may grow). With
+    `skills_sha256`, the skills file is matched by its contents instead of its path, so a
+    results folder that was moved (or a copy of it) still resumes."""
+    d = {k: v for k, v in cfg_dict.items() if k not in ("steps", "record", "keep_checkpoint")}
+    if skills_sha256 is not None and d.get("hierarchy"):
+        d["hierarchy"] = {**d["hierarchy"], "skills": skills_sha256}
+    return d
+
+
+def skills_sha256(cfg: TrainConfig) -> str | None:
+    """SHA-256 of the run's skills file (h-MADDPG flying pretrained skills), else None."""
+    skills = cfg.hierarchy.skills if cfg.hierarchy is not None else None
+    return sha256_file(skills) if skills else None
+
+
+def _same_run(saved: dict, cfg: TrainConfig) -> bool:
+    """Whether a checkpoint or final.pt (`saved`) belongs to `cfg`; files written before the
+    skills hash was stored are matched by the skills path."""
+    stored = saved.get("skills_sha256")
+    current = skills_sha256(cfg) if stored is not None else None
+    return _identity(saved["config"], stored) == _identity(cfg.to_dict(), current)
 
 
 class Run:
@@ -189,7 +209,8 @@ class Run:
             self.chunks.append({**entry, "start": start, "stop": b.written})
         self.chunks = [c for c in self.chunks if c["stop"] > oldest]
         ckpt.save({
-            "config": self.cfg.to_dict(), "env_steps": self.env_steps, "credit": self.credit,
+            "config": self.cfg.to_dict(), "skills_sha256": skills_sha256(self.cfg),
+            "env_steps": self.env_steps, "credit": self.credit,
             "updates": self.updates, "update_time": self.update_time, "window": self.window,
             "table": self.table, "learner": self.learner.state_dict(),
             "sample_rng": self.sample_rng.bit_generator.state, "sim": _dump(self.sim.state),
@@ -205,7 +226,7 @@ class Run:
         if not path.exists():
             return False
         d = ckpt.load(path)
-        if _identity(d["config"]) != _identity(self.cfg.to_dict()):
+        if not _same_run(d, self.cfg):
             raise ValueError(f"checkpoint {path} belongs to a different configuration; "
                              f"use another --out or delete {self.ckpt_dir}")
         self.env_steps, self.credit, self.updates = d["env_steps"], d["credit"], d["updates"]
@@ -341,8 +362,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
     table = pd.DataFrame(run.table)
     if cfg.record:
         write_recordings(run, table)
-    ckpt.save({"config": cfg.to_dict(), "env_steps": run.env_steps, "learner": run.learner.state_dict(),
-               "table": run.table}, out / "final.pt")          # written last: the run is complete
+    ckpt.save({"config": cfg.to_dict(), "skills_sha256": skills_sha256(cfg), "env_steps": run.env_steps,
+               "learner": run.learner.state_dict(), "table": run.table}, out / "final.pt")          # written last: the run is complete
     if not cfg.keep_checkpoint:
         shutil.rmtree(run.ckpt_dir, ignore_errors=True)
     return table
@@ -354,7 +375,7 @@ def _finished_table(cfg: TrainConfig, out: Path) -> pd.DataFrame | None:
     if not path.exists():
         return None
     final = ckpt.load(path)
-    if _identity(final["config"]) != _identity(cfg.to_dict()):
+    if not _same_run(final, cfg):
         raise ValueError(f"{path} belongs to a different configuration; use another --out")
     if final["env_steps"] >= cfg.steps:
         return pd.DataFrame(final["table"])

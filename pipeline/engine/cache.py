@@ -93,6 +93,7 @@ class RunState:
     reason: str = ""
     env_steps: int | None = None
     total: int | None = None
+    seconds: float | None = None      # a done run: how long its last attempt took (DONE)
 
 
 def read_progress(rdir: Path) -> dict[str, Any]:
@@ -140,7 +141,7 @@ def inspect(rdir: Path, key: str | None = None, verify: bool = True) -> RunState
             return partial(f"corrupt: output {rel!r} has changed size since DONE was written")
         if verify and sha256_file(path) != entry.get("sha256"):
             return partial(f"corrupt: output {rel!r} does not match its checksum in DONE")
-    return RunState("done", "", done.get("env_steps", steps), total)
+    return RunState("done", "", done.get("env_steps", steps), total, done.get("seconds"))
 
 
 def status(spec: RunSpec, results: str | os.PathLike, verify: bool = True) -> str:

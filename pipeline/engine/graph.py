@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, TextIO
 
-from . import cache
+from . import cache, walltime
 from .executors import Executor, make_executor
 from .profiles import BUDGET_KEYS, Profile, has_path
 from .progress import Progress
@@ -218,13 +218,15 @@ def execute(plan: Plan, results: str | os.PathLike, executor: str | Executor | C
         states = plan_status(plan, results)
         todo = [k for k in plan.runs if states[k].state != "done"]
         summary.cached = len(plan.runs) - len(todo)
-        display = Progress(total=len(plan.runs), done=summary.cached, stream=stream, tty=tty, interval=interval)
-        for key in todo:
-            if states[key].state == "partial" and states[key].reason.startswith("corrupt"):
-                display.note(f"{plan.runs[key].label} ({key}) is {states[key].reason}; running it again")
-        if todo:
-            _run_todo(plan, results, todo, states, executor, jobs, display, command, keep_checkpoints, summary)
-        display.close()
+        with walltime.open_log(results, plan.profile.name, command, enabled=bool(todo)) as log:
+            display = Progress(total=len(plan.runs), done=summary.cached, stream=stream, tty=tty,
+                               interval=interval, log=log)
+            for key in todo:
+                if states[key].state == "partial" and states[key].reason.startswith("corrupt"):
+                    display.note(f"{plan.runs[key].label} ({key}) is {states[key].reason}; running it again")
+            if todo:
+                _run_todo(plan, results, todo, states, executor, jobs, display, command, keep_checkpoints, summary)
+            display.close()
         finished = {r.key for r in summary.ran if r.ok}
         _link_runs(plan, results, [k for k in plan.runs if k not in todo or k in finished])
         if not summary.interrupted:

@@ -8,6 +8,10 @@ On a terminal the block below is redrawn every `interval` seconds:
       baselines/maddpg_5v5_s2          40,000 / 1,000,000 env steps  (4%)   0:00:21
 
 Elsewhere (a log file, CI) it prints one line per change of state and nothing in between.
+
+With `log`, every line of the second kind also goes to that file with a full date, plus a
+heartbeat every `heartbeat` seconds, so a killed invocation's log still says how long it ran
+(to within one heartbeat): `walltime.py` sums these logs into a profile's wall time.
 """
 
 from __future__ import annotations
@@ -20,21 +24,24 @@ from typing import TextIO
 from .cache import read_progress
 
 
-def _clock(seconds: float) -> str:
+def clock(seconds: float) -> str:
     s = int(seconds)
     return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}"
 
 
 class Progress:
     def __init__(self, total: int, done: int = 0, stream: TextIO | None = None, tty: bool | None = None,
-                 interval: float = 2.0, max_rows: int = 20):
+                 interval: float = 2.0, max_rows: int = 20, log: TextIO | None = None,
+                 heartbeat: float = 300.0):
         self.stream = stream or sys.stderr
+        self.log, self.heartbeat = log, heartbeat
         self.tty = self.stream.isatty() if tty is None else tty
         self.total, self.done, self.failed = total, done, 0
         self.interval, self.max_rows = interval, max_rows
         self.running: dict[str, tuple[str, Path, float]] = {}  # key -> (label, run dir, start)
         self.t0 = time.monotonic()
         self._last_draw = 0.0
+        self._last_log = self.t0
         self._drawn = 0
 
     # ---- events ---------------------------------------------------------------------
@@ -58,7 +65,7 @@ class Progress:
     def counts(self) -> str:
         left = self.total - self.done - self.failed - len(self.running)
         return (f"runs: {self.done} done, {len(self.running)} running, {left} left"
-                f"  ({self.failed} failed)  elapsed {_clock(time.monotonic() - self.t0)}")
+                f"  ({self.failed} failed)  elapsed {clock(time.monotonic() - self.t0)}")
 
     def _rows(self) -> list[str]:
         rows = [self.counts()]
@@ -73,7 +80,7 @@ class Progress:
                 what = f"{steps:>11,} / {total:,} env steps ({100 * steps / total:3.0f}%)"
             else:
                 what = f"{steps:>11,} env steps"
-            rows.append(f"  {label:<{width}}  {what}   {_clock(time.monotonic() - start)}")
+            rows.append(f"  {label:<{width}}  {what}   {clock(time.monotonic() - start)}")
         if len(items) > self.max_rows:
             rows.append(f"  ... and {len(items) - self.max_rows} more")
         return rows
@@ -83,7 +90,14 @@ class Progress:
             self.stream.write(f"\x1b[{self._drawn}F\x1b[J")
             self._drawn = 0
 
+    def _log(self, text: str) -> None:
+        if self.log is not None:
+            self.log.write(f"[{time.strftime('%Y-%m-%d %H:%M:%S')}] {text}  [{self.counts()}]\n")
+            self.log.flush()
+            self._last_log = time.monotonic()
+
     def _event(self, text: str) -> None:
+        self._log(text)
         stamp = time.strftime("%H:%M:%S")
         if self.tty:
             self._erase()
@@ -94,10 +108,13 @@ class Progress:
             self.stream.flush()
 
     def tick(self, force: bool = False) -> None:
-        """Redraw the block if on a terminal and `interval` seconds have passed."""
+        """Redraw the block if on a terminal and `interval` seconds have passed; write the
+        log's heartbeat when it is due."""
+        now = time.monotonic()
+        if self.log is not None and now - self._last_log >= self.heartbeat:
+            self._log(f"running: {', '.join(label for label, _, _ in self.running.values()) or 'nothing'}")
         if not self.tty:
             return
-        now = time.monotonic()
         if not force and now - self._last_draw < self.interval:
             return
         self._last_draw = now
@@ -108,6 +125,7 @@ class Progress:
         self._drawn = len(rows)
 
     def close(self) -> None:
+        self._log("finished")
         if self.tty:
             self._erase()
             self.stream.write(self.counts() + "\n")

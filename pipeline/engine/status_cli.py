@@ -4,7 +4,9 @@
 
 It computes the same keys `reproduce` would (same profile, same --set) and looks each run
 directory up; a run counts as done only when its DONE manifest matches its files (--fast
-compares sizes only). Nothing is written.
+compares sizes only). It ends with the profile's wall time so far: the sum over the
+`reproduce` invocations logged in `<results>/logs/<profile>/` (`walltime.py`), and the
+run-seconds of the done runs. Nothing is written.
 """
 
 from __future__ import annotations
@@ -54,4 +56,18 @@ def run(args: argparse.Namespace) -> int:
             st = states[key]
             detail = "  ".join(x for x in (_steps(st), st.reason) if x)
             out.write(f"  {st.state:<8} {plan.runs[key].name:<{width}}  {key}  {detail}".rstrip() + "\n")
+    out.write("\n" + _time_summary(plan, states, args.results) + "\n")
     return 0
+
+
+def _time_summary(plan, states, results) -> str:
+    from .progress import clock
+    from .walltime import invocations, log_dir
+
+    done = [states[k] for k in plan.runs if states[k].state == "done"]
+    run_seconds = sum(st.seconds or 0.0 for st in done)
+    logged = invocations(results, plan.profile.name)
+    wall = sum(inv.seconds for inv in logged)
+    return (f"time: {clock(wall)} of wall time in {len(logged)} reproduce invocation(s) logged in "
+            f"{log_dir(results, plan.profile.name)}/; {clock(run_seconds)} of run time in the "
+            f"{len(done)} done runs")

@@ -150,6 +150,39 @@ def test_interrupted_hmaddpg_run_resumes_to_the_same_weights(tmp_path, tiny_hrun
     assert resumed[cols].equals(full[cols])
 
 
+def test_a_moved_run_resumes_and_other_skills_are_refused(tmp_path, tiny_hrun):
+    """The checkpoint matches the skills file by its SHA-256, not its path: a results folder
+    moved mid-run (skills and run together) resumes to the same weights; a run pointed at
+    different skills is refused."""
+    def config(skills):
+        return tiny_hrun(steps=1800, ckpt_every=600, hierarchy={"skills": str(skills)})
+
+    old = save_skills(SkillNet(hidden=(16,), seed=3), {}, tmp_path / "old" / "skills.pt")
+    full = tmp_path / "full"
+    train(config(old), full, progress=False)
+
+    def crash(env_steps):
+        if env_steps >= 1200:
+            raise Stop
+
+    with pytest.raises(Stop):
+        train(config(old), tmp_path / "old" / "run", progress=False, on_checkpoint=crash)
+    (tmp_path / "old").rename(tmp_path / "moved")
+    moved = tmp_path / "moved"
+    train(config(moved / "skills.pt"), moved / "run", progress=False)
+    assert_same_learner(weights(full), weights(moved / "run"))
+    assert train(config(moved / "skills.pt"), moved / "run", progress=False)["env_steps"].iloc[-1] >= 1800
+
+    other = save_skills(SkillNet(hidden=(16,), seed=4), {}, tmp_path / "other" / "skills.pt")
+    with pytest.raises(Stop):
+        train(config(old.parent.parent / "moved" / "skills.pt"), tmp_path / "cut", progress=False,
+              on_checkpoint=crash)
+    with pytest.raises(ValueError, match="different configuration"):
+        train(config(other), tmp_path / "cut", progress=False)
+    with pytest.raises(ValueError, match="different configuration"):
+        train(config(other), full, progress=False)                # a finished run, too
+
+
 def test_config_round_trip_and_primitive_configs_unchanged(tiny_hrun, tiny_run):
     cfg = tiny_hrun(hierarchy={"reward": "team", "fire_interrupt": False})
     assert TrainConfig.from_dict(cfg.to_dict()) == cfg

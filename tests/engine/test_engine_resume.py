@@ -72,6 +72,9 @@ def test_sigkill_mid_stage_resumes_to_the_same_results(tmp_path, toy_reproduce, 
     for key, step in mid.items():                             # resumed, not restarted
         assert f"resumed at step {step}" in (run_dir(killed, key) / LOG).read_text()
     assert f"{len(done_before)} already done, {len(plan.runs) - len(done_before)} run now" in out
+    killed_log, resumed_log = sorted((killed / "logs" / "smoke").glob("reproduce-*.log"))
+    assert "finished" not in killed_log.read_text() and " start " in killed_log.read_text()
+    assert "finished" in resumed_log.read_text().splitlines()[-1]
 
 
 def test_workers_run_one_thread(tmp_path):

@@ -1,0 +1,72 @@
+"""The wall time of a profile, from the logs `reproduce` leaves in `<results>/logs/<profile>/`.
+
+A profile may take several invocations of `reproduce` (a session ends, the machine restarts;
+the cache resumes the work). Each invocation that has runs to do writes
+`reproduce-<UTC start>.log`: the command, then one line per run started or finished and a
+heartbeat every five minutes, each with the invocation's elapsed time (`progress.py`). The
+wall time of an invocation is the largest elapsed time in its log; killed, it is known to
+within one heartbeat. `python -m pipeline status` prints the sum.
+
+The logs are small text and meant to be committed beside the results they produced.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator, TextIO
+
+LOGS_DIR = "logs"
+_ELAPSED = re.compile(r"elapsed (\d+):(\d\d):(\d\d)")
+_DONE = re.compile(r"runs: (\d+) done")
+
+
+@dataclass(frozen=True)
+class Invocation:
+    log: Path
+    seconds: int          # the largest elapsed time the log records
+    done_at_end: int      # runs of the profile done at its last line
+
+
+def log_dir(results: str | Path, profile: str) -> Path:
+    return Path(results) / LOGS_DIR / profile
+
+
+@contextlib.contextmanager
+def open_log(results: Path, profile: str, command: str, enabled: bool = True) -> Iterator[TextIO | None]:
+    """This invocation's log file (None when not `enabled`: nothing to run, nothing logged)."""
+    if not enabled:
+        yield None
+        return
+    folder = log_dir(results, profile)
+    folder.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
+    path = folder / f"reproduce-{stamp}.log"
+    n = 1
+    while path.exists():                     # two invocations in one second (tests)
+        n += 1
+        path = folder / f"reproduce-{stamp}-{n}.log"
+    with open(path, "a", encoding="utf-8") as f:
+        f.write(f"# {command}\n")
+        f.flush()
+        yield f
+
+
+def invocations(results: str | Path, profile: str) -> list[Invocation]:
+    """Every logged invocation of `profile`, oldest first."""
+    found = []
+    for path in sorted(log_dir(results, profile).glob("reproduce-*.log")):
+        seconds, done = 0, 0
+        for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
+            m = _ELAPSED.search(line)
+            if m:
+                h, mi, s = (int(x) for x in m.groups())
+                seconds = max(seconds, 3600 * h + 60 * mi + s)
+            d = _DONE.search(line)
+            if d:
+                done = int(d.group(1))
+        found.append(Invocation(path, seconds, done))
+    return found
