@@ -28,13 +28,18 @@ COLLECT = "stages.runs:collect_results"
 def learner_config(profile: Profile, algo: str, scale: int, obstacles: bool = False,
                    steps_budget: str = "env_steps", learner: dict | None = None, env: dict | None = None,
                    hierarchy: dict | None = None) -> dict:
-    """The resolved config of one learner run: defaults, the changes given, then the profile."""
+    """The resolved config of one learner run: defaults (for h-MADDPG with the high level's
+    own, HIGH_LEVEL_LEARNER), the changes given, then the profile."""
+    from pipeline.agents import HIERARCHICAL
+    from pipeline.agents.hmaddpg import HIGH_LEVEL_LEARNER
     from pipeline.agents.train import TrainConfig
     from pipeline.env import SwarmConfig
 
     base = TrainConfig(algo=algo, env=SwarmConfig(n_per_team=scale, obstacles=obstacles)).to_dict()
     del base["seed"]                      # the spec's seed
     base["env"].update(env or {})
+    if algo in HIERARCHICAL:
+        base["learner"].update(HIGH_LEVEL_LEARNER)
     base["learner"].update(learner or {})
     if hierarchy:
         base["hierarchy"].update(hierarchy)

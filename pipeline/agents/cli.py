@@ -16,7 +16,7 @@ from pipeline.env import SwarmConfig
 
 from . import HIERARCHICAL, LEARNERS
 from .base import DDPGConfig
-from .hmaddpg import REWARD_MODES, HierarchyConfig
+from .hmaddpg import HIGH_LEVEL_LEARNER, REWARD_MODES, HierarchyConfig
 from .train import TrainConfig
 
 DEFAULTS = TrainConfig()
@@ -81,15 +81,19 @@ def parse_overrides(cls, items: list[str], fixed: tuple[str, ...] = ()) -> dict:
     return values
 
 
-def learner_config(overrides: list[str], **switches) -> DDPGConfig:
-    return DDPGConfig(**{**switches, **parse_overrides(DDPGConfig, overrides)})
+def learner_config(overrides: list[str], algo: str = "maddpg", **switches) -> DDPGConfig:
+    """The learner's hyperparameters: defaults (the high level's own, HIGH_LEVEL_LEARNER, for
+    h-MADDPG), the switches, then --set."""
+    base = dict(HIGH_LEVEL_LEARNER) if algo in HIERARCHICAL else {}
+    return DDPGConfig(**{**base, **switches, **parse_overrides(DDPGConfig, overrides)})
 
 
 def run(args: argparse.Namespace) -> int:
     from .train import train
 
     env = SwarmConfig(n_per_team=args.scale, obstacles=args.obstacles, state_mode=args.state, enemy=args.enemy)
-    learner = learner_config(args.set, action_mask=not args.no_action_mask, death_mask=not args.no_death_mask)
+    learner = learner_config(args.set, args.algo, action_mask=not args.no_action_mask,
+                             death_mask=not args.no_death_mask)
     hierarchy = None
     if args.algo in HIERARCHICAL:
         hierarchy = HierarchyConfig(skills=args.skills, interval=args.interval, fire_interrupt=not args.no_fire_interrupt,

@@ -37,6 +37,14 @@ from .maddpg import MADDPG
 
 REWARD_MODES = ("agent", "team")
 
+HIGH_LEVEL_LEARNER = {"logit_reg": 1e-2}
+"""Where the high level's DDPGConfig differs from the defaults the primitive learners use
+[ours]. The logit penalty (MADDPG reference code: 1e-3) ten times stronger keeps the macro
+softmax exploratory: every h-MADDPG run starts on a plateau near 50% wins where the greedy
+high level flies Cruise and Chase and never Escape, and with 1e-3 some seeds never leave it
+within 1M env steps. Chosen on training seeds 10-13 (never the reported 0-4) from their
+training win rate; the runs are in the README."""
+
 
 @dataclass(frozen=True)
 class HierarchyConfig:

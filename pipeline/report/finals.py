@@ -2,8 +2,9 @@
 configuration and seed, while the graph is still running (or after).
 
 The figures stage needs every run of the profile; this reads whatever learner and reference
-runs are done under results/cache/ (their DONE manifest), labels them from their spec.json as
-the report does, and writes
+runs of the profile's graph (`--profile`, `--set` as for `reproduce`) are done under
+results/cache/ (their DONE manifest), labels them from their spec.json as the report does, and
+writes
 
     results/tables/finals.csv   one row per (algorithm, scale, obstacles, variant): seeds,
                                 each seed's final rate, the mean and its Student-t 95% CI
@@ -11,9 +12,8 @@ the report does, and writes
 
 A learner's final rate is the mean of its last 3 evaluations (Table 1's rule); a reference has
 one evaluation. Runs of different budgets are not mixed: `env_steps` (the budget of the
-learner runs in the row) is part of the key, so a quick run and a paper run of one
-configuration land in two rows. (References are keyed without their episode count: keep
-one profile per results folder, as `reproduce` does.)
+learner runs in the row) is part of the key. Runs the cache still holds from an earlier
+configuration (a changed hyperparameter gives new keys) are not the profile's and are left out.
 
 With `--tables` it also writes results/runs.parquet and references.parquet of those runs, so
 `python -m pipeline figures` draws what is done so far (the figures stage replaces both with
@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 from pathlib import Path
+from typing import Iterable
 
 import pandas as pd
 
@@ -36,18 +37,31 @@ RUN_FUNCTIONS = ("train_learner", "evaluate_reference")
 KEYS = ["algorithm", "scale", "obstacles", "variant", "env_steps"]
 
 
-def finished_runs(results: Path) -> list[Path]:
-    """Run directories under results/cache with a DONE manifest whose run is a learner or a reference."""
+def finished_runs(results: Path, keys: Iterable[str] | None = None) -> list[Path]:
+    """Run directories under results/cache with a DONE manifest whose run is a learner or a
+    reference; with `keys`, only those runs (a profile's graph)."""
+    wanted = None if keys is None else set(keys)
     out = []
     for done in sorted((results / "cache").glob("*/DONE")):
+        if wanted is not None and done.parent.name not in wanted:
+            continue
         spec = json.loads((done.parent / "spec.json").read_text())
         if spec["fn"].rsplit(":", 1)[-1] in RUN_FUNCTIONS:
             out.append(done.parent)
     return out
 
 
-def finals(results: Path, write_tables: bool = False) -> pd.DataFrame:
-    runs, refs = collect_tables(finished_runs(results))
+def profile_keys(profile: str, overrides: list[str] | None = None) -> list[str]:
+    """The run keys of `profile`'s graph (what `reproduce --profile` would run)."""
+    from pipeline.engine import build_plan
+    from pipeline.engine.cli import load_stages
+    from pipeline.engine.profiles import get_profile, parse_overrides
+
+    return list(build_plan(load_stages(), get_profile(profile, parse_overrides(overrides or []))).runs)
+
+
+def finals(results: Path, write_tables: bool = False, keys: Iterable[str] | None = None) -> pd.DataFrame:
+    runs, refs = collect_tables(finished_runs(results, keys))
     if write_tables:
         write_parquet(results / RUNS_FILE, runs)
         write_parquet(results / REFERENCES_FILE, refs)
@@ -85,13 +99,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--results", type=Path, default=Path("results"), help="the results folder (default: results)")
     p.add_argument("--tables", action="store_true",
                    help="also write results/runs.parquet and references.parquet of the finished runs")
+    p.add_argument("--profile", default="paper", help="whose runs (default paper)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="as for reproduce: the graph whose runs are read")
 
 
 def run(args: argparse.Namespace) -> int:
     results = Path(args.results)
     if not (results / "cache").is_dir():
         raise SystemExit(f"error: {results / 'cache'} does not exist: nothing has run yet")
-    df = finals(results, write_tables=args.tables).sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
+    try:
+        keys = profile_keys(args.profile, args.overrides)
+    except ValueError as err:
+        raise SystemExit(f"error: {err}") from None
+    df = finals(results, write_tables=args.tables, keys=keys).sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
     tables = results / "tables"
     write_bytes(tables / "finals.csv", df.to_csv(index=False, float_format="%.4f").encode())
     write_bytes(tables / "finals.md", to_markdown(df).encode())

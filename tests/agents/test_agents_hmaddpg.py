@@ -12,7 +12,7 @@ from pipeline.agents import cli, make_learner
 from pipeline.agents.base import DDPGConfig
 from pipeline.agents.buffer import Batch
 from pipeline.agents.evaluate import evaluate_references
-from pipeline.agents.hmaddpg import HierarchyConfig
+from pipeline.agents.hmaddpg import HIGH_LEVEL_LEARNER, HierarchyConfig
 from pipeline.agents.skills import SkillNet, save_skills
 from pipeline.agents.train import TrainConfig, make_run, train
 from pipeline.env import RedView, SwarmBatch, SwarmConfig, obs_dim
@@ -122,6 +122,7 @@ def test_hmaddpg_run_from_the_cli_writes_the_table_and_labels_macros(tmp_path):
     assert cli.run(parse(argv)) == 0
     final = ckpt.load(out / "final.pt")
     assert final["config"]["hierarchy"]["skills"] == str(skills) and final["config"]["algo"] == "hmaddpg"
+    assert final["config"]["learner"]["logit_reg"] == HIGH_LEVEL_LEARNER["logit_reg"]   # the high level's own
     table = final["table"]
     assert [r["env_steps"] for r in table][0] == 0 and table[-1]["env_steps"] >= 2000 and table[-1]["updates"] > 50
     for col in ("win_rate", "draw_rate", "loss_rate", "mean_return", "kills", "losses", "updates", "loss/critic",

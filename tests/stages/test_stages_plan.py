@@ -94,6 +94,18 @@ def test_budgets_reach_the_configs():
     assert cfg["learner"]["lr_actor"] == 4e-4 and cfg["learner"]["lr_critic"] == 1e-3
     assert cfg["learner"]["gamma"] == 0.95 and cfg["learner"]["batch_size"] == 256
     assert cfg["learner"]["buffer_size"] == 500_000 and cfg["learner"]["update_every"] == 100
+    # every h-MADDPG run (ablations and sweep included) has the high level's own logit penalty,
+    # the baselines the reference code's; --set still overrides it
+    from pipeline.agents.hmaddpg import HIGH_LEVEL_LEARNER
+
+    runs = plan("paper").runs.values()
+    for spec in runs:
+        if spec.config.get("algo") == "hmaddpg":
+            assert spec.config["learner"]["logit_reg"] == HIGH_LEVEL_LEARNER["logit_reg"] == 1e-2, spec.label
+        elif spec.config.get("algo") in ("maddpg", "iddpg"):
+            assert spec.config["learner"]["logit_reg"] == 1e-3, spec.label
+    changed = by_label(plan("paper", **{"learner.logit_reg": 0.05}))["ablations/hmaddpg_3v3_no_death_mask_s0"]
+    assert changed.config["learner"]["logit_reg"] == 0.05
 
 
 def test_a_changed_value_reaches_exactly_the_runs_that_use_it():

@@ -112,7 +112,7 @@ def test_figures_regenerate_from_the_published_results_alone(smoke, tmp_path):
 def test_finals_lists_every_finished_configuration(smoke):
     results, _ = smoke
     before = pd.read_parquet(results / "runs.parquet")
-    out = pipeline("finals", "--results", str(results), "--tables")
+    out = pipeline("finals", "--results", str(results), "--tables", "--profile", "smoke")
     assert out.returncode == 0, out.stderr[-2000:]
     # with every run finished, its tables are the figures stage's
     pd.testing.assert_frame_equal(pd.read_parquet(results / "runs.parquet"), before)
@@ -123,3 +123,7 @@ def test_finals_lists_every_finished_configuration(smoke):
     assert set(finals["seeds"]) == {2}
     assert set(finals.loc[finals["variant"] != "reference", "env_steps"]) == {2000}
     assert "| 10v10 | yes | hmaddpg | default | 2,000 |" in out.stdout
+    # another graph's runs are not these: a changed learner value leaves only the references
+    other = pipeline("finals", "--results", str(results), "--profile", "smoke", "--set", "learner.tau=0.02")
+    assert other.returncode == 0, other.stderr[-2000:]
+    assert "| hmaddpg |" not in other.stdout and "| expert | reference |" in other.stdout
