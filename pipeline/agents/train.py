@@ -363,7 +363,8 @@ def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
     if cfg.record:
         write_recordings(run, table)
     ckpt.save({"config": cfg.to_dict(), "skills_sha256": skills_sha256(cfg), "env_steps": run.env_steps,
-               "learner": run.learner.state_dict(), "table": run.table}, out / "final.pt")          # written last: the run is complete
+               "learner": run.learner.state_dict(), "table": run.table},
+              out / "final.pt")                                 # written last: the run is complete
     if not cfg.keep_checkpoint:
         shutil.rmtree(run.ckpt_dir, ignore_errors=True)
     return table
