@@ -126,12 +126,19 @@ def run(args: argparse.Namespace) -> int:
     if "train" in args.only:
         from pipeline.agents.bench import training_throughput
 
-        print("training (collect + store + updates at the paper's rate, 64 arenas, one thread):")
-        rows = [training_throughput(algo, n, seconds=max(5.0, 5 * args.seconds))
-                for n in (3, 10) for algo in ("iddpg", "maddpg")]
-        table = pd.DataFrame(rows)[["algo", "scale", "env_steps_per_s", "env_steps_per_cpu_s",
-                                    "update_share", "load_avg_1min"]]
+        print("training (collect + store + updates at the paper's rate, 64 arenas):")
+        runs = [(algo, n, 1) for n in (3, 10) for algo in ("iddpg", "maddpg")] + [("maddpg", 10, 2)]
+        rows = [training_throughput(algo, n, seconds=max(5.0, 5 * args.seconds), threads=t)
+                for algo, n, t in runs]
+        table = pd.DataFrame(rows)
+        # the rate if collecting cost nothing: what the updates alone allow at this update rate
+        table["update_bound"] = table.env_steps_per_s / table.update_share
+        table = table[["algo", "scale", "threads", "env_steps_per_s", "env_steps_per_cpu_s",
+                       "update_share", "update_bound", "load_avg_1min"]]
         print(table.to_string(index=False, float_format=lambda v: f"{v:,.2f}" if v < 10 else f"{v:,.0f}"))
-        worst = table[table.scale == 10].env_steps_per_s.min()
-        print(f"\n10v10 training: {worst:,.0f} env-steps/s for the slower learner (goal >= 5,000)")
+        one = table[(table.scale == 10) & (table.threads == 1)]
+        best = table[table.scale == 10].env_steps_per_s.max()
+        print(f"\n10v10 training: {one.env_steps_per_s.min():,.0f} env-steps/s for the slower learner on "
+              f"one thread, {best:,.0f} at best (goal >= 5,000); the updates alone allow "
+              f"{table[table.scale == 10].update_bound.max():,.0f}")
     return 0
