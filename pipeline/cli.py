@@ -21,6 +21,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "status": ("pipeline.engine.status_cli", "done, partial and missing runs per stage"),
     "figures": ("pipeline.report.cli", "regenerate every figure and table from results/"),
     "finals": ("pipeline.report.finals", "final win rates of every finished run in the cache (mid-run too)"),
+    "crashes": ("pipeline.agents.crashes", "how the trained learners' red UAVs are lost with obstacles"),
 }
 
 

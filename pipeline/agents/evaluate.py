@@ -29,12 +29,14 @@ def eval_seed(cfg: SwarmConfig) -> int:
 
 
 def evaluate(cfg: SwarmConfig, policy: Callable[[RedView], np.ndarray],
-             episodes: int = EVAL_EPISODES, seed: int | None = None) -> dict[str, float]:
+             episodes: int = EVAL_EPISODES, seed: int | None = None,
+             on_step: Callable | None = None) -> dict[str, float]:
     """Play `episodes` episodes (one per arena) with `policy(view) -> actions [E, n]`.
 
     Returns rates of red wins/draws/losses, the mean per-UAV return (the red team's summed
     extrinsic reward over the episode divided by n), mean kills (blue UAVs destroyed), mean
-    losses (red UAVs destroyed) and the mean episode length.
+    losses (red UAVs destroyed) and the mean episode length. `on_step(out)` sees every
+    simulator step (`StepOut`; arenas whose episode is over stand still in it).
     """
     seed = eval_seed(cfg) if seed is None else seed
     sim = SwarmBatch(cfg, num_envs=episodes, seed=seed, autoreset=False)
@@ -47,6 +49,8 @@ def evaluate(cfg: SwarmConfig, policy: Callable[[RedView], np.ndarray],
     length = np.zeros(episodes)
     while not finished.all():
         out = sim.step(np.asarray(policy(view), np.int64))
+        if on_step is not None:
+            on_step(out)
         ret += np.where(finished, 0.0, out.reward.sum(1))
         new = out.done & ~finished
         outcome[new], kills[new], losses[new], length[new] = (
@@ -61,10 +65,12 @@ def evaluate(cfg: SwarmConfig, policy: Callable[[RedView], np.ndarray],
 
 
 def evaluate_macro(cfg: SwarmConfig, policy: Callable, low_level: Callable, episodes: int = EVAL_EPISODES,
-                   seed: int | None = None, interval: int = 5, fire_interrupt: bool = True) -> dict[str, float]:
+                   seed: int | None = None, interval: int = 5, fire_interrupt: bool = True,
+                   on_step: Callable | None = None) -> dict[str, float]:
     """`evaluate` for a macro policy `policy(view: MacroView) -> macros [E, n]` over a low level:
     the same episodes (arena e's episode 0 of the same stream), the same statistics, plus
-    `macro/<name>`, the share of live agent-decisions given to each macro."""
+    `macro/<name>`, the share of live agent-decisions given to each macro. `on_step(step.out)`
+    sees every primitive step, as in `evaluate`."""
     from pipeline.macro import MACRO_NAMES, NUM_MACROS, MacroBatch
 
     seed = eval_seed(cfg) if seed is None else seed
@@ -77,7 +83,7 @@ def evaluate_macro(cfg: SwarmConfig, policy: Callable, low_level: Callable, epis
     out = None
     while not finished.all():
         macros = np.asarray(policy(view), np.int64)
-        out = sim.step(macros, low_level)
+        out = sim.step(macros, low_level, None if on_step is None else lambda step: on_step(step.out))
         live = view.alive & ~finished[:, None]
         counts += np.bincount(out.macro[live], minlength=NUM_MACROS)
         ret += np.where(finished, 0.0, out.reward.sum(1))

@@ -127,3 +127,26 @@ def test_finals_lists_every_finished_configuration(smoke):
     other = pipeline("finals", "--results", str(results), "--profile", "smoke", "--set", "learner.tau=0.02")
     assert other.returncode == 0, other.stderr[-2000:]
     assert "| hmaddpg |" not in other.stdout and "| expert | reference |" in other.stdout
+
+
+def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkeypatch):
+    results, _ = smoke
+    out = pipeline("crashes", "--results", str(results), "--profile", "smoke")
+    assert out.returncode == 0, out.stderr[-2000:]
+    df = pd.read_csv(results / "tables" / "crashes.csv")
+    # 3 scales x 3 learners x 2 seeds, each replayed to exactly its last evaluation (or an error)
+    assert len(df) == 18 and set(df["algorithm"]) == {"hmaddpg", "maddpg", "iddpg"}
+    runs = pd.read_parquet(results / "runs.parquet")
+    last = runs.sort_values("env_steps").groupby("run_key").last()
+    assert (df["win_rate"].to_numpy() == last.loc[df["run_key"], "win_rate"].to_numpy()).all()
+    assert (df["red_crashed"] <= df["red_lost"]).all() and (df["blue_crashed"] <= df["blue_lost"]).all()
+    assert "| 10v10 | hmaddpg | 2 |" in out.stdout
+
+    # a replay that does not reproduce the last evaluation is refused, naming the run
+    from pipeline.agents import crashes
+
+    run_dir = results / "cache" / df.loc[df["algorithm"] == "maddpg", "run_key"].iloc[0]
+    real = crashes.evaluate
+    monkeypatch.setattr(crashes, "evaluate", lambda *a, **k: {**real(*a, **k), "win_rate": -1.0})
+    with pytest.raises(ValueError, match=f"{run_dir.name}.*last evaluation"):
+        crashes.replay(run_dir)

@@ -1,0 +1,120 @@
+"""`python -m pipeline crashes`: how the trained learners' red UAVs are lost with obstacles.
+
+The paper explains h-MADDPG's drop at 10v10 with obstacles by crowding: "some UAVs inevitably
+collide with obstacles". This measures it. For every finished learner run of the profile's
+graph with obstacles (`--profile`, `--set` as for `reproduce`), it loads the run's final
+weights (`final.pt`), plays its greedy policy on the same 100 evaluation episodes the run was
+evaluated on, and counts per episode the red and blue UAVs lost, and how many of them flew into
+an obstacle. The replayed win rate must equal the run's last evaluation (same weights, same
+episodes): a mismatch is an error, not a row. Writes
+
+    results/tables/crashes.csv   one row per run: algorithm, scale, seed, win rate, red and
+                                 blue UAVs lost and crashed per episode
+    results/tables/crashes.md    per (algorithm, scale): means over seeds, Student-t 95% CI
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import HIERARCHICAL, make_learner
+from . import checkpoint as ckpt
+from .evaluate import evaluate, evaluate_macro
+from .hmaddpg import high_view
+from .hrun import low_level_of
+from .train import TrainConfig
+
+
+def replay(run_dir: Path) -> dict:
+    """The final greedy policy of the run in `run_dir` on its evaluation episodes."""
+    cfg = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
+    final = ckpt.load(run_dir / "final.pt")
+    h = cfg.hierarchy
+    options = {"smdp_discount": h.smdp_discount} if cfg.algo in HIERARCHICAL else {}
+    learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **options)
+    learner.load_state_dict(final["learner"])
+    n = cfg.env.n_per_team
+    crashed = np.zeros(2)                                     # red, blue, summed over the episodes
+
+    def count(out) -> None:                                    # standing arenas crash nobody
+        crashed[:] += out.transition.crashed[:, :n].sum(), out.transition.crashed[:, n:].sum()
+
+    if cfg.algo in HIERARCHICAL:
+        stats = evaluate_macro(cfg.env, lambda v: learner.act(high_view(v), explore=False), low_level_of(h.skills),
+                               cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt, on_step=count)
+    else:
+        stats = evaluate(cfg.env, lambda v: learner.act(v, explore=False), cfg.eval_episodes, on_step=count)
+    last = final["table"][-1]
+    if stats["win_rate"] != last["win_rate"] or stats["losses"] != last["losses"]:
+        raise ValueError(f"{run_dir}: replaying final.pt gives win rate {stats['win_rate']} and "
+                         f"{stats['losses']} red losses, its last evaluation {last['win_rate']} and {last['losses']}")
+    episodes = cfg.eval_episodes
+    return {"algorithm": cfg.algo, "scale": n, "seed": cfg.seed, "env_steps": final["env_steps"],
+            "episodes": episodes, "win_rate": stats["win_rate"], "red_lost": stats["losses"],
+            "red_crashed": float(crashed[0]) / episodes, "blue_lost": stats["kills"],
+            "blue_crashed": float(crashed[1]) / episodes,
+            "run_key": run_dir.name}
+
+
+def crash_table(results: Path, keys) -> pd.DataFrame:
+    from pipeline.report.finals import finished_runs
+
+    rows = []
+    for run_dir in finished_runs(results, keys):
+        if (run_dir / "final.pt").exists():
+            cfg = json.loads((run_dir / "config.json").read_text())
+            if cfg["env"]["obstacles"]:
+                rows.append(replay(run_dir))
+    return pd.DataFrame(rows).sort_values(["scale", "algorithm", "seed"], kind="stable", ignore_index=True)
+
+
+def to_markdown(df: pd.DataFrame) -> str:
+    from pipeline.report import stats
+
+    def cell(values, rate: bool = False) -> str:
+        # counts are bounded below only; a rate by [0, 1]
+        mean, low, high, _ = stats.t_interval(np.asarray(values, float), bounds=(0.0, 1.0 if rate else np.inf))
+        return f"{mean:.2f} [{low:.2f}, {high:.2f}]"
+
+    lines = ["# How red UAVs are lost with obstacles (`python -m pipeline crashes`)", "",
+             "Final greedy policy of each run on its 100 evaluation episodes; per episode, mean over "
+             "seeds [Student-t 95% CI].", "",
+             "| scale | algorithm | seeds | win rate | red lost | red crashed | share of red losses from crashes | blue lost | blue crashed |",
+             "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for (scale, algo), part in df.groupby(["scale", "algorithm"], sort=True):
+        share = part.red_crashed.sum() / max(part.red_lost.sum(), 1e-12)
+        lines.append(f"| {scale}v{scale} | {algo} | {len(part)} | {cell(part.win_rate, rate=True)} | {cell(part.red_lost)} | "
+                     f"{cell(part.red_crashed)} | {share:.0%} | {cell(part.blue_lost)} | {cell(part.blue_crashed)} |")
+    return "\n".join(lines) + "\n"
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--results", type=Path, default=Path("results"), help="the results folder (default: results)")
+    p.add_argument("--profile", default="paper", help="whose runs (default paper)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="as for reproduce: the graph whose runs are read")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pipeline.report.finals import profile_keys
+    from pipeline.report.io import write_bytes
+
+    results = Path(args.results)
+    if not (results / "cache").is_dir():
+        raise SystemExit(f"error: {results / 'cache'} does not exist: nothing has run yet")
+    try:
+        df = crash_table(results, profile_keys(args.profile, args.overrides))
+    except (ValueError, ckpt.CheckpointError) as err:
+        raise SystemExit(f"error: {err}") from None
+    if df.empty:
+        raise SystemExit("error: no finished learner run with obstacles in this profile's graph")
+    tables = results / "tables"
+    write_bytes(tables / "crashes.csv", df.to_csv(index=False, float_format="%.4f").encode())
+    write_bytes(tables / "crashes.md", to_markdown(df).encode())
+    print(to_markdown(df), end="")
+    return 0
