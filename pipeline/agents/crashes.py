@@ -70,6 +70,8 @@ def crash_table(results: Path, keys) -> pd.DataFrame:
             cfg = json.loads((run_dir / "config.json").read_text())
             if cfg["env"]["obstacles"]:
                 rows.append(replay(run_dir))
+    if not rows:
+        return pd.DataFrame()
     return pd.DataFrame(rows).sort_values(["scale", "algorithm", "seed"], kind="stable", ignore_index=True)
 
 
@@ -94,21 +96,17 @@ def to_markdown(df: pd.DataFrame) -> str:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--results", type=Path, default=Path("results"), help="the results folder (default: results)")
-    p.add_argument("--profile", default="paper", help="whose runs (default paper)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="as for reproduce: the graph whose runs are read")
+    from pipeline.report.finals import add_graph_arguments
+    add_graph_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.report.finals import profile_keys
+    from pipeline.report.finals import graph_of
     from pipeline.report.io import write_bytes
 
-    results = Path(args.results)
-    if not (results / "cache").is_dir():
-        raise SystemExit(f"error: {results / 'cache'} does not exist: nothing has run yet")
+    results, keys = graph_of(args)
     try:
-        df = crash_table(results, profile_keys(args.profile, args.overrides))
+        df = crash_table(results, keys)
     except (ValueError, ckpt.CheckpointError) as err:
         raise SystemExit(f"error: {err}") from None
     if df.empty:

@@ -95,23 +95,33 @@ def to_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def add_arguments(p: argparse.ArgumentParser) -> None:
+def add_graph_arguments(p: argparse.ArgumentParser) -> None:
+    """--results, --profile and --set: which cache, and which graph's runs in it."""
     p.add_argument("--results", type=Path, default=Path("results"), help="the results folder (default: results)")
-    p.add_argument("--tables", action="store_true",
-                   help="also write results/runs.parquet and references.parquet of the finished runs")
     p.add_argument("--profile", default="paper", help="whose runs (default paper)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="as for reproduce: the graph whose runs are read")
 
 
-def run(args: argparse.Namespace) -> int:
+def graph_of(args: argparse.Namespace) -> tuple[Path, list[str]]:
+    """(results folder, run keys of the graph) from `add_graph_arguments`' options."""
     results = Path(args.results)
     if not (results / "cache").is_dir():
         raise SystemExit(f"error: {results / 'cache'} does not exist: nothing has run yet")
     try:
-        keys = profile_keys(args.profile, args.overrides)
+        return results, profile_keys(args.profile, args.overrides)
     except ValueError as err:
         raise SystemExit(f"error: {err}") from None
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_graph_arguments(p)
+    p.add_argument("--tables", action="store_true",
+                   help="also write results/runs.parquet and references.parquet of the finished runs")
+
+
+def run(args: argparse.Namespace) -> int:
+    results, keys = graph_of(args)
     df = finals(results, write_tables=args.tables, keys=keys).sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
     tables = results / "tables"
     write_bytes(tables / "finals.csv", df.to_csv(index=False, float_format="%.4f").encode())
