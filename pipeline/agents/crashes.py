@@ -86,7 +86,7 @@ def to_markdown(df: pd.DataFrame) -> str:
     lines = ["# How red UAVs are lost with obstacles (`python -m pipeline crashes`)", "",
              "Final greedy policy of each run on its 100 evaluation episodes; per episode, mean over "
              "seeds [Student-t 95% CI].", "",
-             "| scale | algorithm | seeds | win rate | red lost | red crashed | share of red losses from crashes | blue lost | blue crashed |",
+             "| scale | algorithm | seeds | win rate (last evaluation) | red lost | red crashed | share of red losses from crashes | blue lost | blue crashed |",
              "| --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
     for (scale, algo), part in df.groupby(["scale", "algorithm"], sort=True):
         share = part.red_crashed.sum() / max(part.red_lost.sum(), 1e-12)
