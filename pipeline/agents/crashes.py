@@ -6,10 +6,14 @@ graph with obstacles (`--profile`, `--set` as for `reproduce`), it loads the run
 weights (`final.pt`), plays its greedy policy on the same 100 evaluation episodes the run was
 evaluated on, and counts per episode the red and blue UAVs lost, and how many of them flew into
 an obstacle. The replayed win rate must equal the run's last evaluation (same weights, same
-episodes): a mismatch is an error, not a row. Writes
+episodes): a mismatch is an error, not a row. The macro references with obstacles (the expert
+and random rules over the seed's skills, and over the scripted low level) are replayed the same
+way against their recorded tables, which separates what the skills cost from what the learned
+high level adds. Writes
 
-    results/tables/crashes.csv   one row per run: algorithm, scale, seed, win rate, red and
-                                 blue UAVs lost and crashed per episode
+    results/tables/crashes.csv   one row per run (a reference: per low level): algorithm,
+                                 scale, seed, win rate, red and blue UAVs lost and crashed
+                                 per episode
     results/tables/crashes.md    per (algorithm, scale): means over seeds, Student-t 95% CI
 """
 
@@ -39,26 +43,58 @@ def replay(run_dir: Path) -> dict:
     learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **options)
     learner.load_state_dict(final["learner"])
     n = cfg.env.n_per_team
-    crashed = np.zeros(2)                                     # red, blue, summed over the episodes
-
-    def count(out) -> None:                                    # standing arenas crash nobody
-        crashed[:] += out.transition.crashed[:, :n].sum(), out.transition.crashed[:, n:].sum()
-
+    crashed, count = _crash_counter(n)
     if cfg.algo in HIERARCHICAL:
         stats = evaluate_macro(cfg.env, lambda v: learner.act(high_view(v), explore=False), low_level_of(h.skills),
                                cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt, on_step=count)
     else:
         stats = evaluate(cfg.env, lambda v: learner.act(v, explore=False), cfg.eval_episodes, on_step=count)
-    last = final["table"][-1]
-    if stats["win_rate"] != last["win_rate"] or stats["losses"] != last["losses"]:
-        raise ValueError(f"{run_dir}: replaying final.pt gives win rate {stats['win_rate']} and "
-                         f"{stats['losses']} red losses, its last evaluation {last['win_rate']} and {last['losses']}")
-    episodes = cfg.eval_episodes
-    return {"algorithm": cfg.algo, "scale": n, "seed": cfg.seed, "env_steps": final["env_steps"],
-            "episodes": episodes, "win_rate": stats["win_rate"], "red_lost": stats["losses"],
-            "red_crashed": float(crashed[0]) / episodes, "blue_lost": stats["kills"],
-            "blue_crashed": float(crashed[1]) / episodes,
-            "run_key": run_dir.name}
+    _check(run_dir, "final.pt", stats, final["table"][-1])
+    return _row(cfg.algo, n, cfg.seed, final["env_steps"], cfg.eval_episodes, stats, crashed, run_dir)
+
+
+def replay_reference(run_dir: Path) -> list[dict]:
+    """A macro reference run: its policy over the seed's skills and over the scripted low level."""
+    from pipeline.env import SwarmConfig
+    from pipeline.macro import REFERENCES, scripted_low_level
+
+    from .skills import load_skills
+
+    spec = json.loads((run_dir / "spec.json").read_text())
+    config, name = spec["config"], spec["config"]["policy"]
+    env = SwarmConfig.from_dict(config["env"])
+    skills = load_skills(run_dir.parent / spec["inputs"]["skills"] / "skills.pt")
+    rows = []
+    for low, recorded, label in ((skills, "metrics.parquet", name),
+                                 (scripted_low_level, "scripted.parquet", f"{name} (scripted low level)")):
+        crashed, count = _crash_counter(env.n_per_team)
+        stats = evaluate_macro(env, lambda v: REFERENCES[name](env, v.swarm, v.macro_mask), low,
+                               int(config["eval_episodes"]), interval=int(config["interval"]),
+                               fire_interrupt=bool(config["fire_interrupt"]), on_step=count)
+        _check(run_dir, recorded, stats, pd.read_parquet(run_dir / recorded).iloc[0])
+        rows.append(_row(label, env.n_per_team, spec["seed"], 0, int(config["eval_episodes"]), stats, crashed, run_dir))
+    return rows
+
+
+def _crash_counter(n: int):
+    """(totals [red, blue], on_step callback adding each step's crashes to them)."""
+    crashed = np.zeros(2)
+
+    def count(out) -> None:                                    # standing arenas crash nobody
+        crashed[:] += out.transition.crashed[:, :n].sum(), out.transition.crashed[:, n:].sum()
+    return crashed, count
+
+
+def _check(run_dir: Path, recorded: str, stats: dict, want) -> None:
+    if stats["win_rate"] != want["win_rate"] or stats["losses"] != want["losses"]:
+        raise ValueError(f"{run_dir}: the replay gives win rate {stats['win_rate']} and {stats['losses']} red "
+                         f"losses, {recorded}'s last evaluation {want['win_rate']} and {want['losses']}")
+
+
+def _row(algorithm: str, n: int, seed: int, env_steps: int, episodes: int, stats: dict, crashed, run_dir: Path) -> dict:
+    return {"algorithm": algorithm, "scale": n, "seed": seed, "env_steps": env_steps, "episodes": episodes,
+            "win_rate": stats["win_rate"], "red_lost": stats["losses"], "red_crashed": float(crashed[0]) / episodes,
+            "blue_lost": stats["kills"], "blue_crashed": float(crashed[1]) / episodes, "run_key": run_dir.name}
 
 
 def crash_table(results: Path, keys) -> pd.DataFrame:
@@ -66,10 +102,13 @@ def crash_table(results: Path, keys) -> pd.DataFrame:
 
     rows = []
     for run_dir in finished_runs(results, keys):
-        if (run_dir / "final.pt").exists():
-            cfg = json.loads((run_dir / "config.json").read_text())
-            if cfg["env"]["obstacles"]:
-                rows.append(replay(run_dir))
+        spec = json.loads((run_dir / "spec.json").read_text())
+        if not spec["config"]["env"]["obstacles"]:
+            continue
+        if spec["fn"].endswith(":evaluate_reference"):
+            rows += replay_reference(run_dir)
+        else:
+            rows.append(replay(run_dir))
     if not rows:
         return pd.DataFrame()
     return pd.DataFrame(rows).sort_values(["scale", "algorithm", "seed"], kind="stable", ignore_index=True)

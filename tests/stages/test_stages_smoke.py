@@ -133,13 +133,20 @@ def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkey
     results, _ = smoke
     out = pipeline("crashes", "--results", str(results), "--profile", "smoke")
     assert out.returncode == 0, out.stderr[-2000:]
-    df = pd.read_csv(results / "tables" / "crashes.csv")
-    # 3 scales x 3 learners x 2 seeds, each replayed to exactly its last evaluation (or an error)
-    assert len(df) == 18 and set(df["algorithm"]) == {"hmaddpg", "maddpg", "iddpg"}
+    table = pd.read_csv(results / "tables" / "crashes.csv")
+    # 3 scales x 2 seeds x (3 learners + 2 references over 2 low levels), each replayed to
+    # exactly its recorded evaluation (or an error)
+    assert len(table) == 3 * 2 * (3 + 2 * 2)
+    assert set(table["algorithm"]) == {"hmaddpg", "maddpg", "iddpg", "expert", "random",
+                                       "expert (scripted low level)", "random (scripted low level)"}
+    df = table[table["algorithm"].isin(["hmaddpg", "maddpg", "iddpg"])]
     runs = pd.read_parquet(results / "runs.parquet")
     last = runs.sort_values("env_steps").groupby("run_key").last()
     assert (df["win_rate"].to_numpy() == last.loc[df["run_key"], "win_rate"].to_numpy()).all()
-    assert (df["red_crashed"] <= df["red_lost"]).all() and (df["blue_crashed"] <= df["blue_lost"]).all()
+    refs = pd.read_parquet(results / "references.parquet")
+    expert = table[table["algorithm"] == "expert"].merge(refs, on="run_key", suffixes=("", "_recorded"))
+    assert len(expert) == 6 and (expert["win_rate"] == expert["win_rate_recorded"]).all()
+    assert (table["red_crashed"] <= table["red_lost"]).all() and (table["blue_crashed"] <= table["blue_lost"]).all()
     assert "| 10v10 | hmaddpg | 2 |" in out.stdout
 
     # a replay that does not reproduce the last evaluation is refused, naming the run
