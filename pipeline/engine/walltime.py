@@ -22,6 +22,7 @@ from typing import Iterator, TextIO
 LOGS_DIR = "logs"
 _ELAPSED = re.compile(r"elapsed (\d+):(\d\d):(\d\d)")
 _DONE = re.compile(r"runs: (\d+) done")
+_NAME = re.compile(r"reproduce-(\d{8}-\d{6})(?:-(\d+))?\.log")
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,15 @@ class Invocation:
 
 def log_dir(results: str | Path, profile: str) -> Path:
     return Path(results) / LOGS_DIR / profile
+
+
+def log_files(results: str | Path, profile: str) -> list[Path]:
+    """The invocations' logs, oldest first. Not by name: the second invocation of a second is
+    `...-2.log`, which sorts before the first's `....log`."""
+    def start(path: Path) -> tuple[str, int]:
+        m = _NAME.fullmatch(path.name)
+        return (m.group(1), int(m.group(2) or 1)) if m else (path.name, 0)
+    return sorted(log_dir(results, profile).glob("reproduce-*.log"), key=start)
 
 
 @contextlib.contextmanager
@@ -58,7 +68,7 @@ def open_log(results: Path, profile: str, command: str, enabled: bool = True) ->
 def invocations(results: str | Path, profile: str) -> list[Invocation]:
     """Every logged invocation of `profile`, oldest first."""
     found = []
-    for path in sorted(log_dir(results, profile).glob("reproduce-*.log")):
+    for path in log_files(results, profile):
         seconds, done = 0, 0
         for line in path.read_text(encoding="utf-8", errors="replace").splitlines():
             m = _ELAPSED.search(line)

@@ -14,6 +14,7 @@ from pathlib import Path
 from pipeline.engine import build_plan, get_profile, plan_status
 from pipeline.engine.cache import CKPT, DONE, LOG, run_dir
 from pipeline.engine.toy import SLEEP_ENV
+from pipeline.engine.walltime import log_files
 
 REPO = Path(__file__).resolve().parents[2]
 STEPS = 6  # toy_stages() default
@@ -72,7 +73,7 @@ def test_sigkill_mid_stage_resumes_to_the_same_results(tmp_path, toy_reproduce, 
     for key, step in mid.items():                             # resumed, not restarted
         assert f"resumed at step {step}" in (run_dir(killed, key) / LOG).read_text()
     assert f"{len(done_before)} already done, {len(plan.runs) - len(done_before)} run now" in out
-    killed_log, resumed_log = sorted((killed / "logs" / "smoke").glob("reproduce-*.log"))
+    killed_log, resumed_log = log_files(killed, "smoke")
     assert "finished" not in killed_log.read_text() and " start " in killed_log.read_text()
     assert "finished" in resumed_log.read_text().splitlines()[-1]
 

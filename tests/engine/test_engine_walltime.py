@@ -5,7 +5,7 @@ from __future__ import annotations
 import io
 
 from pipeline.engine.progress import Progress
-from pipeline.engine.walltime import invocations, log_dir
+from pipeline.engine.walltime import invocations, log_dir, log_files, open_log
 
 
 def test_each_reproduce_with_work_leaves_one_log(tmp_path, toy_reproduce):
@@ -65,3 +65,17 @@ def test_status_ends_with_the_time_so_far(tmp_path, toy_reproduce, capsys):
     last = capsys.readouterr().out.strip().splitlines()[-1]
     assert last.startswith("time: 0:00:") and "1 reproduce invocation(s) logged" in last
     assert f"in the {len(plan.runs)} done runs" in last
+
+
+def test_two_invocations_in_one_second_keep_their_order(tmp_path, monkeypatch):
+    import time
+
+    frozen = time.gmtime()
+    monkeypatch.setattr(time, "gmtime", lambda *a: frozen)       # every invocation starts in this second
+    for k in range(1, 12):
+        with open_log(tmp_path, "smoke", f"invocation {k}") as f:
+            f.write(f"[00:00:00] finished  [runs: {k} done, 0 running, 0 left  elapsed 0:00:0{k % 10}]\n")
+    names = [p.name for p in log_files(tmp_path, "smoke")]
+    assert len(names) == 11 and names[0].endswith(time.strftime("%H%M%S.log", frozen))
+    assert names[1].endswith("-2.log") and names[-1].endswith("-11.log")   # not name order: -11 < -2 < .log
+    assert [inv.done_at_end for inv in invocations(tmp_path, "smoke")] == list(range(1, 12))
