@@ -54,6 +54,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     h.add_argument("--smdp-discount", action="store_true", help="gamma^k targets instead of eq. 7's gamma")
     h.add_argument("--reward", choices=REWARD_MODES, default=HDEFAULTS.reward,
                    help="each UAV's own reward (paper) or the team's mean")
+    h.add_argument("--obstacle-guard", action="store_true",
+                   help="the scripted obstacle swerve overrides the skills where it applies [ours, off]")
 
 
 def parse_overrides(cls, items: list[str], fixed: tuple[str, ...] = ()) -> dict:
@@ -97,7 +99,8 @@ def run(args: argparse.Namespace) -> int:
     hierarchy = None
     if args.algo in HIERARCHICAL:
         hierarchy = HierarchyConfig(skills=args.skills, interval=args.interval, fire_interrupt=not args.no_fire_interrupt,
-                                    smdp_discount=args.smdp_discount, reward=args.reward)
+                                    smdp_discount=args.smdp_discount, reward=args.reward,
+                                    obstacle_guard=args.obstacle_guard)
     elif args.skills is not None:
         raise SystemExit(f"--skills is for --algo {'/'.join(HIERARCHICAL)}")
     cfg = TrainConfig(algo=args.algo, seed=args.seed, steps=args.steps, num_envs=args.num_envs,

@@ -45,7 +45,7 @@ def replay(run_dir: Path) -> dict:
     n = cfg.env.n_per_team
     crashed, count = _crash_counter(n)
     if cfg.algo in HIERARCHICAL:
-        stats = evaluate_macro(cfg.env, lambda v: learner.act(high_view(v), explore=False), low_level_of(h.skills),
+        stats = evaluate_macro(cfg.env, lambda v: learner.act(high_view(v), explore=False), low_level_of(h.skills, h.obstacle_guard),
                                cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt, on_step=count)
     else:
         stats = evaluate(cfg.env, lambda v: learner.act(v, explore=False), cfg.eval_episodes, on_step=count)

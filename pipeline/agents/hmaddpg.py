@@ -63,12 +63,20 @@ class HierarchyConfig:
     reward: str = "agent"
     """"agent": each UAV's own extrinsic reward (paper); "team": every UAV gets the team's mean
     [ours, an option: DESIGN.md's prototype collapsed to all-escape draws with per-agent reward]."""
+    obstacle_guard: bool = False
+    """The scripted low level's obstacle swerve overrides the skills' action wherever it applies
+    and the macro's subset allows the turn (`pipeline.macro.with_obstacle_guard`) [ours, an
+    option, off: the pretrained skills fly about one h-MADDPG UAV in ten into an obstacle per
+    episode]. Left out of the config dict when off, so the cache keys of runs made before it
+    existed still hold (`TrainConfig.to_dict`)."""
 
     def __post_init__(self) -> None:
         if isinstance(self.interval, bool) or not isinstance(self.interval, int) or self.interval < 1:
             raise ValueError(f"HierarchyConfig.interval must be a positive integer, got {self.interval!r}")
         if self.reward not in REWARD_MODES:
             raise ValueError(f"HierarchyConfig.reward must be one of {REWARD_MODES}, got {self.reward!r}")
+        if not isinstance(self.obstacle_guard, bool):
+            raise ValueError(f"HierarchyConfig.obstacle_guard must be a bool, got {self.obstacle_guard!r}")
         if self.skills is not None and not isinstance(self.skills, str):
             object.__setattr__(self, "skills", str(self.skills))
 

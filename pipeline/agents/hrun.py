@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.env.observe import red_view
-from pipeline.macro import MacroBatch, MacroController, scripted_low_level
+from pipeline.macro import MacroBatch, MacroController, scripted_low_level, with_obstacle_guard
 
 from .evaluate import evaluate_macro
 from .hmaddpg import high_view, interval_reward
@@ -33,9 +33,11 @@ from .skills import load_skills
 from .train import Run, TrainConfig, _restore, make_learner, train_sim_seed
 
 
-def low_level_of(skills: str | None):
-    """The frozen low level: the skills file's networks, or the scripted controller for None."""
-    return scripted_low_level if skills is None else load_skills(skills)
+def low_level_of(skills: str | None, obstacle_guard: bool = False):
+    """The frozen low level: the skills file's networks, or the scripted controller for None;
+    with `obstacle_guard`, under the scripted obstacle swerve (`HierarchyConfig.obstacle_guard`)."""
+    low = scripted_low_level if skills is None else load_skills(skills)
+    return with_obstacle_guard(low) if obstacle_guard else low
 
 
 class HRun(Run):
@@ -43,7 +45,7 @@ class HRun(Run):
 
     def __init__(self, cfg: TrainConfig, out: Path):
         self.hcfg = cfg.hierarchy
-        self.low_level = low_level_of(self.hcfg.skills)
+        self.low_level = low_level_of(self.hcfg.skills, self.hcfg.obstacle_guard)
         super().__init__(cfg, out)
 
     def setup_sim(self) -> None:

@@ -108,6 +108,8 @@ class TrainConfig:
         d = json.loads(json.dumps(dataclasses.asdict(self)))
         if d["hierarchy"] is None:          # primitive learners: the same dict as before it existed
             del d["hierarchy"]
+        elif not d["hierarchy"]["obstacle_guard"]:    # likewise for a switch added later, when off
+            del d["hierarchy"]["obstacle_guard"]
         return d
 
     @classmethod

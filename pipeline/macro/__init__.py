@@ -13,10 +13,10 @@ from .macros import (CHASE, CRUISE, ESCAPE, FIRE, MACRO_NAMES, NUM_MACROS, SUBSE
                      intrinsic_reward, low_level_mask, macro_mask, macro_targets)
 from .references import REFERENCES, ExpertRules, chase_fire, escape_then_chase, expert, random_policy
 from .runner import MacroBatch, MacroController, MacroStepOut, MacroView, PrimitiveStep
-from .scripted import scripted_low_level
+from .scripted import scripted_low_level, with_obstacle_guard
 
 __all__ = ["CHASE", "CRUISE", "ESCAPE", "FIRE", "INTRINSIC_DIM", "INTRINSIC_FEATURES", "MACRO_NAMES",
            "NUM_MACROS", "REFERENCES", "SUBSETS", "SUPPORT", "ExpertRules", "MacroBatch", "MacroController", "MacroStepOut",
            "MacroView", "PrimitiveStep", "Targets", "chase_fire", "escape_then_chase", "expert",
            "intrinsic_observation", "intrinsic_reward", "low_level_mask", "macro_mask", "macro_targets",
-           "random_policy", "scripted_low_level"]
+           "random_policy", "scripted_low_level", "with_obstacle_guard"]

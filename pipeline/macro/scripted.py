@@ -98,3 +98,20 @@ def scripted_low_level(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray, t
 def _uav_pos(state: SwarmState, uav: np.ndarray) -> np.ndarray:
     """[E, n, 2] position of UAVs uav [E, n] (index -1 reads UAV 0: mask it)."""
     return np.take_along_axis(state.pos, np.maximum(uav, 0)[..., None], axis=1)
+
+
+def with_obstacle_guard(low_level):
+    """`low_level` with the obstacle swerve of the rules above on top: wherever `obstacle_swerve`
+    turns and the low-level mask allows that turn, the turn replaces the low level's action
+    (`HierarchyConfig.obstacle_guard`). Same signature as the low level it wraps."""
+    def guarded(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray, targets: Targets,
+                intrinsic_obs: np.ndarray | None = None, low_mask: np.ndarray | None = None, **options) -> np.ndarray:
+        actions = np.asarray(low_level(cfg, state, macro, targets, intrinsic_obs, low_mask, **options), np.int64)
+        swerve = obstacle_swerve(cfg, state)
+        allowed = SUBSETS[np.asarray(macro, np.int64)] & action_mask(cfg, state)
+        if low_mask is not None:
+            allowed = allowed & np.asarray(low_mask, np.int8)
+        ok = (swerve >= 0) & (np.take_along_axis(allowed, np.maximum(swerve, 0)[..., None], 2)[..., 0] > 0)
+        return np.where(ok, swerve, actions)
+    guarded.__name__ = f"{getattr(low_level, '__name__', 'low_level')}+obstacle_guard"
+    return guarded

@@ -200,3 +200,17 @@ def test_references_on_the_evaluation_episodes(tmp_path):
     assert np.allclose(df[["win_rate", "draw_rate", "loss_rate"]].sum(axis=1), 1.0)
     again = evaluate_references(ENV, None, episodes=6, policies=("expert",))
     assert again.win_rate.iloc[0] == df.win_rate.iloc[0]                 # the same fixed episodes
+
+
+def test_obstacle_guard_is_left_out_of_the_config_dict_when_off(tiny_hrun, tmp_path):
+    # runs made before the switch existed keep their cache keys and checkpoints
+    assert "obstacle_guard" not in tiny_hrun().to_dict()["hierarchy"]
+    on = tiny_hrun(hierarchy={"obstacle_guard": True})
+    assert on.to_dict()["hierarchy"]["obstacle_guard"] is True
+    assert TrainConfig.from_dict(on.to_dict()) == on
+    assert TrainConfig.from_dict(tiny_hrun().to_dict()) == tiny_hrun()
+    with pytest.raises(ValueError, match="obstacle_guard must be a bool"):
+        HierarchyConfig(obstacle_guard="yes")
+    from pipeline.agents.hrun import low_level_of
+    assert low_level_of(None, obstacle_guard=True).__name__ == "scripted_low_level+obstacle_guard"
+    assert make_run(on, tmp_path).low_level.__name__ == "scripted_low_level+obstacle_guard"

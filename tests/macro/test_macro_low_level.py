@@ -139,3 +139,26 @@ def test_rules(make_state):
     c = 400.0 * np.array([np.cos(np.radians(-120)), np.sin(np.radians(-120))])
     behind = [[c[0], c[1], 300.0], [3500.0, 3500.0, 300.0]]
     assert act(make_state, [[0, 0], [2000, 0]], [0, 0], CRUISE, obstacles=behind) == NOOP
+
+
+def test_obstacle_guard_turns_a_low_level_away_only_where_the_swerve_applies(make_state):
+    from pipeline.macro import with_obstacle_guard
+
+    cfg = SwarmConfig(n_per_team=2, obstacles=True, obstacle_x_margin=0.0)
+    # red 0 flies at an obstacle 60 m ahead, a little to its left; red 1 is far from both
+    obst = [[370.0, 30.0, 300.0], [3500.0, 3500.0, 300.0]]
+    state = make_state(cfg, [[0, 0], [-3000, -3000], [2000, 3000], [2500, 3000]], heading_deg=[0, 0, 0, 0],
+                       obstacles=obst)
+    macro = np.array([[CRUISE, CRUISE]])
+    targets = macro_targets(cfg, state)
+
+    def straight_on(cfg, state, macro, targets, x=None, low_mask=None):
+        return np.full(macro.shape, ACCEL, np.int64)
+
+    guarded = with_obstacle_guard(straight_on)
+    assert guarded(cfg, state, macro, targets).tolist() == [[RIGHT, ACCEL]]
+    # a turn the mask forbids is not forced on the low level
+    low = np.ones((1, 2, 6), np.int8)
+    low[0, 0, RIGHT] = 0
+    assert guarded(cfg, state, macro, targets, None, low).tolist() == [[ACCEL, ACCEL]]
+    assert with_obstacle_guard(straight_on).__name__ == "straight_on+obstacle_guard"
