@@ -88,11 +88,15 @@ def scripted_low_level(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray, t
     actions = np.where(swerve >= 0, swerve, actions)
     actions = np.where(state.alive[:, :n], actions, NOOP)
 
-    allowed = SUBSETS[macro] & action_mask(cfg, state)
-    if low_mask is not None:
-        allowed = allowed & np.asarray(low_mask, np.int8)
+    allowed = _allowed(cfg, state, macro, low_mask)
     ok = np.take_along_axis(allowed, actions[..., None], 2)[..., 0] > 0
     return np.where(ok, actions, np.argmax(allowed, axis=2)).astype(np.int64)
+
+
+def _allowed(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray, low_mask: np.ndarray | None) -> np.ndarray:
+    """[E, n, 6] the macro's subset AND the simulator's action mask AND `low_mask` when given."""
+    allowed = SUBSETS[macro] & action_mask(cfg, state)
+    return allowed if low_mask is None else allowed & np.asarray(low_mask, np.int8)
 
 
 def _uav_pos(state: SwarmState, uav: np.ndarray) -> np.ndarray:
@@ -108,9 +112,7 @@ def with_obstacle_guard(low_level):
                 intrinsic_obs: np.ndarray | None = None, low_mask: np.ndarray | None = None, **options) -> np.ndarray:
         actions = np.asarray(low_level(cfg, state, macro, targets, intrinsic_obs, low_mask, **options), np.int64)
         swerve = obstacle_swerve(cfg, state)
-        allowed = SUBSETS[np.asarray(macro, np.int64)] & action_mask(cfg, state)
-        if low_mask is not None:
-            allowed = allowed & np.asarray(low_mask, np.int8)
+        allowed = _allowed(cfg, state, np.asarray(macro, np.int64), low_mask)
         ok = (swerve >= 0) & (np.take_along_axis(allowed, np.maximum(swerve, 0)[..., None], 2)[..., 0] > 0)
         return np.where(ok, swerve, actions)
     guarded.__name__ = f"{getattr(low_level, '__name__', 'low_level')}+obstacle_guard"
