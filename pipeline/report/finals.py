@@ -18,6 +18,13 @@ configuration (a changed hyperparameter gives new keys) are not the profile's an
 With `--tables` it also writes results/runs.parquet and references.parquet of those runs, so
 `python -m pipeline figures` draws what is done so far (the figures stage replaces both with
 the whole graph's tables when it runs).
+
+With `--check` it writes nothing and instead compares every finished run with the rows of
+the same run key in the published tables (results/runs.parquet and references.parquet, or
+those under `--against DIR`): a rerun on CPU must give every evaluation's numbers exactly.
+It lists the runs that differ and exits 1 if any do; runs the tables do not hold yet (and
+published runs not rerun yet) are counted, not errors. This is how a rerun of the profile is
+checked before `--tables` replaces what was published.
 """
 
 from __future__ import annotations
@@ -31,7 +38,7 @@ import pandas as pd
 
 from . import stats
 from .io import write_bytes, write_parquet
-from .table import REFERENCES_FILE, RUNS_FILE, collect_tables
+from .table import METRICS, REFERENCES_FILE, RUNS_FILE, ReportError, collect_tables, load_references, load_runs
 
 RUN_FUNCTIONS = ("train_learner", "evaluate_reference")
 KEYS = ["algorithm", "scale", "obstacles", "variant", "env_steps"]
@@ -77,6 +84,59 @@ def finals(results: Path, write_tables: bool = False, keys: Iterable[str] | None
     return pd.DataFrame(rows, columns=KEYS + ["seeds", "per_seed", "mean", "ci95_low", "ci95_high"])
 
 
+def check_against(results: Path, published: Path, keys: Iterable[str] | None = None) -> pd.DataFrame:
+    """One row per finished run (learner or reference) of the cache: its labels and `status`,
+    "identical" (every published evaluation of its run key equal, value for value), "differs"
+    (with `detail`: the first column and env_steps that disagree) or "unpublished"."""
+    runs, refs = collect_tables(finished_runs(results, keys))
+    published_runs = load_runs(published)
+    published_refs = load_references(published)
+    if published_refs is None:
+        published_refs = refs.iloc[:0]
+    rows = []
+    for table, pub, grid in ((runs, published_runs, ["env_steps"]), (refs, published_refs, [])):
+        index = ["run_key"] + (["variant"] if "variant" in table.columns else [])
+        # a run shared by two stages is published once per stage: compare one copy
+        pub = pub.drop_duplicates(index + grid)
+        for key, mine in table.groupby(index, sort=True):
+            key = key if isinstance(key, tuple) else (key,)
+            theirs = pub[(pub[index] == pd.Series(key, index=index)).all(axis=1)]
+            first = mine.iloc[0]
+            row = {c: first[c] for c in ("stage", "algorithm", "scale", "obstacles", "seed", "run_key")}
+            row["variant"] = first.get("variant", "reference")
+            row["status"], row["detail"] = _compare(mine, theirs, grid)
+            rows.append(row)
+    return pd.DataFrame(rows, columns=["stage", "algorithm", "scale", "obstacles", "variant", "seed",
+                                       "run_key", "status", "detail"])
+
+
+def _compare(mine: pd.DataFrame, theirs: pd.DataFrame, grid: list[str]) -> tuple[str, str]:
+    if theirs.empty:
+        return "unpublished", ""
+    a = mine.sort_values(grid).reset_index(drop=True) if grid else mine.reset_index(drop=True)
+    b = theirs.sort_values(grid).reset_index(drop=True) if grid else theirs.reset_index(drop=True)
+    if grid and list(a["env_steps"]) != list(b["env_steps"]):
+        return "differs", (f"evaluated at {len(a)} points up to {a['env_steps'].max():,} env steps, "
+                           f"published {len(b)} up to {b['env_steps'].max():,}")
+    for column in METRICS:
+        unequal = (a[column].to_numpy() != b[column].to_numpy()).nonzero()[0]
+        if len(unequal):
+            i = unequal[0]
+            at = f" at {a['env_steps'][i]:,} env steps" if grid else ""
+            return "differs", f"{column}{at}: {a[column][i]!r}, published {b[column][i]!r}"
+    return "identical", ""
+
+
+def check_summary(report: pd.DataFrame, published: Path) -> str:
+    counts = report["status"].value_counts()
+    lines = [f"{len(report)} finished runs against {published}: {counts.get('identical', 0)} identical, "
+             f"{counts.get('differs', 0)} differ, {counts.get('unpublished', 0)} not published"]
+    for r in report[report["status"] == "differs"].itertuples():
+        lines.append(f"  differs: {r.stage}/{r.algorithm} {r.scale}v{r.scale}{' obstacles' if r.obstacles else ''} "
+                     f"{r.variant} seed {r.seed} ({r.run_key}): {r.detail}")
+    return "\n".join(lines) + "\n"
+
+
 def _row(labels: dict, part: pd.DataFrame) -> dict:
     mean, low, high, n = stats.t_interval(part["score"].to_numpy())
     per_seed = " / ".join(f"{s}:{v:.2f}" for s, v in zip(part["seed"], part["score"]))
@@ -118,10 +178,27 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_graph_arguments(p)
     p.add_argument("--tables", action="store_true",
                    help="also write results/runs.parquet and references.parquet of the finished runs")
+    p.add_argument("--check", action="store_true",
+                   help="write nothing; compare the finished runs with the published tables (exit 1 if any differ)")
+    p.add_argument("--against", type=Path, default=None, metavar="DIR",
+                   help="with --check: the folder of the published runs.parquet / references.parquet "
+                        "(default: the results folder)")
 
 
 def run(args: argparse.Namespace) -> int:
     results, keys = graph_of(args)
+    if args.check:
+        if args.tables:
+            raise SystemExit("error: --check writes nothing; leave out --tables")
+        published = args.against or results
+        try:
+            report = check_against(results, published, keys)
+        except (ReportError, ValueError) as err:
+            raise SystemExit(f"error: {err}") from None
+        print(check_summary(report, published), end="")
+        return 1 if (report["status"] == "differs").any() else 0
+    if args.against is not None:
+        raise SystemExit("error: --against is an option of --check")
     df = finals(results, write_tables=args.tables, keys=keys).sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
     tables = results / "tables"
     write_bytes(tables / "finals.csv", df.to_csv(index=False, float_format="%.4f").encode())

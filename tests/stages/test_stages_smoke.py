@@ -129,6 +129,29 @@ def test_finals_lists_every_finished_configuration(smoke):
     assert "| hmaddpg |" not in other.stdout and "| expert | reference |" in other.stdout
 
 
+def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_path):
+    results, _ = smoke
+    same = pipeline("finals", "--results", str(results), "--profile", "smoke", "--check")
+    assert same.returncode == 0, same.stderr[-2000:]
+    # every learner and reference run of the graph, once: 3 scales x 2 seeds x (13 + 4)
+    assert f"{3 * 2 * 17} finished runs against {results}: {3 * 2 * 17} identical, 0 differ, 0 not published" in same.stdout
+    # one evaluation changed, one reference left out: named, and the check fails
+    runs = pd.read_parquet(results / "runs.parquet")
+    changed = runs.index[(runs["algorithm"] == "maddpg") & (runs["env_steps"] == 1000)][0]
+    runs.loc[changed, "kills"] += 0.01
+    runs.to_parquet(tmp_path / "runs.parquet")
+    refs = pd.read_parquet(results / "references.parquet")
+    refs.iloc[1:].to_parquet(tmp_path / "references.parquet")
+    other = pipeline("finals", "--results", str(results), "--profile", "smoke", "--check", "--against", str(tmp_path))
+    assert other.returncode == 1, other.stderr[-2000:]
+    assert "1 differ, 1 not published" in other.stdout
+    assert f"({runs.loc[changed, 'run_key']}): kills at 1,000 env steps" in other.stdout
+    assert not (tmp_path / "tables").exists()          # --check writes nothing
+    missing = pipeline("finals", "--results", str(results), "--profile", "smoke", "--check",
+                       "--against", str(tmp_path / "nowhere"))
+    assert missing.returncode != 0 and "runs.parquet does not exist" in missing.stderr
+
+
 def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkeypatch):
     results, _ = smoke
     out = pipeline("crashes", "--results", str(results), "--profile", "smoke")
