@@ -1,7 +1,8 @@
 """`python -m pipeline reproduce`: run every stage that is not cached yet.
 
     python -m pipeline reproduce --profile {smoke,quick,paper} [--executor local|ray] [--jobs N]
-                                 [--stages S ...] [--results DIR] [--set KEY=VALUE ...]
+                                 [--stages S ...] [--runs PATTERN ...] [--results DIR]
+                                 [--set KEY=VALUE ...]
 
 The stages come from the registry `stages.ALL` (a list of `Stage`s, or of modules that each
 expose `STAGE`). A bad profile, stage, `--set` key or config key is one error line and exit
@@ -29,6 +30,9 @@ def add_common_arguments(p: argparse.ArgumentParser, profile_default: str = "pap
                    help=f"budgets: {', '.join(PROFILES)} (default {profile_default})")
     p.add_argument("--stages", nargs="+", metavar="STAGE",
                    help="only these stages (and the runs they consume); default every stage")
+    p.add_argument("--runs", nargs="+", metavar="PATTERN",
+                   help="only the runs whose stage/name matches one of these shell patterns (and the runs "
+                        "they consume), e.g. 'obstacles/iddpg_*'; the keys stay the full graph's")
     p.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help="results directory (default results/)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value in every run that has KEY (dotted for nested keys, "
@@ -82,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     try:
         stages, profile = resolve_common(args)
-        plan = graph.build_plan(stages, profile, args.stages)
+        plan = graph.build_plan(stages, profile, args.stages, args.runs)
         graph.check_configs(plan)
         if args.executor == "ray":
             from .executors import _import_ray

@@ -1,7 +1,7 @@
 """The stage graph: collect the declared runs, deduplicate them by key, order them by their
 inputs, and execute what is not done yet.
 
-    plan = build_plan(stages, profile, select=None)     # pure: validates, writes nothing
+    plan = build_plan(stages, profile, select=None, only=None)  # pure: validates, writes nothing
     check_configs(plan)                                 # imports run functions, asks them
     summary = execute(plan, results, executor, jobs)    # runs missing and partial runs
     table = plan_status(plan, results)                  # done / partial / missing per stage
@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import bisect
 import fcntl
+import fnmatch
 import os
 import sys
 from collections import defaultdict
@@ -49,9 +50,11 @@ class Plan:
         return out
 
 
-def build_plan(stages: Iterable[Stage], profile: Profile, select: Iterable[str] | None = None) -> Plan:
+def build_plan(stages: Iterable[Stage], profile: Profile, select: Iterable[str] | None = None,
+               only: Iterable[str] | None = None) -> Plan:
     """Collect and check the runs of the selected stages (all by default) and of everything
-    upstream of them. Raises ValueError on any inconsistency; touches no file."""
+    upstream of them; with `only` (shell patterns over "stage/name"), keep just the runs that
+    match and the runs they consume. Raises ValueError on any inconsistency; touches no file."""
     stages = list(stages)
     by_name: dict[str, Stage] = {}
     for stage in stages:
@@ -117,7 +120,35 @@ def build_plan(stages: Iterable[Stage], profile: Profile, select: Iterable[str] 
         if not any(has_path(spec.config, dotted) for spec in runs.values()):
             raise ValueError(f"--set {dotted}: no run of the selected stages has a config key {dotted!r} "
                              f"(budget keys: {', '.join(BUDGET_KEYS)})")
-    return Plan(profile=profile, stages=chosen, declared=declared, runs=runs)
+    plan = Plan(profile=profile, stages=chosen, declared=declared, runs=runs)
+    return _only(plan, list(only)) if only else plan
+
+
+def _only(plan: Plan, patterns: list[str]) -> Plan:
+    """The plan cut down to the runs whose "stage/name" (under any stage that declares them)
+    matches one of `patterns`, plus their inputs: the whole graph is still built and checked
+    first, so the keys are the ones a full `reproduce` would use."""
+    matched: set[str] = set()
+    unused = []
+    for pattern in patterns:
+        hits = {key for stage, keys in plan.declared.items() for key in keys
+                if fnmatch.fnmatchcase(f"{stage}/{plan.runs[key].name}", pattern)}
+        if not hits:
+            unused.append(pattern)
+        matched |= hits
+    if unused:
+        raise ValueError(f"--runs {' '.join(map(repr, unused))}: no run of the selected stages matches "
+                         f"(patterns are over stage/name, e.g. 'obstacles/iddpg_*')")
+    keep: set[str] = set()
+    stack = list(matched)
+    while stack:
+        key = stack.pop()
+        if key not in keep:
+            keep.add(key)
+            stack.extend(inp.key() for inp in plan.runs[key].inputs.values())
+    declared = {stage: [k for k in keys if k in keep] for stage, keys in plan.declared.items()}
+    return Plan(profile=plan.profile, stages=plan.stages, runs={k: s for k, s in plan.runs.items() if k in keep},
+                declared={stage: keys for stage, keys in declared.items() if keys})
 
 
 def check_configs(plan: Plan) -> None:
@@ -331,8 +362,8 @@ def _report(plan: Plan, summary: Summary, stream: TextIO) -> None:
 
 def reproduce(stages: Iterable[Stage], profile: Profile, results: str | os.PathLike,
               executor: str | Executor | Callable[[], Executor] = "local", jobs: int | None = None,
-              select: Iterable[str] | None = None, **kwargs) -> Summary:
+              select: Iterable[str] | None = None, only: Iterable[str] | None = None, **kwargs) -> Summary:
     """build_plan + check_configs (both raise ValueError before anything is written) + execute."""
-    plan = build_plan(stages, profile, select)
+    plan = build_plan(stages, profile, select, only)
     check_configs(plan)
     return execute(plan, results, executor, jobs, **kwargs)

@@ -1,6 +1,6 @@
 """`python -m pipeline status`: which runs are done, partial or missing, stage by stage.
 
-    python -m pipeline status [--profile P] [--stages S ...] [--results DIR] [--set KEY=VALUE ...]
+    python -m pipeline status [--profile P] [--stages S ...] [--runs PATTERN ...] [--results DIR] [--set KEY=VALUE ...]
 
 It computes the same keys `reproduce` would (same profile, same --set) and looks each run
 directory up; a run counts as done only when its DONE manifest matches its files (--fast
@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
 
     try:
         stages, profile = resolve_common(args)
-        plan = graph.build_plan(stages, profile, args.stages)
+        plan = graph.build_plan(stages, profile, args.stages, args.runs)
     except ValueError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

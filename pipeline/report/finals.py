@@ -19,6 +19,12 @@ With `--tables` it also writes results/runs.parquet and references.parquet of th
 `python -m pipeline figures` draws what is done so far (the figures stage replaces both with
 the whole graph's tables when it runs).
 
+With `--tables --merge` the published tables are kept and the finished runs are added to
+them (a run key already published is replaced by its rerun, which `--check` must first find
+identical, or nothing is written): the paper profile does not fit one session on 2 cores, and
+its cache does not outlive the session, so its runs are published a part at a time. The
+finals table is then over the merged tables.
+
 With `--check` it writes nothing and instead compares every finished run with the rows of
 the same run key in the published tables (results/runs.parquet and references.parquet, or
 those under `--against DIR`): a rerun on CPU must give every evaluation's numbers exactly.
@@ -38,7 +44,8 @@ import pandas as pd
 
 from . import stats
 from .io import write_bytes, write_parquet
-from .table import METRICS, REFERENCES_FILE, RUNS_FILE, ReportError, collect_tables, load_references, load_runs
+from .table import (METRICS, REFERENCES_FILE, RUNS_FILE, ReportError, collect_tables, empty_references,
+                    load_references, load_runs, merge_tables)
 
 RUN_FUNCTIONS = ("train_learner", "evaluate_reference")
 KEYS = ["algorithm", "scale", "obstacles", "variant", "env_steps"]
@@ -67,11 +74,27 @@ def profile_keys(profile: str, overrides: list[str] | None = None) -> list[str]:
     return list(build_plan(load_stages(), get_profile(profile, parse_overrides(overrides or []))).runs)
 
 
-def finals(results: Path, write_tables: bool = False, keys: Iterable[str] | None = None) -> pd.DataFrame:
+def finals(results: Path, write_tables: bool = False, keys: Iterable[str] | None = None,
+           merge: bool = False) -> pd.DataFrame:
     runs, refs = collect_tables(finished_runs(results, keys))
+    if merge:
+        report = check_against(results, results, keys)
+        differ = report[report["status"] == "differs"]
+        if len(differ):
+            raise ReportError(f"--merge: {len(differ)} finished run(s) differ from the published tables, "
+                              f"nothing written:\n{check_summary(report, results)}".rstrip())
+        published_refs = load_references(results)
+        runs = merge_tables(load_runs(results), runs)
+        refs = merge_tables(published_refs if published_refs is not None else empty_references(), refs,
+                            references=True)
     if write_tables:
         write_parquet(results / RUNS_FILE, runs)
         write_parquet(results / REFERENCES_FILE, refs)
+    return final_rates(runs, refs)
+
+
+def final_rates(runs: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
+    """One row per configuration (KEYS): its seeds' final rates, mean and 95% CI."""
     rows = []
     if not runs.empty:
         budget = runs.groupby(["run_key"])["env_steps"].transform("max")
@@ -178,6 +201,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_graph_arguments(p)
     p.add_argument("--tables", action="store_true",
                    help="also write results/runs.parquet and references.parquet of the finished runs")
+    p.add_argument("--merge", action="store_true",
+                   help="with --tables: keep the published runs and add the finished ones (after checking "
+                        "that the runs both hold are identical)")
     p.add_argument("--check", action="store_true",
                    help="write nothing; compare the finished runs with the published tables (exit 1 if any differ)")
     p.add_argument("--against", type=Path, default=None, metavar="DIR",
@@ -199,7 +225,13 @@ def run(args: argparse.Namespace) -> int:
         return 1 if (report["status"] == "differs").any() else 0
     if args.against is not None:
         raise SystemExit("error: --against is an option of --check")
-    df = finals(results, write_tables=args.tables, keys=keys).sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
+    if args.merge and not args.tables:
+        raise SystemExit("error: --merge is an option of --tables")
+    try:
+        df = finals(results, write_tables=args.tables, keys=keys, merge=args.merge)
+    except ReportError as err:
+        raise SystemExit(f"error: {err}") from None
+    df = df.sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
     tables = results / "tables"
     write_bytes(tables / "finals.csv", df.to_csv(index=False, float_format="%.4f").encode())
     write_bytes(tables / "finals.md", to_markdown(df).encode())

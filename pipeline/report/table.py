@@ -348,6 +348,16 @@ def _tidy(parts: list[pd.DataFrame], columns: Mapping[str, str], check, empty) -
     return df.sort_values(order, kind="stable").reset_index(drop=True)
 
 
+def merge_tables(published: pd.DataFrame, fresh: pd.DataFrame, references: bool = False) -> pd.DataFrame:
+    """`fresh` plus the rows of `published` whose run key `fresh` does not hold, validated and
+    sorted as `collect_tables` sorts: how runs finished in different caches (sessions) add up
+    to one table."""
+    kept = published[~published["run_key"].isin(set(fresh["run_key"]))]
+    columns, check, empty = ((REFERENCE_COLUMNS, validate_references, empty_references) if references
+                             else (RUN_COLUMNS, validate, empty_runs))
+    return _tidy([part for part in (kept, fresh) if not part.empty], columns, check, empty)
+
+
 def collect(run_dirs: Iterable, results: str | os.PathLike | None = "results") -> pd.DataFrame:
     """Build the tables from `run_dirs` (see `collect_tables`) and, unless `results` is None,
     write results/runs.parquet and results/references.parquet atomically. Call it once with

@@ -81,3 +81,22 @@ def test_select_pulls_in_upstream_runs_only():
     assert len(plan.runs) == 8 and list(plan.declared) == ["roots", "consumers"]
     with pytest.raises(ValueError, match="unknown stage.*'nope'"):
         build_plan(toy_stages(), get_profile("smoke"), select=["nope"])
+
+
+def test_runs_patterns_keep_matching_runs_and_their_inputs_with_the_full_graphs_keys():
+    full = build_plan(toy_stages(), get_profile("smoke"))
+    plan = build_plan(toy_stages(), get_profile("smoke"), only=["consumers/sum_x2_*", "sweep/count_x3_s1"])
+    names = sorted(plan.runs[k].label for k in plan.runs)
+    # the two scale-2 sums pull in their count runs; the sweep pattern matches one run
+    assert names == ["consumers/sum_x2_s0", "consumers/sum_x2_s1", "roots/count_x2_s0", "roots/count_x2_s1",
+                     "roots/count_x3_s1"]     # the toy labels every count run roots/
+    assert set(plan.runs) <= set(full.runs)        # the same keys a full reproduce runs
+    assert list(plan.declared) == ["roots", "sweep", "consumers"]
+    # a run shared by two stages matches under either stage's name
+    shared = build_plan(toy_stages(), get_profile("smoke"), only=["sweep/count_x1_s0"])
+    assert [shared.runs[k].label for k in shared.runs] == ["roots/count_x1_s0"]
+    with pytest.raises(ValueError, match=r"--runs 'consumers/nope\*': no run"):
+        build_plan(toy_stages(), get_profile("smoke"), only=["consumers/sum_x1_s0", "consumers/nope*"])
+    # combined with --stages: patterns only see the selected stages' runs
+    with pytest.raises(ValueError, match="no run of the selected stages"):
+        build_plan(toy_stages(), get_profile("smoke"), select=["roots"], only=["consumers/*"])

@@ -152,6 +152,38 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     assert missing.returncode != 0 and "runs.parquet does not exist" in missing.stderr
 
 
+def test_finals_merge_adds_finished_runs_to_the_published_tables(smoke, tmp_path):
+    """A part of the graph published by an earlier session stays; the finished runs are added."""
+    results, _ = smoke
+    runs = pd.read_parquet(results / "runs.parquet")
+    refs = pd.read_parquet(results / "references.parquet")
+    part = tmp_path / "results"
+    part.mkdir()
+    (part / "cache").symlink_to(results / "cache")
+    # published: the runs of another run key set (here the copy keeps the baselines' rows only,
+    # with a fake run that no cache holds); the cache then adds everything else
+    extra = runs[runs["stage"] == "baselines"].head(3).assign(run_key="0123456789abcdef", seed=7)
+    runs[runs["stage"] == "baselines"].pipe(lambda df: pd.concat([df, extra])).to_parquet(part / "runs.parquet")
+    refs.iloc[:2].to_parquet(part / "references.parquet")
+    out = pipeline("finals", "--results", str(part), "--profile", "smoke", "--tables", "--merge")
+    assert out.returncode == 0, out.stderr[-2000:]
+    merged = pd.read_parquet(part / "runs.parquet")
+    assert set(merged["run_key"]) == set(runs["run_key"]) | {"0123456789abcdef"}
+    pd.testing.assert_frame_equal(merged[merged["run_key"] != "0123456789abcdef"].reset_index(drop=True), runs)
+    pd.testing.assert_frame_equal(pd.read_parquet(part / "references.parquet"), refs)
+    # a published run that its rerun contradicts: one error naming it, nothing written
+    bad = runs.copy()
+    bad.loc[bad.index[0], "kills"] += 0.01
+    bad.to_parquet(part / "runs.parquet")
+    before = (part / "runs.parquet").read_bytes(), (part / "references.parquet").read_bytes()
+    refused = pipeline("finals", "--results", str(part), "--profile", "smoke", "--tables", "--merge")
+    assert refused.returncode != 0 and "1 finished run(s) differ" in refused.stderr
+    assert bad.loc[bad.index[0], "run_key"] in refused.stderr
+    assert ((part / "runs.parquet").read_bytes(), (part / "references.parquet").read_bytes()) == before
+    lonely = pipeline("finals", "--results", str(part), "--profile", "smoke", "--merge")
+    assert lonely.returncode != 0 and "--merge is an option of --tables" in lonely.stderr
+
+
 def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkeypatch):
     results, _ = smoke
     out = pipeline("crashes", "--results", str(results), "--profile", "smoke")
