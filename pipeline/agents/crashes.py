@@ -15,6 +15,9 @@ high level adds. Writes
                                  scale, seed, win rate, red and blue UAVs lost and crashed
                                  per episode
     results/tables/crashes.md    per (algorithm, scale): means over seeds, Student-t 95% CI
+
+With `--merge` the rows of the published crashes.csv whose run the cache does not hold are
+kept (the paper profile is published a part at a time: README, "Reproduce the paper").
 """
 
 from __future__ import annotations
@@ -134,9 +137,24 @@ def to_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
+def merge_published(published: Path, df: pd.DataFrame) -> pd.DataFrame:
+    """`df` plus the rows of the published table whose run key `df` does not hold."""
+    try:
+        old = pd.read_csv(published)
+    except (OSError, ValueError) as err:
+        raise ValueError(f"--merge: cannot read {published}: {err}") from None
+    if list(old.columns) != list(df.columns):
+        raise ValueError(f"--merge: {published} has columns {list(old.columns)}, expected {list(df.columns)}")
+    kept = old[~old["run_key"].isin(set(df["run_key"]))]
+    merged = pd.concat([kept, df], ignore_index=True) if len(kept) else df
+    return merged.sort_values(["scale", "algorithm", "seed"], kind="stable", ignore_index=True)
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     from pipeline.report.finals import add_graph_arguments
     add_graph_arguments(p)
+    p.add_argument("--merge", action="store_true",
+                   help="keep the published rows of the runs the cache does not hold")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -151,6 +169,11 @@ def run(args: argparse.Namespace) -> int:
     if df.empty:
         raise SystemExit("error: no finished learner run with obstacles in this profile's graph")
     tables = results / "tables"
+    if args.merge and (tables / "crashes.csv").exists():
+        try:
+            df = merge_published(tables / "crashes.csv", df)
+        except ValueError as err:
+            raise SystemExit(f"error: {err}") from None
     write_bytes(tables / "crashes.csv", df.to_csv(index=False, float_format="%.4f").encode())
     write_bytes(tables / "crashes.md", to_markdown(df).encode())
     print(to_markdown(df), end="")
