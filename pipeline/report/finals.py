@@ -78,7 +78,7 @@ def finals(results: Path, write_tables: bool = False, keys: Iterable[str] | None
            merge: bool = False) -> pd.DataFrame:
     runs, refs = collect_tables(finished_runs(results, keys))
     if merge:
-        report = check_against(results, results, keys)
+        report = compare_tables(runs, refs, results)
         differ = report[report["status"] == "differs"]
         if len(differ):
             raise ReportError(f"--merge: {len(differ)} finished run(s) differ from the published tables, "
@@ -111,7 +111,11 @@ def check_against(results: Path, published: Path, keys: Iterable[str] | None = N
     """One row per finished run (learner or reference) of the cache: its labels and `status`,
     "identical" (every published evaluation of its run key equal, value for value), "differs"
     (with `detail`: the first column and env_steps that disagree) or "unpublished"."""
-    runs, refs = collect_tables(finished_runs(results, keys))
+    return compare_tables(*collect_tables(finished_runs(results, keys)), published)
+
+
+def compare_tables(runs: pd.DataFrame, refs: pd.DataFrame, published: Path) -> pd.DataFrame:
+    """`check_against` for tables already collected."""
     published_runs = load_runs(published)
     published_refs = load_references(published)
     if published_refs is None:
