@@ -336,6 +336,8 @@ def _run_after_hooks(plan: Plan, results: Path, summary: Summary) -> None:
         if stage.after is None:
             continue
         keys = plan.declared.get(stage.name, [])
+        if not keys:                      # cut away by --runs: publishing nothing must not overwrite
+            continue                      # what an earlier reproduce of the stage published
         if any(k in bad for k in keys):
             summary.after_errors.append(f"stage {stage.name}: not finished (some of its runs failed)")
             continue

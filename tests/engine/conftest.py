@@ -1,7 +1,8 @@
 """Fixtures for the engine tests: the toy graph (pipeline.engine.toy), a quiet reproduce and
 a snapshot of a directory tree.
 
-    toy_reproduce(results, profile="smoke", jobs=2, executor="local", stages=None, overrides=None)
+    toy_reproduce(results, profile="smoke", jobs=2, executor="local", stages=None, overrides=None,
+                  select=None, only=None)
         -> (Summary, Plan, stderr text); runs the toy graph in this process's driver, the
         runs themselves in spawned workers.
     snapshot(path) -> {relative path: (size, mtime_ns, sha256)} of every file, {} if absent.
@@ -27,9 +28,10 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.fixture
 def toy_reproduce():
-    def go(results, profile="smoke", jobs=2, executor="local", stages=None, overrides=None, select=None):
+    def go(results, profile="smoke", jobs=2, executor="local", stages=None, overrides=None, select=None,
+           only=None):
         prof = get_profile(profile, overrides)
-        plan = build_plan(stages if stages is not None else toy_stages(), prof, select)
+        plan = build_plan(stages if stages is not None else toy_stages(), prof, select, only)
         check_configs(plan)
         err = io.StringIO()
         summary = execute(plan, results, executor, jobs, stream=err, tty=False)

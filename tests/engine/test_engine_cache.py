@@ -35,6 +35,18 @@ def test_miss_then_hit_runs_nothing(tmp_path, toy_reproduce, snapshot):
     assert "11 already done, 0 run now" in err
 
 
+def test_runs_selection_leaves_unselected_stages_published_outputs_alone(tmp_path, toy_reproduce):
+    results = tmp_path / "results"
+    assert toy_reproduce(results)[0].ok
+    report = (results / "toy" / "report.json").read_bytes()
+    # a --runs cut that excludes the report stage: its after hook has no runs and must not
+    # run (it would publish an empty report, or fail, as the figures stage's did)
+    summary, plan, err = toy_reproduce(results, only=["consumers/sum_x1_s0"])
+    assert summary.ok and summary.after_errors == [] and "error" not in err
+    assert "report" not in plan.declared and len(plan.runs) == 2
+    assert (results / "toy" / "report.json").read_bytes() == report
+
+
 def test_a_run_two_stages_declare_runs_once(tmp_path, toy_reproduce):
     summary, plan, _ = toy_reproduce(tmp_path / "r")
     keys = [r.key for r in summary.ran]
