@@ -22,6 +22,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "figures": ("pipeline.report.cli", "regenerate every figure and table from results/"),
     "finals": ("pipeline.report.finals", "final win rates of every finished run in the cache (mid-run too)"),
     "crashes": ("pipeline.agents.crashes", "how the trained learners' red UAVs are lost with obstacles"),
+    "masking": ("pipeline.agents.masking", "how often h-MADDPG's high level wants an unavailable macro"),
 }
 
 

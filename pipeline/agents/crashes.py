@@ -17,7 +17,8 @@ high level adds. Writes
     results/tables/crashes.md    per (algorithm, scale): means over seeds, Student-t 95% CI
 
 With `--merge` the rows of the published crashes.csv whose run the cache does not hold are
-kept (the paper profile is published a part at a time: README, "Reproduce the paper").
+kept (the paper profile is published a part at a time: README, "Reproduce the paper"; see
+`replay.publish_table`).
 """
 
 from __future__ import annotations
@@ -29,31 +30,17 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import HIERARCHICAL, make_learner
-from . import checkpoint as ckpt
-from .evaluate import evaluate, evaluate_macro
-from .hmaddpg import high_view
-from .hrun import low_level_of
-from .train import TrainConfig
+from .evaluate import evaluate_macro
+from .replay import add_replay_arguments, check_replay, load_final, publish_table
 
 
 def replay(run_dir: Path) -> dict:
     """The final greedy policy of the run in `run_dir` on its evaluation episodes."""
-    cfg = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
-    final = ckpt.load(run_dir / "final.pt")
-    h = cfg.hierarchy
-    options = {"smdp_discount": h.smdp_discount} if cfg.algo in HIERARCHICAL else {}
-    learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **options)
-    learner.load_state_dict(final["learner"])
-    n = cfg.env.n_per_team
+    run = load_final(run_dir)
+    n = run.cfg.env.n_per_team
     crashed, count = _crash_counter(n)
-    if cfg.algo in HIERARCHICAL:
-        stats = evaluate_macro(cfg.env, lambda v: learner.act(high_view(v), explore=False), low_level_of(h.skills, h.obstacle_guard),
-                               cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt, on_step=count)
-    else:
-        stats = evaluate(cfg.env, lambda v: learner.act(v, explore=False), cfg.eval_episodes, on_step=count)
-    _check(run_dir, "final.pt", stats, final["table"][-1])
-    return _row(cfg.algo, n, cfg.seed, final["env_steps"], cfg.eval_episodes, stats, crashed, run_dir)
+    stats = run.play(on_step=count)
+    return _row(run.cfg.algo, n, run.cfg.seed, run.final["env_steps"], run.cfg.eval_episodes, stats, crashed, run_dir)
 
 
 def replay_reference(run_dir: Path) -> list[dict]:
@@ -74,7 +61,7 @@ def replay_reference(run_dir: Path) -> list[dict]:
         stats = evaluate_macro(env, lambda v: REFERENCES[name](env, v.swarm, v.macro_mask), low,
                                int(config["eval_episodes"]), interval=int(config["interval"]),
                                fire_interrupt=bool(config["fire_interrupt"]), on_step=count)
-        _check(run_dir, recorded, stats, pd.read_parquet(run_dir / recorded).iloc[0])
+        check_replay(run_dir, recorded, stats, pd.read_parquet(run_dir / recorded).iloc[0])
         rows.append(_row(label, env.n_per_team, spec["seed"], 0, int(config["eval_episodes"]), stats, crashed, run_dir))
     return rows
 
@@ -86,12 +73,6 @@ def _crash_counter(n: int):
     def count(out) -> None:                                    # standing arenas crash nobody
         crashed[:] += out.transition.crashed[:, :n].sum(), out.transition.crashed[:, n:].sum()
     return crashed, count
-
-
-def _check(run_dir: Path, recorded: str, stats: dict, want) -> None:
-    if stats["win_rate"] != want["win_rate"] or stats["losses"] != want["losses"]:
-        raise ValueError(f"{run_dir}: the replay gives win rate {stats['win_rate']} and {stats['losses']} red "
-                         f"losses, {recorded}'s last evaluation {want['win_rate']} and {want['losses']}")
 
 
 def _row(algorithm: str, n: int, seed: int, env_steps: int, episodes: int, stats: dict, crashed, run_dir: Path) -> dict:
@@ -137,44 +118,10 @@ def to_markdown(df: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def merge_published(published: Path, df: pd.DataFrame) -> pd.DataFrame:
-    """`df` plus the rows of the published table whose run key `df` does not hold."""
-    try:
-        old = pd.read_csv(published)
-    except (OSError, ValueError) as err:
-        raise ValueError(f"--merge: cannot read {published}: {err}") from None
-    if list(old.columns) != list(df.columns):
-        raise ValueError(f"--merge: {published} has columns {list(old.columns)}, expected {list(df.columns)}")
-    kept = old[~old["run_key"].isin(set(df["run_key"]))]
-    merged = pd.concat([kept, df], ignore_index=True) if len(kept) else df
-    return merged.sort_values(["scale", "algorithm", "seed"], kind="stable", ignore_index=True)
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from pipeline.report.finals import add_graph_arguments
-    add_graph_arguments(p)
-    p.add_argument("--merge", action="store_true",
-                   help="keep the published rows of the runs the cache does not hold")
+    add_replay_arguments(p)
 
 
 def run(args: argparse.Namespace) -> int:
-    from pipeline.report.finals import graph_of
-    from pipeline.report.io import write_bytes
-
-    results, keys = graph_of(args)
-    try:
-        df = crash_table(results, keys)
-    except (ValueError, ckpt.CheckpointError) as err:
-        raise SystemExit(f"error: {err}") from None
-    if df.empty:
-        raise SystemExit("error: no finished learner run with obstacles in this profile's graph")
-    tables = results / "tables"
-    if args.merge and (tables / "crashes.csv").exists():
-        try:
-            df = merge_published(tables / "crashes.csv", df)
-        except ValueError as err:
-            raise SystemExit(f"error: {err}") from None
-    write_bytes(tables / "crashes.csv", df.to_csv(index=False, float_format="%.4f").encode())
-    write_bytes(tables / "crashes.md", to_markdown(df).encode())
-    print(to_markdown(df), end="")
-    return 0
+    return publish_table(args, "crashes", crash_table, to_markdown, by=("scale", "algorithm", "seed"),
+                         empty="no finished learner run with obstacles in this profile's graph")

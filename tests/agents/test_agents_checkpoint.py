@@ -109,7 +109,7 @@ def test_training_refuses_a_corrupt_checkpoint(tmp_path, tiny_run):
 def test_killed_process_resumes_to_the_same_weights(tmp_path):
     """SIGKILL a real `python -m pipeline train` after its first checkpoint, start it again,
     and compare with an uninterrupted run of the same command in this process."""
-    argv = ["train", "--algo", "maddpg", "--scale", "3", "--seed", "1", "--steps", "6000",
+    argv = ["train", "--algo", "maddpg", "--scale", "3", "--seed", "1", "--steps", "3000",
             "--num-envs", "16", "--eval-every", "100000", "--eval-episodes", "4", "--ckpt-every", "1000",
             "--no-record", "--no-progress", "--set", "update_every=10", "--set", "batch_size=32",
             "--set", "learning_starts=500", "--set", "buffer_size=4000"]

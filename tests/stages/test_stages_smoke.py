@@ -214,10 +214,34 @@ def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkey
     pd.testing.assert_frame_equal(merged[merged["run_key"] != "0123456789abcdef"].reset_index(drop=True), table)
 
     # a replay that does not reproduce the last evaluation is refused, naming the run
-    from pipeline.agents import crashes
+    from pipeline.agents import crashes, replay
 
     run_dir = results / "cache" / df.loc[df["algorithm"] == "maddpg", "run_key"].iloc[0]
-    real = crashes.evaluate
-    monkeypatch.setattr(crashes, "evaluate", lambda *a, **k: {**real(*a, **k), "win_rate": -1.0})
+    real = replay.evaluate
+    monkeypatch.setattr(replay, "evaluate", lambda *a, **k: {**real(*a, **k), "win_rate": -1.0})
     with pytest.raises(ValueError, match=f"{run_dir.name}.*last evaluation"):
         crashes.replay(run_dir)
+
+
+def test_masking_counts_the_unavailable_macros_each_run_wants(smoke):
+    results, _ = smoke
+    out = pipeline("masking", "--results", str(results), "--profile", "smoke")
+    assert out.returncode == 0, out.stderr[-2000:]
+    table = pd.read_csv(results / "tables" / "masking.csv")
+    # train_high and the 3 ablations, 3 scales x 2 seeds, no interval-sweep or obstacle run
+    assert len(table) == 4 * 3 * 2
+    assert set(table["variant"]) == {"default", "no_action_mask", "no_death_mask", "concat_obs"}
+    runs = pd.read_parquet(results / "runs.parquet")
+    last = runs.sort_values("env_steps").groupby("run_key").last()
+    assert (table["win_rate"].to_numpy() == last.loc[table["run_key"], "win_rate"].to_numpy()).all()
+    masked = table[table["variant"] != "no_action_mask"]
+    unmasked = table[table["variant"] == "no_action_mask"]
+    # the mask never lets an unavailable macro through; without it the greedy pick is the argmax
+    assert (masked["picks_unavailable"] == 0).all()
+    assert (unmasked["picks_unavailable"] == unmasked["wants_unavailable"]).all()
+    # barely trained actors want Fire, Chase or Escape where they are not available; Cruise always is
+    assert (table["wants_unavailable"] > 0).any() and (table["wants_unavailable/cruise"] == 0).all()
+    parts = table[[f"wants_unavailable/{m}" for m in ("chase", "escape", "fire", "support")]].sum(axis=1)
+    assert (parts - table["wants_unavailable"]).abs().max() < 1e-3         # 4-decimal CSV
+    assert (table["available/cruise"] == 1).all() and (table["decisions"] > 0).all()
+    assert "| 10v10 | no_action_mask | 2 |" in out.stdout
