@@ -108,8 +108,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    import math
+
     import pandas as pd
 
+    from pipeline.errors import UserError
+
+    if not (math.isfinite(args.seconds) and args.seconds > 0):
+        raise UserError(f"--seconds must be a positive number of seconds, got {args.seconds}")
     print(f"numpy {np.__version__}; best of 3 windows of {args.seconds:.1f} s each\n")
     if "sim" in args.only:
         table = pd.DataFrame(run_simulator(args.seconds))

@@ -7,12 +7,16 @@ the target in one step.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import os
 import shutil
 import uuid
+from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO, Callable
+
+from .errors import UserError
 
 
 def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -> Path:
@@ -49,3 +53,44 @@ def sha256_file(path: str | os.PathLike) -> str:
         for block in iter(lambda: f.read(1 << 22), b""):
             h.update(block)
     return h.hexdigest()
+
+
+LOCK_FILE = ".lock"
+_held: dict[str, list] = {}    # realpath of a folder -> [fd, depth] for the locks this process holds
+
+
+class FolderBusy(UserError, RuntimeError):
+    """Another live process holds the folder's lock."""
+
+
+@contextmanager
+def folder_lock(folder: str | os.PathLike):
+    """Hold an exclusive OS lock on `folder/.lock` while a run writes into `folder`.
+
+    The kernel releases it when the holder dies (kill -9 included), so a stale lock never
+    blocks a resume; re-entrant within one process (the engine's worker holds it, and the
+    training loop it calls takes it again). Raises `FolderBusy` at once if another process
+    holds it. The folder must exist."""
+    real = os.path.realpath(folder)
+    entry = _held.get(real)
+    if entry is not None:
+        entry[1] += 1
+        try:
+            yield
+        finally:
+            entry[1] -= 1
+        return
+    fd = os.open(os.path.join(real, LOCK_FILE), os.O_RDWR | os.O_CREAT, 0o644)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        os.close(fd)
+        raise FolderBusy(f"{folder} is in use by another running process (its {LOCK_FILE} is held); "
+                         f"wait for it to finish") from None
+    _held[real] = [fd, 1]
+    try:
+        yield
+    finally:
+        del _held[real]
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        os.close(fd)

@@ -7,8 +7,11 @@
                        `skills` input, on the learners' evaluation episodes
     collect_results    the tidy tables (runs.parquet, references.parquet) of its inputs
 
-Each writes only into `ctx.run_dir`; the engine marks the run done after it returns. A
-config is the learner's own config as a dict (TrainConfig, PretrainConfig) without the seed,
+Each writes only into `ctx.run_dir`; the engine marks the run done after it returns. Each
+but collect_results also has a `digest(run_dir) -> str` (pipeline.engine.cache): what its
+consumers read of it, without what differs on every rebuild (timing columns, the recordings,
+skills.pt's wall time), so a consumer reruns only when an input it read was rebuilt with
+different content. A config is the learner's own config as a dict (TrainConfig, PretrainConfig) without the seed,
 which is the spec's; paths to upstream artifacts are filled in here from `ctx.inputs`, so
 they are not part of any key (the input's key is). Every evaluated policy leaves an episode
 recording `*.rrd` in its run directory; the stages publish them under results/recordings/.
@@ -16,13 +19,71 @@ recording `*.rrd` in its run directory; the stages publish them under results/re
 
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
+from typing import Any
 
 from pipeline.engine.cache import RunContext
 
 SKILLS_FILE = "skills.pt"
 EPISODE_FILE = "eval_episode.rrd"
+TIMING_COLUMNS = ("wall_time_s", "update_time_s")   # differ on every run of the same config
+
+
+# ---- digests -----------------------------------------------------------------------------
+
+def _feed(h: "hashlib._Hash", obj: Any) -> None:
+    """Hash `obj` (nested dicts, lists, tensors, arrays, plain scalars) canonically: dict keys
+    sorted, every array with its dtype and shape."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        h.update(b"{")
+        for k in sorted(obj, key=str):
+            _feed(h, str(k))
+            _feed(h, obj[k])
+        h.update(b"}")
+    elif isinstance(obj, (list, tuple)):
+        h.update(b"[")
+        for v in obj:
+            _feed(h, v)
+        h.update(b"]")
+    elif hasattr(obj, "detach") and hasattr(obj, "numpy"):           # a torch tensor
+        _feed(h, obj.detach().cpu().contiguous().numpy())
+    elif isinstance(obj, np.ndarray):
+        a = np.ascontiguousarray(obj)
+        if a.dtype == object:
+            _feed(h, [str(v) for v in a.ravel()])
+            return
+        h.update(f"nd:{a.dtype.str}:{a.shape}:".encode())
+        h.update(a.tobytes())
+    elif obj is None or isinstance(obj, (bool, int, float, str, np.generic)):
+        value = obj.item() if isinstance(obj, np.generic) else obj
+        h.update(f"{type(value).__name__}:{value!r};".encode())
+    else:
+        raise TypeError(f"cannot digest a {type(obj).__name__}")
+
+
+def _feed_table(h: "hashlib._Hash", path: Path, drop: tuple[str, ...] = TIMING_COLUMNS) -> None:
+    """A parquet table's columns (name, dtype, values in row order) without `drop`."""
+    import pandas as pd
+
+    table = pd.read_parquet(path)
+    _feed(h, path.name)
+    for column in table.columns:
+        if column in drop:
+            continue
+        values = table[column].to_numpy()
+        _feed(h, [str(column), str(table[column].dtype)])
+        _feed(h, values if values.dtype != object else [str(v) for v in values])
+
+
+def _digest_of(kind: str, parts) -> str:
+    h = hashlib.sha256(f"{kind}\0".encode())
+    for part in parts:
+        part(h)
+    return f"{kind}:{h.hexdigest()}"
 
 
 def _skills_path(ctx: RunContext) -> str:
@@ -55,7 +116,25 @@ def _check_pretrain(config: dict) -> None:
     PretrainConfig.from_dict({**config, "seed": 0})
 
 
+def _digest_skills(run_dir: Path) -> str:
+    """The skills (weights and header, less its wall time: skills.pt's bytes differ on every
+    pretraining) and skill_quality.parquet, which collect_results reads."""
+    from pipeline.agents import checkpoint as ckpt
+
+    def skills(h) -> None:
+        d = ckpt.load(run_dir / SKILLS_FILE)
+        _feed(h, {"header": {k: v for k, v in d["header"].items() if k != "wall_time_s"}, "state": d["state"]})
+
+    def quality(h) -> None:
+        path = run_dir / "skill_quality.parquet"
+        if path.exists():
+            _feed_table(h, path)
+
+    return _digest_of("pretrain_skills/1", [skills, quality])
+
+
 pretrain_skills.check_config = _check_pretrain  # type: ignore[attr-defined]
+pretrain_skills.digest = _digest_skills  # type: ignore[attr-defined]
 
 
 # ---- learners ----------------------------------------------------------------------------
@@ -87,7 +166,24 @@ def _check_train(config: dict) -> None:
     _train_config(config, 0, None)
 
 
+def _digest_learner(run_dir: Path) -> str:
+    """The evaluation table without its timing columns, and the final learner state (weights,
+    optimisers, random streams) and env steps of final.pt (not its table, which has the same
+    timings, nor the skills file's sha256, which differs with the skills' wall time)."""
+    from pipeline.agents import checkpoint as ckpt
+
+    def table(h) -> None:
+        _feed_table(h, run_dir / "eval.parquet")
+
+    def final(h) -> None:
+        d = ckpt.load(run_dir / "final.pt")
+        _feed(h, {"env_steps": d["env_steps"], "learner": d["learner"]})
+
+    return _digest_of("train_learner/1", [table, final])
+
+
 train_learner.check_config = _check_train  # type: ignore[attr-defined]
+train_learner.digest = _digest_learner  # type: ignore[attr-defined]
 
 
 # ---- references --------------------------------------------------------------------------
@@ -133,7 +229,14 @@ def _check_reference(config: dict) -> None:
     SwarmConfig.from_dict(config["env"])
 
 
+def _digest_reference(run_dir: Path) -> str:
+    """metrics.parquet and scripted.parquet (what collect_results reads), not the recording."""
+    return _digest_of("evaluate_reference/1", [lambda h: _feed_table(h, run_dir / "metrics.parquet"),
+                                               lambda h: _feed_table(h, run_dir / "scripted.parquet")])
+
+
 evaluate_reference.check_config = _check_reference  # type: ignore[attr-defined]
+evaluate_reference.digest = _digest_reference  # type: ignore[attr-defined]
 
 
 def _record_macro_policy(name: str, env, skills: str, interval: int, fire_interrupt: bool, out: Path) -> None:

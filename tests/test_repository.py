@@ -28,7 +28,8 @@ def test_caches_and_run_folders_are_ignored_even_as_symlinks(tmp_path):
     elsewhere = tmp_path / "real_cache"
     (elsewhere / "0123456789abcdef").mkdir(parents=True)
     (elsewhere / "0123456789abcdef" / "DONE").write_text("{}")
-    for link in (".venv", "results/cache", "results/runs", "results/quick/cache", "results/quick/runs"):
+    for link in (".venv", "results/cache", "results/runs", "results/quarantine", "results/quick/cache", "results/quick/runs",
+                 "results/quick/quarantine"):
         (repo / link).symlink_to(elsewhere, target_is_directory=True)
     (repo / "results" / "runs.parquet").write_bytes(b"published")
     assert untracked(repo) == {".gitignore", "results/runs.parquet"}

@@ -29,46 +29,48 @@ Masks (paper section 4.4), each a switch:
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from pipeline.env import NUM_ACTIONS
+from pipeline.fields import bounded, check_fields, strict_init
 
 from .buffer import Batch
 from .gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, sample_actions
 from .networks import Actor, Critic
 
 
+@strict_init
 @dataclass(frozen=True)
 class DDPGConfig:
     """Hyperparameters of a DDPG-family learner; defaults are the paper's (section 5.1)."""
 
-    lr_actor: float = 4e-4
+    lr_actor: float = bounded(4e-4, gt=0, le=1.0)
     """Adam learning rate of the actor (paper)."""
-    lr_critic: float = 1e-3
+    lr_critic: float = bounded(1e-3, gt=0, le=1.0)
     """Adam learning rate of the critic (paper)."""
-    gamma: float = 0.95
+    gamma: float = bounded(0.95, ge=0, le=1.0)
     """Discount factor (paper)."""
-    batch_size: int = 256
+    batch_size: int = bounded(256, ge=1, le=1_000_000)
     """Transitions per update, each with all n red agents, so B x n critic rows (paper: 256)."""
-    buffer_size: int = 500_000
+    buffer_size: int = bounded(500_000, ge=1, le=1_000_000_000)
     """Replay capacity in transitions (arena-steps) (paper)."""
-    update_every: int = 100
+    update_every: int = bounded(100, ge=1, le=1_000_000)
     """Environment steps (arena-steps) per gradient update (paper: every 100 steps)."""
-    tau: float = 0.01
+    tau: float = bounded(0.01, gt=0, le=1.0)
     """Soft target update rate [ours]."""
-    hidden: tuple[int, ...] = (128, 128)
+    hidden: tuple[int, ...] = bounded((128, 128), ge=1, le=65_536)
     """Hidden layer widths of actor and critic (paper: 2 x 128)."""
-    gumbel_temperature: float = 1.0
+    gumbel_temperature: float = bounded(1.0, gt=0, le=1000.0)
     """Temperature of the straight-through Gumbel-softmax in the actor loss [ours]."""
-    logit_reg: float = 1e-3
+    logit_reg: float = bounded(1e-3, ge=0, le=1e6)
     """Weight of the mean squared logit in the actor loss [ours, MADDPG reference code]."""
-    grad_clip: float = 0.5
-    """Global gradient-norm clip of both networks [ours, MADDPG reference code]."""
-    learning_starts: int = 5_000
+    grad_clip: float = bounded(0.5, ge=0, le=1e9)
+    """Global gradient-norm clip of both networks [ours, MADDPG reference code]; 0 turns it off."""
+    learning_starts: int = bounded(5_000, ge=0)
     """Environment steps collected before the first update [ours]."""
     action_mask: bool = True
     """Mask unavailable actions' logits with -inf (paper section 4.4)."""
@@ -78,18 +80,9 @@ class DDPGConfig:
     """Dead agents' samples still train the critic (their target is the win bonus) [ours]."""
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if f.type in ("float", "int") and (isinstance(value, bool) or not isinstance(value, (int, float))):
-                raise ValueError(f"DDPGConfig.{f.name} must be a number, got {value!r}")
-            if f.type == "bool" and not isinstance(value, bool):
-                raise ValueError(f"DDPGConfig.{f.name} must be a bool, got {value!r}")
-        for name in ("batch_size", "buffer_size", "update_every"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise ValueError(f"DDPGConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
-        if not 0 < self.tau <= 1 or not 0 <= self.gamma <= 1:
-            raise ValueError("DDPGConfig: need 0 < tau <= 1 and 0 <= gamma <= 1")
-        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
+        if isinstance(self.hidden, list):          # from JSON
+            object.__setattr__(self, "hidden", tuple(self.hidden))
+        check_fields(self)
 
 
 class DDPGLearner:

@@ -24,13 +24,15 @@ from typing import Any
 import numpy as np
 import torch
 
+from pipeline.errors import UserError
 from pipeline.io import atomic_write, sha256_file
 
 FORMAT = "h-maddpg-checkpoint/1"
 
 
-class CheckpointError(RuntimeError):
-    """A checkpoint or one of its chunk files is missing, truncated or corrupt."""
+class CheckpointError(UserError, RuntimeError):
+    """A checkpoint or one of its chunk files is missing, truncated or corrupt (an artifact on
+    disk, so a user error: one `error:` line, not a traceback)."""
 
 
 def save(obj: Any, path: str | os.PathLike) -> None:

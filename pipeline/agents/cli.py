@@ -11,8 +11,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+from contextlib import contextmanager
+from pathlib import Path
 
 from pipeline.env import SwarmConfig
+from pipeline.errors import ConfigError, UserError
 
 from . import HIERARCHICAL, LEARNERS
 from .base import DDPGConfig
@@ -58,55 +61,100 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="the scripted obstacle swerve overrides the skills where it applies [ours, off]")
 
 
+TRUE, FALSE = ("1", "true", "yes", "on"), ("0", "false", "no", "off")
+
+
 def parse_overrides(cls, items: list[str], fixed: tuple[str, ...] = ()) -> dict:
     """`--set FIELD=VALUE` items -> field values of the dataclass `cls`, typed by its fields'
-    annotations (bool, int, float, a comma-separated tuple of ints, else the string)."""
+    annotations (bool, int, float, a comma-separated tuple of ints, else the string; `X | None`
+    as X, with "none" for None). A malformed item, an unknown field or a value of the wrong
+    type is a `ConfigError` naming the item and the field."""
     types = {f.name: f.type for f in dataclasses.fields(cls)}
     settable = sorted(set(types) - set(fixed))
     values = {}
     for item in items:
-        name, _, raw = item.partition("=")
+        name, eq, raw = item.partition("=")
+        if not eq or not name:
+            raise ConfigError(f"--set {item}: expected FIELD=VALUE, e.g. --set {settable[0]}=...")
         if name not in settable:
-            raise SystemExit(f"--set {item}: unknown or not settable {cls.__name__} field; "
-                             f"known: {', '.join(settable)}")
-        kind = types[name]
-        if kind == "bool":
-            values[name] = raw.lower() in ("1", "true", "yes", "on")
-        elif kind == "int":
-            values[name] = int(raw)
-        elif kind == "float":
-            values[name] = float(raw)
-        elif kind.startswith("tuple"):
-            values[name] = tuple(int(x) for x in raw.split(","))
-        else:
-            values[name] = raw
+            raise ConfigError(f"--set {item}: unknown or not settable {cls.__name__} field; "
+                              f"known: {', '.join(settable)}")
+        values[name] = _parse_value(cls, name, str(types[name]).replace(" ", ""), raw, item)
     return values
+
+
+def _parse_value(cls, name: str, kind: str, raw: str, item: str):
+    def refuse(what: str):
+        return ConfigError(f"--set {item}: {cls.__name__}.{name} must be {what}, got {raw!r}")
+
+    if kind.endswith("|None"):
+        if raw.lower() in ("none", "null", ""):
+            return None
+        kind = kind[: -len("|None")]
+    if kind == "bool":
+        if raw.lower() not in TRUE + FALSE:
+            raise refuse(f"a bool ({'/'.join(TRUE)} or {'/'.join(FALSE)})")
+        return raw.lower() in TRUE
+    try:
+        if kind == "int":
+            return int(raw)
+        if kind == "float":
+            return float(raw)
+        if kind.startswith("tuple"):
+            return tuple(int(x) for x in raw.split(","))
+    except ValueError:
+        raise refuse({"int": "an integer", "float": "a float"}.get(kind, "comma-separated integers, e.g. 64,64")) from None
+    return raw
+
+
+@contextmanager
+def config_errors(overrides: list[str]):
+    """Turn the ValueError of a config's construction (a value out of range, from a flag or
+    --set) into a UserError; one about a field that --set gave names the --set item."""
+    try:
+        yield
+    except ValueError as err:
+        message = str(err)
+        for item in overrides:
+            if f".{item.partition('=')[0]} " in message and not message.startswith("--set"):
+                message = f"--set {item}: {message}"
+                break
+        if isinstance(err, UserError) and message == str(err):
+            raise
+        raise UserError(message) from err
 
 
 def learner_config(overrides: list[str], algo: str = "maddpg", **switches) -> DDPGConfig:
     """The learner's hyperparameters: defaults (the high level's own, HIGH_LEVEL_LEARNER, for
     h-MADDPG), the switches, then --set."""
     base = dict(HIGH_LEVEL_LEARNER) if algo in HIERARCHICAL else {}
-    return DDPGConfig(**{**base, **switches, **parse_overrides(DDPGConfig, overrides)})
+    values = parse_overrides(DDPGConfig, overrides)
+    with config_errors(overrides):
+        return DDPGConfig(**{**base, **switches, **values})
 
 
 def run(args: argparse.Namespace) -> int:
     from .train import train
 
-    env = SwarmConfig(n_per_team=args.scale, obstacles=args.obstacles, state_mode=args.state, enemy=args.enemy)
+    if args.skills is not None and args.algo not in HIERARCHICAL:
+        raise UserError(f"--skills is for --algo {'/'.join(HIERARCHICAL)}, not {args.algo}")
+    if args.skills is not None and not Path(args.skills).is_file():
+        raise UserError(f"--skills {args.skills}: "
+                        f"{'is a directory, not a skills.pt' if Path(args.skills).is_dir() else 'no such file'}")
     learner = learner_config(args.set, args.algo, action_mask=not args.no_action_mask,
                              death_mask=not args.no_death_mask)
-    hierarchy = None
-    if args.algo in HIERARCHICAL:
-        hierarchy = HierarchyConfig(skills=args.skills, interval=args.interval, fire_interrupt=not args.no_fire_interrupt,
-                                    smdp_discount=args.smdp_discount, reward=args.reward,
-                                    obstacle_guard=args.obstacle_guard)
-    elif args.skills is not None:
-        raise SystemExit(f"--skills is for --algo {'/'.join(HIERARCHICAL)}")
-    cfg = TrainConfig(algo=args.algo, seed=args.seed, steps=args.steps, num_envs=args.num_envs,
-                      eval_every=args.eval_every, eval_episodes=args.eval_episodes, ckpt_every=args.ckpt_every, threads=args.threads,
-                      record=not args.no_record, keep_checkpoint=args.keep_checkpoint, env=env, learner=learner,
-                      hierarchy=hierarchy)
+    with config_errors(args.set):
+        env = SwarmConfig(n_per_team=args.scale, obstacles=args.obstacles, state_mode=args.state, enemy=args.enemy)
+        hierarchy = None
+        if args.algo in HIERARCHICAL:
+            hierarchy = HierarchyConfig(skills=args.skills, interval=args.interval,
+                                        fire_interrupt=not args.no_fire_interrupt,
+                                        smdp_discount=args.smdp_discount, reward=args.reward,
+                                        obstacle_guard=args.obstacle_guard)
+        cfg = TrainConfig(algo=args.algo, seed=args.seed, steps=args.steps, num_envs=args.num_envs,
+                          eval_every=args.eval_every, eval_episodes=args.eval_episodes, ckpt_every=args.ckpt_every,
+                          threads=args.threads, record=not args.no_record, keep_checkpoint=args.keep_checkpoint,
+                          env=env, learner=learner, hierarchy=hierarchy)
     table = train(cfg, args.out, progress=not args.no_progress)
     last = table.iloc[-1]
     print(f"{cfg.algo} {args.scale}v{args.scale} seed {args.seed}: {int(last.env_steps)} env steps, "

@@ -24,12 +24,14 @@ MADDPG's (`maddpg.py`, `base.py`). The run loop that drives it is `hrun.py`.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from pipeline.env import RedView
+from pipeline.fields import bounded, check_fields, strict_init
 from pipeline.macro import NUM_MACROS, MacroView
 
 from .buffer import Batch
@@ -46,6 +48,7 @@ within 1M env steps. Chosen on training seeds 10-13 (never the reported 0-4) fro
 training win rate; the runs are in the README."""
 
 
+@strict_init
 @dataclass(frozen=True)
 class HierarchyConfig:
     """The hierarchy's own settings (the high level's hyperparameters are a DDPGConfig)."""
@@ -53,14 +56,14 @@ class HierarchyConfig:
     skills: str | None = None
     """Path of the pretrained `skills.pt`; None flies the scripted low level instead [ours, for
     sanity checks and the references]."""
-    interval: int = 5
+    interval: int = bounded(5, ge=1, le=10_000)
     """Primitive steps per macro decision, n (paper: 5)."""
     fire_interrupt: bool = True
     """A macro yields to Fire wherever Fire is available [ours]; False is the literal reading
     (a macro cannot fire before the next decision)."""
     smdp_discount: bool = False
     """Discount within and across intervals by the steps taken (module docstring) [ours, off]."""
-    reward: str = "agent"
+    reward: str = bounded("agent", choices=REWARD_MODES)
     """"agent": each UAV's own extrinsic reward (paper); "team": every UAV gets the team's mean
     [ours, an option: DESIGN.md's prototype collapsed to all-escape draws with per-agent reward]."""
     obstacle_guard: bool = False
@@ -71,14 +74,9 @@ class HierarchyConfig:
     existed still hold (`TrainConfig.to_dict`)."""
 
     def __post_init__(self) -> None:
-        if isinstance(self.interval, bool) or not isinstance(self.interval, int) or self.interval < 1:
-            raise ValueError(f"HierarchyConfig.interval must be a positive integer, got {self.interval!r}")
-        if self.reward not in REWARD_MODES:
-            raise ValueError(f"HierarchyConfig.reward must be one of {REWARD_MODES}, got {self.reward!r}")
-        if not isinstance(self.obstacle_guard, bool):
-            raise ValueError(f"HierarchyConfig.obstacle_guard must be a bool, got {self.obstacle_guard!r}")
-        if self.skills is not None and not isinstance(self.skills, str):
-            object.__setattr__(self, "skills", str(self.skills))
+        if isinstance(self.skills, os.PathLike):
+            object.__setattr__(self, "skills", os.fspath(self.skills))
+        check_fields(self)
 
 
 class HMADDPG(MADDPG):

@@ -44,86 +44,91 @@ import torch
 from tqdm import tqdm
 
 from pipeline.env import NUM_ACTIONS, SwarmConfig
+from pipeline.errors import ConfigError
+from pipeline.fields import bounded, check_fields, strict_init
 from pipeline.env.config import FIRE as FIRE_ACTION
 from pipeline.env.observe import action_mask
 from pipeline.macro import (CHASE, FIRE, INTRINSIC_DIM, MACRO_NAMES, NUM_MACROS, SUBSETS, MacroBatch,
                             random_policy, scripted_low_level)
 
+from . import runfolder
+from .finite import check_finite_metrics, check_finite_weights
 from .skill_quality import skill_quality, target_in_sector
 from .skills import SkillNet, Skills, load_skills, random_low_level, save_skills
 
 PRETRAIN_SEED_STRIDE = 1000          # [ours] pretraining simulator seed = 1000 * seed + 2
 
 
+@strict_init
 @dataclass(frozen=True)
 class PretrainConfig:
     """One pretraining run of the five skills."""
 
-    seed: int = 0
+    seed: int = bounded(0, ge=0)
     """Seeds the networks, exploration and replay sampling; the simulator gets 1000 * seed + 2."""
-    steps: int = 300_000
+    steps: int = bounded(300_000, ge=1)
     """Primitive environment steps (arena-steps) of data collection [ours]."""
     env: SwarmConfig = field(default_factory=lambda: SwarmConfig(n_per_team=3, obstacles=True))
     """The scenario the skills fly in [ours: 3v3 with obstacles, so the obstacle features vary]."""
-    num_envs: int = 64
+    num_envs: int = bounded(64, ge=1, le=1_000_000)
     """Arenas stepped at once."""
-    interval: int = 5
+    interval: int = bounded(5, ge=1, le=10_000)
     """Primitive steps a random macro is held (the hierarchy's interval)."""
     fire_interrupt: bool = True
     """Fire preempts the held macro where available, as in the hierarchy [ours]."""
-    reward_form: str = "delta"
+    reward_form: str = bounded("delta", choices=("delta", "distance"))
     """Intrinsic reward form [ours]: "delta" trains Escape, "distance" makes an early death attractive."""
-    death_penalty: float = 0.0
+    death_penalty: float = bounded(0.0, ge=-1e6, le=1e6)
     """Added to the intrinsic reward of the step in which a UAV dies (paper: none)."""
-    hidden: tuple[int, ...] = (128, 128)
+    hidden: tuple[int, ...] = bounded((128, 128), ge=1, le=65_536)
     """Hidden widths of each macro's network (DESIGN.md: 2 x 128)."""
-    lr: float = 1e-3
+    lr: float = bounded(1e-3, gt=0, le=1.0)
     """Adam learning rate."""
-    gamma: float = 0.9
+    gamma: float = bounded(0.9, ge=0, le=1.0)
     """Discount of the intrinsic return [ours]: about ten steps, enough to turn around."""
-    gamma_fire: float = 0.5
+    gamma_fire: float = bounded(0.5, ge=0, le=1.0)
     """Discount of the Fire skill [ours]: with 0.9, a shot now is worth hardly more than the
     same shot a step later (the target stays in the sector), and the learned Fire skill fired
     at only 58% of its chances."""
-    chase_bonus: float = 5.0
+    chase_bonus: float = bounded(5.0, ge=-1e6, le=1e6)
     """Chase's reward when its target enters my attack sector, which ends the skill's return
     [ours; in units of one step of top-speed approach]: the paper's Chase lasts "until the
     enemy target enters the attack range, and then execute the Fire action". On distance alone
     the learned Chase closed in as fast as the scripted one but along intercept courses that
     kept the target outside the 60 deg sector."""
-    chase_bearing: float = 3.0
+    chase_bearing: float = bounded(3.0, ge=-1e6, le=1e6)
     """Chase's reward also counts the decrease of |bearing of the target off my nose| / pi,
     times this [ours; a potential-based term, so it favours pointing at the target without
     changing what is worth reaching]."""
     fire_expected: bool = True
     """Fire's reward is p_kill per shot at a target in the sector, the expected hit, rather than
     the sampled hit [ours: the same optimum, without the coin's variance]."""
-    batch_per_macro: int = 128
+    batch_per_macro: int = bounded(128, ge=1, le=1_000_000)
     """Transitions of each macro per update."""
-    buffer_per_macro: int = 200_000
+    buffer_per_macro: int = bounded(200_000, ge=1, le=1_000_000_000)
     """Replay capacity of each macro, in UAV transitions."""
-    update_every: int = 16
+    update_every: int = bounded(16, ge=1, le=1_000_000)
     """Arena-steps per gradient update [ours]."""
-    learning_starts: int = 5_000
+    learning_starts: int = bounded(5_000, ge=0)
     """Arena-steps collected before the first update."""
-    tau: float = 0.01
+    tau: float = bounded(0.01, gt=0, le=1.0)
     """Soft target-network update rate."""
-    eps_start: float = 1.0
-    eps_end: float = 0.05
-    eps_decay: float = 0.5
+    eps_start: float = bounded(1.0, ge=0, le=1.0)
+    eps_end: float = bounded(0.05, ge=0, le=1.0)
+    eps_decay: float = bounded(0.5, ge=0, le=1.0)
     """Fraction of `steps` over which epsilon decays linearly from eps_start to eps_end."""
-    grad_clip: float = 10.0
-    quality_episodes: int = 100
+    grad_clip: float = bounded(10.0, gt=0, le=1e9)
+    quality_episodes: int = bounded(100, ge=1, le=1_000_000)
     """Evaluation episodes of the quality report (stream 30_000 + n)."""
-    threads: int = 1
+    threads: int = bounded(1, ge=1, le=1024)
     """torch intra-op threads."""
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "hidden", tuple(int(h) for h in self.hidden))
-        for name in ("steps", "num_envs", "interval", "batch_per_macro", "buffer_per_macro", "update_every",
-                     "quality_episodes", "threads"):
-            if not isinstance(getattr(self, name), int) or getattr(self, name) < 1:
-                raise ValueError(f"PretrainConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
+        if isinstance(self.hidden, list):          # from JSON
+            object.__setattr__(self, "hidden", tuple(self.hidden))
+        check_fields(self)
+        if not isinstance(self.env, SwarmConfig):
+            raise ConfigError(f"PretrainConfig.env must be a SwarmConfig, got {type(self.env).__name__}")
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))
@@ -131,7 +136,7 @@ class PretrainConfig:
     @classmethod
     def from_dict(cls, d: dict) -> "PretrainConfig":
         d = dict(d)
-        if "env" in d:
+        if isinstance(d.get("env"), dict):
             d["env"] = SwarmConfig.from_dict(d["env"])
         return cls(**d)
 
@@ -218,7 +223,13 @@ def pretrain(cfg: PretrainConfig, out: str | os.PathLike, progress: bool = True,
     `on_progress(env_steps)` is called after every macro interval. There is no checkpoint: a
     killed pretraining (minutes) starts over."""
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    same = lambda saved: saved == cfg.to_dict()          # noqa: E731 - the engine's spec config has the seed too
+    with runfolder.claim(out, same, "pretrain_skills"):
+        return _pretrain_claimed(cfg, out, progress, quality, on_progress)
+
+
+def _pretrain_claimed(cfg: PretrainConfig, out: Path, progress: bool, quality: bool,
+                      on_progress: Callable[[int], None] | None) -> tuple[Path, pd.DataFrame | None]:
     path, qpath = out / "skills.pt", out / "skill_quality.parquet"
     if path.exists() and (not quality or qpath.exists()):
         if load_skills(path).header.get("config") == cfg.to_dict():
@@ -272,6 +283,7 @@ def pretrain(cfg: PretrainConfig, out: str | os.PathLike, progress: bool = True,
             counters["credit"] -= cfg.update_every
             metrics = learner.update(replay.sample(cfg.batch_per_macro, g))
             counters["updates"] += 1
+            check_finite_metrics(metrics, counters["env_steps"], counters["updates"])
             window["loss"] += metrics["loss"]
             window["q"] += metrics["q"]
             window["updates"] += 1
@@ -291,9 +303,12 @@ def pretrain(cfg: PretrainConfig, out: str | os.PathLike, progress: bool = True,
             window = {"loss": 0.0, "q": 0.0, "updates": 0, "r": np.zeros(NUM_MACROS), "count": np.zeros(NUM_MACROS)}
     bar.close()
     pd.DataFrame(log).to_parquet(out / "pretrain.parquet", index=False)
+    check_finite_weights(learner.net.state_dict(), counters["env_steps"])
     learner.net.requires_grad_(False)
+    # no timing in the skills file: a rebuild of the same config gives the same bytes, so the
+    # runs that fly it (matched by its SHA-256) resume; the wall time is in pretrain.parquet
     header = {"config": cfg.to_dict(), "env_steps": counters["env_steps"], "updates": counters["updates"],
-              "wall_time_s": round(time.perf_counter() - t0, 1), "transitions": replay.written.tolist()}
+              "transitions": replay.written.tolist()}
     save_skills(learner.net, header, path)
     table = None
     if quality:

@@ -13,8 +13,9 @@ from __future__ import annotations
 import argparse
 
 from pipeline.env import SwarmConfig
+from pipeline.errors import UserError
 
-from .cli import parse_overrides
+from .cli import config_errors, parse_overrides
 from .pretrain import PretrainConfig
 
 DEFAULTS = PretrainConfig()
@@ -37,10 +38,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def config_from(args: argparse.Namespace) -> PretrainConfig:
+    """The run's config; a refused flag or --set value is a UserError naming the field."""
     values = parse_overrides(PretrainConfig, args.set, fixed=("env", "steps", "seed"))
-    env = SwarmConfig(n_per_team=args.scale, obstacles=not args.no_obstacles)
-    return PretrainConfig(seed=args.seed, steps=args.steps, env=env, num_envs=args.num_envs, interval=args.interval,
-                          quality_episodes=max(args.quality_episodes, 1), threads=args.threads, **values)
+    if args.quality_episodes < 0:
+        raise UserError(f"--quality-episodes must be >= 0 (0 skips the report), got {args.quality_episodes}")
+    with config_errors(args.set):
+        env = SwarmConfig(n_per_team=args.scale, obstacles=not args.no_obstacles)
+        return PretrainConfig(**{"seed": args.seed, "steps": args.steps, "env": env, "num_envs": args.num_envs,
+                                 "interval": args.interval, "quality_episodes": max(args.quality_episodes, 1),
+                                 "threads": args.threads, **values})
 
 
 def run(args: argparse.Namespace) -> int:

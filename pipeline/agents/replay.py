@@ -22,6 +22,8 @@ from typing import Any, Callable
 
 import pandas as pd
 
+from pipeline.errors import UserError
+
 from . import HIERARCHICAL, make_learner
 from . import checkpoint as ckpt
 from .evaluate import evaluate, evaluate_macro
@@ -96,15 +98,15 @@ def publish_table(args: argparse.Namespace, name: str, table_of: Callable, to_ma
     try:
         df = table_of(results, keys)
     except (ValueError, ckpt.CheckpointError) as err:
-        raise SystemExit(f"error: {err}") from None
+        raise UserError(str(err)) from None
     if df.empty:
-        raise SystemExit(f"error: {empty}")
+        raise UserError(empty)
     published = results / "tables" / f"{name}.csv"
     if args.merge and published.exists():
         try:
             df = merge_published(published, df, by)
         except ValueError as err:
-            raise SystemExit(f"error: {err}") from None
+            raise UserError(str(err)) from None
     write_bytes(published, df.to_csv(index=False, float_format="%.4f").encode())
     write_bytes(published.with_suffix(".md"), to_markdown(df).encode())
     print(to_markdown(df), end="")

@@ -32,7 +32,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
-import shutil
 import time
 from dataclasses import dataclass, field, fields
 from pathlib import Path
@@ -44,14 +43,19 @@ import torch
 from tqdm import tqdm
 
 from pipeline.env import RedView, SwarmBatch, SwarmConfig
+from pipeline.errors import ConfigError
+from pipeline.fields import bounded, check_fields, strict_init
 from pipeline.io import sha256_file
 
-from . import HIERARCHICAL, make_learner
+from . import HIERARCHICAL, LEARNERS, make_learner
 from . import checkpoint as ckpt
+from . import runfolder
+from .finite import check_finite_metrics, check_finite_weights
 from .base import DDPGConfig, DDPGLearner
 from .buffer import ReplayBuffer
 from .evaluate import eval_seed, evaluate
 from .hmaddpg import HierarchyConfig
+from .skills import load_skills
 
 TRAIN_SEED_STRIDE = 1000   # [ours] simulator seed of training = 1000 * seed + 1 (see evaluate.py)
 
@@ -60,25 +64,26 @@ def train_sim_seed(seed: int) -> int:
     return TRAIN_SEED_STRIDE * seed + 1
 
 
+@strict_init
 @dataclass(frozen=True)
 class TrainConfig:
     """One run: a learner, a scenario, a seed and the loop's budgets."""
 
-    algo: str = "maddpg"
+    algo: str = bounded("maddpg", choices=tuple(LEARNERS))
     """Learner name, a key of `pipeline.agents.LEARNERS`."""
-    seed: int = 0
+    seed: int = bounded(0, ge=0)
     """Seeds the networks, exploration and replay sampling; the simulator gets 1000 * seed + 1."""
-    steps: int = 1_000_000
+    steps: int = bounded(1_000_000, ge=1)
     """Environment steps (arena-steps) to train for [ours]."""
-    num_envs: int = 64
+    num_envs: int = bounded(64, ge=1, le=1_000_000)
     """Arenas the collector steps at once [ours]."""
-    eval_every: int = 25_000
+    eval_every: int = bounded(25_000, ge=1)
     """Environment steps between evaluations of the greedy policy [ours]."""
-    eval_episodes: int = 100
+    eval_episodes: int = bounded(100, ge=1, le=1_000_000)
     """Fixed evaluation episodes per evaluation (DESIGN.md section 6)."""
-    ckpt_every: int = 100_000
+    ckpt_every: int = bounded(100_000, ge=1)
     """Environment steps between checkpoints [ours]."""
-    threads: int = 1
+    threads: int = bounded(1, ge=1, le=1024)
     """torch intra-op threads (several runs share the machine's cores)."""
     record: bool = True
     """After the final evaluation, write Rerun recordings of one evaluation episode and the curves."""
@@ -93,16 +98,16 @@ class TrainConfig:
     defaults; None for the primitive learners."""
 
     def __post_init__(self) -> None:
+        check_fields(self)
+        for name, kind in (("env", SwarmConfig), ("learner", DDPGConfig)):
+            if not isinstance(getattr(self, name), kind):
+                raise ConfigError(f"TrainConfig.{name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
         if self.algo in HIERARCHICAL and self.hierarchy is None:
             object.__setattr__(self, "hierarchy", HierarchyConfig())
         if self.algo not in HIERARCHICAL and self.hierarchy is not None:
-            raise ValueError(f"TrainConfig.hierarchy is for {HIERARCHICAL}, not {self.algo!r}")
-        for name in ("steps", "num_envs", "eval_every", "eval_episodes", "ckpt_every", "threads"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"TrainConfig.{name} must be a positive integer, got {value!r}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int) or self.seed < 0:
-            raise ValueError(f"TrainConfig.seed must be a non-negative integer, got {self.seed!r}")
+            raise ConfigError(f"TrainConfig.hierarchy is for {HIERARCHICAL}, not {self.algo!r}")
+        if self.hierarchy is not None and not isinstance(self.hierarchy, HierarchyConfig):
+            raise ConfigError(f"TrainConfig.hierarchy must be a HierarchyConfig, got {type(self.hierarchy).__name__}")
 
     def to_dict(self) -> dict:
         d = json.loads(json.dumps(dataclasses.asdict(self)))
@@ -117,14 +122,11 @@ class TrainConfig:
         known = {f.name for f in fields(cls)}
         unknown = sorted(set(d) - known)
         if unknown:
-            raise ValueError(f"unknown TrainConfig field(s): {', '.join(unknown)}")
+            raise ConfigError(f"unknown TrainConfig field(s): {', '.join(unknown)} (known: {', '.join(sorted(known))})")
         d = dict(d)
-        if "env" in d:
-            d["env"] = SwarmConfig.from_dict(d["env"])
-        if "learner" in d:
-            d["learner"] = DDPGConfig(**d["learner"])
-        if d.get("hierarchy") is not None:
-            d["hierarchy"] = HierarchyConfig(**d["hierarchy"])
+        for name, kind in (("env", SwarmConfig), ("learner", DDPGConfig), ("hierarchy", HierarchyConfig)):
+            if isinstance(d.get(name), dict):
+                d[name] = kind.from_dict(d[name]) if name == "env" else kind(**d[name])
         return cls(**d)
 
 
@@ -280,6 +282,7 @@ class Run:
             seconds = time.perf_counter() - t0
             self.updates += 1
             self.update_time += seconds
+            check_finite_metrics(metrics, self.env_steps, self.updates)
             w = self.window
             w["updates"], w["update_time"] = w["updates"] + 1, w["update_time"] + seconds
             for k, v in metrics.items():
@@ -287,6 +290,7 @@ class Run:
         return steps
 
     def evaluate(self, wall: float) -> dict:
+        check_finite_weights(self.learner.state_dict(), self.env_steps)
         cfg, w = self.cfg, self.window
         row = {"env_steps": self.env_steps, **self.greedy_evaluation()}
         row.update({
@@ -323,15 +327,20 @@ def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
     """
     # Every CPU kernel used here is deterministic; torch.use_deterministic_algorithms would
     # add nothing but a 2 s import of torch._inductor. The resume tests check bit equality.
-    torch.set_num_threads(cfg.threads)
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_skills(cfg)                          # a bad --skills is refused before anything is written
+    with runfolder.claim(out, lambda saved: _same_config_dict(saved, cfg), "train_learner"):
+        torch.set_num_threads(cfg.threads)
+        return _train_claimed(cfg, out, progress, on_checkpoint, on_progress)
+
+
+def _train_claimed(cfg: TrainConfig, out: Path, progress: bool, on_checkpoint, on_progress) -> pd.DataFrame:
     finished = _finished_table(cfg, out)
     if finished is not None:
         return finished
-    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     run = make_run(cfg, out)
     run.load()
+    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     start_wall = time.perf_counter() - (run.table[-1]["wall_time_s"] if run.table else 0.0)
     if not run.table:
         run.evaluate(0.0)
@@ -364,12 +373,38 @@ def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
     table = pd.DataFrame(run.table)
     if cfg.record:
         write_recordings(run, table)
+    check_finite_weights(run.learner.state_dict(), run.env_steps)
     ckpt.save({"config": cfg.to_dict(), "skills_sha256": skills_sha256(cfg), "env_steps": run.env_steps,
                "learner": run.learner.state_dict(), "table": run.table},
               out / "final.pt")                                 # written last: the run is complete
     if not cfg.keep_checkpoint:
-        shutil.rmtree(run.ckpt_dir, ignore_errors=True)
+        runfolder.remove_own(run.ckpt_dir, _is_checkpoint_file)
     return table
+
+
+def _is_checkpoint_file(path: Path) -> bool:
+    """What `Run.save` writes into ckpt/ (and the temporary files of its atomic writes)."""
+    name = path.name
+    return (name == "checkpoint.pt" or (name.startswith("buffer_") and name.endswith(".npz"))
+            or (name.startswith(".") and name.endswith(".tmp")))
+
+
+def _same_config_dict(saved: dict, cfg: TrainConfig) -> bool:
+    """Whether a folder's config.json (or the engine's spec config with its seed) is `cfg`'s
+    run, up to the budget and the skills file's path (checkpoints match the skills by hash)."""
+    def strip(d: dict) -> dict:
+        d = _identity(d)
+        if isinstance(d.get("hierarchy"), dict):
+            d["hierarchy"] = {k: v for k, v in d["hierarchy"].items() if k != "skills"}
+        return d
+    return strip(saved) == strip(cfg.to_dict())
+
+
+def check_skills(cfg: TrainConfig) -> None:
+    """Refuse a skills file that is missing or not a skills file, naming it (UserError)."""
+    skills = cfg.hierarchy.skills if cfg.hierarchy is not None else None
+    if skills is not None:
+        load_skills(skills)
 
 
 def _finished_table(cfg: TrainConfig, out: Path) -> pd.DataFrame | None:

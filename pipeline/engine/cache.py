@@ -8,16 +8,35 @@
       progress.json  {"env_steps": ..., "total": ...}, written by ctx.report_progress
       run.log        the worker's stdout and stderr, one section per attempt
       DONE           written last, atomically (temp file + os.replace): a sha256 manifest
-                     of every output file
+                     of every output file, the run's digest and its inputs' digests
 
 A run is *done* only when DONE parses, names the directory's key and its manifest matches
-the files on disk (the same set of output files, each with the same size and sha256).
-Anything else under an existing directory is *partial*: it resumes from its checkpoint.
+the files on disk (the same set of output files, each with the same size and sha256), and
+no input it consumed has been rebuilt with different content since (below). A directory
+without DONE (an interrupted run) is *partial* and resumes in place from its checkpoint. A
+directory whose DONE is there but fails the check (corrupt: changed, missing or extra
+outputs, an unreadable DONE; or stale) is partial too, but is never resumed: `reproduce`
+moves it aside whole to `<results>/quarantine/<key>-<n>/` (`quarantine`) and runs it again
+in a fresh directory, so no file from before it can be blessed by a new DONE.
 `spec.json`, `progress.json`, `run.log`, `DONE`, `ckpt/` and dot files are not outputs.
+
+Digests. A run's *digest* says what its consumers read of it: `fn.digest(run_dir) -> str`
+where the run function has that attribute (a learner run: its evaluation table without the
+timing columns, and its final weights), else a hash of the manifest's sha256s. It is
+computed once, when the run finishes, and kept in DONE ("digest"). When a run starts,
+`prepare` reads the digest of each input from the input's DONE (computing it for a DONE
+written before digests existed) and keeps it in spec.json; `finish` copies those into DONE
+("inputs": {name: {"key", "digest", "manifest"}}, "manifest" the hash of the input's DONE
+manifest). A done run whose recorded input digest differs from that input's current DONE
+digest is *stale* (`input_change`): the input was rebuilt with different content. An input
+rebuilt to the same content (same digest: only timing columns or a recording changed) makes
+nothing stale. A DONE without "inputs" (written before this) is never stale.
 """
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import json
 import os
 import shutil
@@ -26,14 +45,16 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.io import sha256_file
+from pipeline.io import LOCK_FILE, FolderBusy, folder_lock, sha256_file
 
-from .spec import RunSpec
+from .spec import RunSpec, canonical_json, resolve
 
 SPEC, PROGRESS, LOG, DONE, CKPT = "spec.json", "progress.json", "run.log", "DONE", "ckpt"
 RESERVED = frozenset({SPEC, PROGRESS, LOG, DONE, CKPT})
 CACHE_DIR = "cache"
-DONE_FORMAT = 1
+QUARANTINE_DIR = "quarantine"       # <results>/quarantine/<key>-<n>/: corrupt or stale runs, moved aside
+DONE_FORMAT = 2                     # 2: "digest" and "inputs" (format 1 DONEs still read)
+INPUT_DIGESTS = "input_digests"     # spec.json: the inputs' digests when the run started
 
 
 def cache_root(results: str | os.PathLike) -> Path:
@@ -94,6 +115,8 @@ class RunState:
     env_steps: int | None = None
     total: int | None = None
     seconds: float | None = None      # a done run: how long its last attempt took (DONE)
+    rebuild: bool = False             # partial with a DONE that fails the check: quarantine, run afresh
+    done: dict | None = field(default=None, repr=False, compare=False)   # a done run: its parsed DONE
 
 
 def read_progress(rdir: Path) -> dict[str, Any]:
@@ -111,12 +134,12 @@ def inspect(rdir: Path, key: str | None = None, verify: bool = True) -> RunState
     progress = read_progress(rdir)
     steps, total = progress.get("env_steps"), progress.get("total")
 
-    def partial(reason: str) -> RunState:
-        return RunState("partial", reason, steps, total)
+    def partial(reason: str, rebuild: bool = True) -> RunState:
+        return RunState("partial", reason, steps, total, rebuild=rebuild)
 
     done_path = rdir / DONE
     if not done_path.exists():
-        return partial("no DONE marker (interrupted or still running)")
+        return partial("no DONE marker (interrupted or still running)", rebuild=False)
     try:
         done = json.loads(done_path.read_text())
         files = done["files"]
@@ -141,22 +164,157 @@ def inspect(rdir: Path, key: str | None = None, verify: bool = True) -> RunState
             return partial(f"corrupt: output {rel!r} has changed size since DONE was written")
         if verify and sha256_file(path) != entry.get("sha256"):
             return partial(f"corrupt: output {rel!r} does not match its checksum in DONE")
-    return RunState("done", "", done.get("env_steps", steps), total, done.get("seconds"))
+    return RunState("done", "", done.get("env_steps", steps), total, done.get("seconds"), done=done)
 
 
 def status(spec: RunSpec, results: str | os.PathLike, verify: bool = True) -> str:
-    """"done", "partial" or "missing" for a spec under `results`."""
+    """"done", "partial" or "missing" for a spec under `results` (its own files only; see
+    `graph.plan_status` for the inputs' digests)."""
     return inspect(run_dir(results, spec), spec.key(), verify).state
+
+
+# ---- digests ------------------------------------------------------------------------------
+
+def manifest_hash(files: dict[str, dict[str, Any]]) -> str:
+    """One hash of a DONE manifest (names, sizes, sha256s): equal iff the files are."""
+    return hashlib.sha256(canonical_json(files).encode()).hexdigest()
+
+
+def default_digest(files: dict[str, dict[str, Any]]) -> str:
+    """The digest of a run whose function declares none: the sha256s of its outputs."""
+    return "files:" + hashlib.sha256(canonical_json({rel: e.get("sha256") for rel, e in files.items()})
+                                     .encode()).hexdigest()
+
+
+def compute_digest(rdir: Path, fn_path: str | None, files: dict[str, dict[str, Any]]) -> str:
+    """The digest of the run in `rdir` (module doc): `fn.digest(rdir)` where the run function
+    `fn_path` declares one, else `default_digest(files)`."""
+    fn = resolve(fn_path) if fn_path else None
+    digest = getattr(fn, "digest", None)
+    if digest is None:
+        return default_digest(files)
+    out = digest(rdir)
+    if not isinstance(out, str) or not out:
+        raise TypeError(f"{fn_path}.digest({rdir}) returned {out!r}, not a non-empty string")
+    return out
+
+
+def read_done(rdir: Path) -> dict:
+    done = json.loads((rdir / DONE).read_text())
+    if not isinstance(done, dict) or not isinstance(done.get("files"), dict):
+        raise ValueError(f"{rdir / DONE} has no manifest")
+    return done
+
+
+def done_digest(rdir: Path, done: dict) -> str:
+    """The digest a done run's DONE holds, computed now for a DONE written before digests."""
+    digest = done.get("digest")
+    if isinstance(digest, str) and digest:
+        return digest
+    fn_path = None
+    try:
+        fn_path = json.loads((rdir / SPEC).read_text()).get("fn")
+    except (OSError, ValueError):
+        pass
+    return compute_digest(rdir, fn_path, done["files"])
+
+
+def input_record(rdir: Path, key: str) -> dict[str, str]:
+    """What a consumer keeps of one input (a done run in `rdir`): {"key", "digest", "manifest"}."""
+    done = read_done(rdir)
+    return {"key": key, "digest": done_digest(rdir, done), "manifest": manifest_hash(done["files"])}
+
+
+def input_change(recorded: Any, key: str, rdir: Path, done: dict) -> str:
+    """Why the done input `key` (in `rdir`, DONE `done`) is not what a consumer recorded of it
+    (`recorded`, from the consumer's DONE "inputs"), or "" when it is the same content."""
+    if not isinstance(recorded, dict):
+        return "its DONE does not record it"
+    if recorded.get("key") != key:
+        return f"its DONE records key {recorded.get('key')!r}"
+    if recorded.get("manifest") == manifest_hash(done["files"]):
+        return ""                                   # the very same files: nothing to compute
+    try:
+        current = done_digest(rdir, done)
+    except Exception as err:  # noqa: BLE001 - an old DONE whose outputs the digest cannot read
+        return f"its digest cannot be computed ({type(err).__name__}: {err})"
+    if recorded.get("digest") == current:
+        return ""                                   # rebuilt, to the same content
+    return "it was rebuilt with different content since this run used it"
+
+
+def stale_reason(spec: RunSpec, state: RunState, results: str | os.PathLike,
+                 input_states: dict[str, RunState]) -> str:
+    """"stale: ..." when a done run consumed an input that has since been rebuilt with
+    different content; "" otherwise. Inputs that are not done are not compared (they run
+    first, and the consumer is compared again once they are done: `graph.execute`)."""
+    recorded = (state.done or {}).get("inputs")
+    if not isinstance(recorded, dict):
+        return ""                                   # a DONE from before digests: nothing to compare
+    for name, inp in spec.inputs.items():
+        ist = input_states.get(inp.key())
+        if ist is None or ist.state != "done" or ist.done is None:
+            continue
+        why = input_change(recorded.get(name), inp.key(), run_dir(results, inp.key()), ist.done)
+        if why:
+            return f"stale: its input {name!r} ({inp.label}, {inp.key()}): {why}"
+    return ""
+
+
+# ---- moving a run aside ------------------------------------------------------------------
+
+def quarantine_root(results: str | os.PathLike) -> Path:
+    return Path(results) / QUARANTINE_DIR
+
+
+def quarantine(results: str | os.PathLike, key: str) -> Path:
+    """Move results/cache/<key>/ whole to results/quarantine/<key>-<n>/ (n the first free
+    integer from 1) and return where it went. Nothing in it is changed or removed; nothing
+    that reads runs looks there. The caller holds the results lock (graph.ResultsLock)."""
+    src = run_dir(results, key)
+    base = quarantine_root(results)
+    base.mkdir(parents=True, exist_ok=True)
+    n = 1
+    while (base / f"{key}-{n}").exists() or (base / f"{key}-{n}").is_symlink():
+        n += 1
+    dst = base / f"{key}-{n}"
+    with _unless_in_use(src):
+        shutil.move(str(src), str(dst))             # a rename on one file system
+    _fsync_dir(src.parent)
+    _fsync_dir(base)
+    return dst
+
+
+@contextlib.contextmanager
+def _unless_in_use(rdir: Path):
+    """Hold the run folder's lock (pipeline.io.folder_lock, which a worker holds while it runs
+    the folder) around a move; an OSError if another live process holds it. A folder without
+    a .lock file has no holder: none is created there (the folder is moved as it is)."""
+    if not (rdir / LOCK_FILE).exists():
+        yield
+        return
+    try:
+        lock = folder_lock(rdir)
+        lock.__enter__()
+    except FolderBusy as err:
+        raise OSError(f"{rdir} is in use by another process ({err})") from None
+    try:
+        yield
+    finally:
+        lock.__exit__(None, None, None)
 
 
 # ---- the writing side (used inside the worker) ------------------------------------------
 
 def prepare(rdir: Path, spec: RunSpec, command: str) -> None:
-    """Start (or restart) a run: spec.json first, a stale DONE removed. Outputs and ckpt/ stay:
-    the run owns them and resumes from its checkpoint."""
+    """Start (or restart) a run: spec.json first (with the digests of its inputs, read from
+    their DONEs now), a stale DONE removed. Outputs and ckpt/ stay: the run owns them and
+    resumes from its checkpoint."""
+    inputs = {name: input_record(rdir.parent / inp.key(), inp.key()) for name, inp in spec.inputs.items()}
     rdir.mkdir(parents=True, exist_ok=True)
     (rdir / CKPT).mkdir(exist_ok=True)
-    write_atomic(rdir / SPEC, json.dumps({**spec.to_json(), "command": command}, indent=2) + "\n")
+    write_atomic(rdir / SPEC, json.dumps({**spec.to_json(), "command": command, INPUT_DIGESTS: inputs},
+                                         indent=2) + "\n")
     try:
         (rdir / DONE).unlink()
     except FileNotFoundError:
@@ -165,11 +323,17 @@ def prepare(rdir: Path, spec: RunSpec, command: str) -> None:
 
 
 def finish(rdir: Path, key: str, seconds: float, keep_checkpoints: bool = False) -> dict:
-    """Mark a run done: hash its outputs, write DONE atomically (last), then drop ckpt/."""
+    """Mark a run done: hash its outputs, compute its digest (the run function named in
+    spec.json), write DONE atomically (last) with the inputs' digests `prepare` recorded,
+    then drop ckpt/."""
     files = manifest(rdir)
     progress = read_progress(rdir)
+    spec = json.loads((rdir / SPEC).read_text())
     done = {"format": DONE_FORMAT, "key": key, "files": files, "seconds": round(seconds, 3),
-            "env_steps": progress.get("env_steps"), "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z")}
+            "env_steps": progress.get("env_steps"), "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+            "digest": compute_digest(rdir, spec.get("fn"), files)}
+    if isinstance(spec.get(INPUT_DIGESTS), dict):     # absent: a spec.json from before digests
+        done["inputs"] = spec[INPUT_DIGESTS]
     write_atomic(rdir / DONE, json.dumps(done, indent=1, sort_keys=True) + "\n")
     _fsync_dir(rdir)
     if not keep_checkpoints:

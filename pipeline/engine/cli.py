@@ -18,6 +18,8 @@ import sys
 from pathlib import Path
 from types import ModuleType
 
+from pipeline.errors import UserError
+
 from .profiles import PROFILES, Profile, get_profile, parse_overrides
 from .spec import Stage
 
@@ -74,16 +76,27 @@ def load_stages(module_name: str = DEFAULT_REGISTRY) -> list[Stage]:
 
 
 def resolve_common(args: argparse.Namespace) -> tuple[list[Stage], Profile]:
-    profile = get_profile(args.profile, parse_overrides(args.overrides))
-    return load_stages(args.stages_module), profile
+    """The stages and the profile; a bad --results, profile, --set or registry is a UserError."""
+    check_results(args.results)
+    try:
+        profile = get_profile(args.profile, parse_overrides(args.overrides))
+        return load_stages(args.stages_module), profile
+    except ValueError as err:
+        raise UserError(str(err)) from None
+
+
+def check_results(results: Path) -> None:
+    """A --results that exists must be a folder (one that does not is made when runs start)."""
+    blocking = next((p for p in (results, *results.parents) if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise UserError(f"--results {results}: {blocking} is a file, not a directory")
 
 
 def run(args: argparse.Namespace) -> int:
     from . import graph
 
     if args.jobs is not None and args.jobs < 1:
-        print(f"error: --jobs must be >= 1, got {args.jobs}", file=sys.stderr)
-        return 2
+        raise UserError(f"--jobs must be >= 1, got {args.jobs}")
     try:
         stages, profile = resolve_common(args)
         plan = graph.build_plan(stages, profile, args.stages, args.runs)
@@ -92,9 +105,8 @@ def run(args: argparse.Namespace) -> int:
             from .executors import _import_ray
 
             _import_ray()
-    except (ValueError, RuntimeError) as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+    except (ValueError, RuntimeError) as err:     # build_plan's and check_configs' refusals, a missing Ray
+        raise UserError(str(err)) from None
 
     def executor():
         from .executors import make_executor
@@ -106,6 +118,5 @@ def run(args: argparse.Namespace) -> int:
         summary = graph.execute(plan, args.results, executor, args.jobs, command=command,
                                 keep_checkpoints=args.keep_checkpoints)
     except RuntimeError as err:  # the results lock, a missing Ray
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise UserError(str(err)) from None
     return summary.exit_code

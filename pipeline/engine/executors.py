@@ -12,13 +12,27 @@
 its workers must see the results directory at the same absolute path (a shared file system)
 and must be able to import `pipeline` and the stages' run functions.
 Neither changes what a run computes, so a stage never knows which one ran it.
+
+Neither leaves anything running after its driver (the process that made the executor) dies,
+`kill -9` included: a local pool's workers and its fork server watch the driver and exit
+(worker.DriverLink), after which multiprocessing's resource tracker exits too; a local Ray
+instance that a RayExecutor started gets a reaper process that SIGKILLs what is left of it
+(gcs_server, raylet, its agents, its workers) when the driver's end of its stdin closes.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
+import contextlib
 import multiprocessing
+import multiprocessing.forkserver
 import os
+import select
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 from typing import Any, Protocol
 
 from . import worker
@@ -50,6 +64,119 @@ def _crashed(job: Job, err: BaseException) -> RunResult:
                      str(run_dir(job.results, spec.key()) / LOG))
 
 
+# ---- nothing outlives the driver ------------------------------------------------------------
+
+_link: tuple[int, worker.DriverLink, int] | None = None   # (pid, link, write end) of this driver
+
+
+def driver_link() -> worker.DriverLink:
+    """This process's `worker.DriverLink`, made once: the read end of a pipe whose write end
+    stays open here until the process dies (os.pipe's fds are not inherited by anything this
+    process starts, and the pipe is never written), with this process's pid and start time."""
+    global _link
+    if _link is None or _link[0] != os.getpid():
+        r, w = os.pipe()
+        _link = (os.getpid(), worker.DriverLink(os.getpid(), worker.proc_start_time(os.getpid()), r), w)
+    return _link[1]
+
+
+def _start_forkserver(link: worker.DriverLink) -> None:
+    """Start multiprocessing's fork server now (if it is not running) with worker.DRIVER_ENV
+    naming this driver, so the fork server (which imports pipeline.engine.worker first) watches
+    it; the variable is this process's only while the fork server starts."""
+    old = os.environ.get(worker.DRIVER_ENV)
+    os.environ[worker.DRIVER_ENV] = f"{link.pid}:{link.start}"
+    try:
+        multiprocessing.forkserver.ensure_running()
+    finally:
+        if old is None:
+            os.environ.pop(worker.DRIVER_ENV, None)
+        else:
+            os.environ[worker.DRIVER_ENV] = old
+
+
+def process_table() -> dict[int, tuple[int, int]]:
+    """{pid: (parent pid, start time)} of every live process (zombies left out), from /proc."""
+    out = {}
+    try:
+        names = os.listdir("/proc")
+    except OSError:              # not Linux: nothing to guard by pid
+        return out
+    for name in names:
+        if not name.isdigit():
+            continue
+        try:
+            with open(f"/proc/{name}/stat", "rb") as f:
+                stat = f.read()
+        except OSError:
+            continue
+        fields = stat[stat.rindex(b")") + 2:].split()
+        if fields[0] not in (b"Z", b"X"):
+            out[int(name)] = (int(fields[1]), int(fields[19]))
+    return out
+
+
+def _children(pid: int) -> dict[int, int]:
+    """{pid: start time} of the live children of `pid`."""
+    return {p: start for p, (ppid, start) in process_table().items() if ppid == pid}
+
+
+def _descendants(roots: dict[int, int]) -> dict[int, int]:
+    """{pid: start time} of those of `roots` still alive (the same process: the same start
+    time) and of every live descendant of them."""
+    table = process_table()
+    kids: dict[int, list[int]] = {}
+    for p, (ppid, _) in table.items():
+        kids.setdefault(ppid, []).append(p)
+    out = {p: s for p, s in roots.items() if p in table and table[p][1] == s}
+    stack = list(out)
+    while stack:
+        for c in kids.get(stack.pop(), []):
+            if c not in out:
+                out[c] = table[c][1]
+                stack.append(c)
+    return out
+
+
+REAP_INTERVAL = 0.5   # seconds between two looks of the reaper at the processes it guards
+
+
+def _reaper(tokens: list[str]) -> None:
+    """The reaper's main (`python -c ...`, started by `_start_reaper`): guard the processes
+    named by `tokens` ("pid:start") and their descendants, looking again every REAP_INTERVAL
+    (a process that has left the tree, e.g. a raylet's agent whose raylet died, stays guarded);
+    when stdin reads EOF (the driver closed it or died), SIGKILL every guarded process left."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)          # ^C is the driver's to handle
+    guarded = {int(p): int(s) for p, s in (t.split(":") for t in tokens)}
+    while True:
+        guarded = _descendants(guarded)                   # the new ones in, the dead ones out
+        ready, _, _ = select.select([0], [], [], REAP_INTERVAL)
+        if ready and not os.read(0, 4096):
+            break
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline:
+        left = _descendants(guarded)
+        guarded.update(left)
+        if not left:
+            return
+        for pid in left:
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        time.sleep(0.05)
+
+
+def _start_reaper(roots: dict[int, int]) -> subprocess.Popen:
+    """A reaper process (`_reaper`) for `roots` and their descendants as they are now; its
+    stdin's write end is only this process's, so it fires when this process dies. In a
+    session of its own, so a signal to the driver's process group leaves it to do its job."""
+    tokens = [f"{p}:{s}" for p, s in _descendants(roots).items()]
+    package_root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [package_root, os.environ.get("PYTHONPATH")]))}
+    return subprocess.Popen([sys.executable, "-c", "import sys; from pipeline.engine.executors import _reaper; "
+                             "_reaper(sys.argv[1:])", *tokens], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+
+
 class LocalExecutor:
     """A `ProcessPoolExecutor` of `jobs` workers on this machine.
 
@@ -61,6 +188,8 @@ class LocalExecutor:
     runs in flight at that moment are reported failed and the next submit starts a fresh
     pool, so the remaining runs go on. As with any multiprocessing code, a script that drives
     the engine itself needs the `if __name__ == "__main__":` guard (`python -m pipeline` has it).
+    If the driver dies, the workers and the fork server exit at once (`driver_link`,
+    worker.DriverLink), leaving their runs partial; the resource tracker follows them.
     """
 
     def __init__(self, jobs: int | None = None, context: str = "forkserver"):
@@ -77,8 +206,12 @@ class LocalExecutor:
 
     def _ensure_pool(self) -> cf.ProcessPoolExecutor:
         if self._pool is None:
+            link = driver_link()
+            if self._context.get_start_method() == "forkserver":
+                _start_forkserver(link)
             self._pool = cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=self._context,
-                                                initializer=worker.init_worker, initargs=(dict(os.environ),))
+                                                initializer=worker.init_worker,
+                                                initargs=(dict(os.environ), link))
         return self._pool
 
     def submit(self, job: Job) -> cf.Future:
@@ -135,16 +268,24 @@ class RayExecutor:
     address None starts a local Ray instance (or joins the one RAY_ADDRESS names); "auto"
     joins the running cluster. `jobs` caps the runs in flight (default: the cluster's CPUs).
     Ray's own retries of a task whose worker died resume the run from its checkpoint.
+    A local instance this executor started (the processes `ray.init` started) goes with the
+    driver: `close` shuts it down, and if the driver dies first a reaper process
+    (`_start_reaper`) SIGKILLs what is left of it (otherwise Ray's agents linger ~60 s).
     """
 
     def __init__(self, jobs: int | None = None, address: str | None = None, **init_kwargs: Any):
         ray = self._ray = _import_ray()
         self._owns = False
+        self._reaper: subprocess.Popen | None = None
         if not ray.is_initialized():
             init_kwargs.setdefault("include_dashboard", False)
             init_kwargs.setdefault("log_to_driver", False)
+            before = _children(os.getpid())
             ray.init(address=address, **init_kwargs)
             self._owns = True
+            started = {p: s for p, s in _children(os.getpid()).items() if before.get(p) != s}
+            if started:                    # a local instance of our own (joining one starts nothing)
+                self._reaper = _start_reaper(started)
         self._task = ray.remote(num_cpus=1)(worker.execute)
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.jobs = int(jobs or max(cpus, 1))
@@ -183,6 +324,12 @@ class RayExecutor:
         if self._owns:
             self._ray.shutdown()
             self._owns = False
+        if self._reaper is not None:       # whatever the shutdown left: SIGKILL, then it exits
+            with contextlib.suppress(OSError):
+                self._reaper.stdin.close()
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self._reaper.wait(timeout=10)
+            self._reaper = None
 
 
 def make_executor(name: str, jobs: int | None = None, address: str | None = None) -> Executor:

@@ -6,10 +6,18 @@ inputs, and execute what is not done yet.
     summary = execute(plan, results, executor, jobs)    # runs missing and partial runs
     table = plan_status(plan, results)                  # done / partial / missing per stage
 
-A run starts as soon as every run it consumes is done, with at most `jobs` in flight; among
-the runs ready to start, the first in plan order (the stages' registry order) goes first. A run
-that fails is reported with its log file; runs that do not depend on it go on; the runs
-downstream of it are not started; the exit code is non-zero. `reproduce(...)` does all four.
+A run starts as soon as every run it consumes is done (and nothing upstream of those is still
+to run), with at most `jobs` in flight; among the runs ready to start, the first in plan order
+(the stages' registry order) goes first. A run that fails is reported with its log file; runs
+that do not depend on it go on; the runs downstream of it are not started; the exit code is
+non-zero. `reproduce(...)` does all four.
+
+A run whose DONE fails its check (corrupt, or stale: an input it consumed was rebuilt with
+different content, cache.py) is moved whole to results/quarantine/<key>-<n>/ by the driver,
+under the results lock, before it is submitted, and runs again from nothing; the log says
+where it went. When a run finishes, each done run that consumed it is compared with its new
+digest, and moved aside and run again if it differs. `status` uses the same check
+(`plan_status`) and moves nothing.
 """
 
 from __future__ import annotations
@@ -170,7 +178,18 @@ def check_configs(plan: Plan) -> None:
 
 
 def plan_status(plan: Plan, results: str | os.PathLike, verify: bool = True) -> dict[str, cache.RunState]:
-    return {key: cache.inspect(cache.run_dir(results, key), key, verify) for key in plan.runs}
+    """Each run's state: its directory against its DONE (cache.inspect), then, for a done run,
+    its recorded input digests against its inputs' DONEs (cache.stale_reason): a stale run is
+    partial, to be rebuilt. What `status` shows and what `execute` acts on."""
+    states: dict[str, cache.RunState] = {}
+    for key, spec in plan.runs.items():            # inputs come before their consumers
+        st = cache.inspect(cache.run_dir(results, key), key, verify)
+        if st.state == "done" and spec.inputs:
+            why = cache.stale_reason(spec, st, results, states)
+            if why:
+                st = cache.RunState("partial", why, st.env_steps, st.total, rebuild=True)
+        states[key] = st
+    return states
 
 
 @dataclass
@@ -252,18 +271,31 @@ def execute(plan: Plan, results: str | os.PathLike, executor: str | Executor | C
         with walltime.open_log(results, plan.profile.name, command, enabled=bool(todo)) as log:
             display = Progress(total=len(plan.runs), done=summary.cached, stream=stream, tty=tty,
                                interval=interval, log=log)
-            for key in todo:
-                if states[key].state == "partial" and states[key].reason.startswith("corrupt"):
-                    display.note(f"{plan.runs[key].label} ({key}) is {states[key].reason}; running it again")
             if todo:
                 _run_todo(plan, results, todo, states, executor, jobs, display, command, keep_checkpoints, summary)
             display.close()
         finished = {r.key for r in summary.ran if r.ok}
-        _link_runs(plan, results, [k for k in plan.runs if k not in todo or k in finished])
+        rerun = {r.key for r in summary.ran} | {r.key for r in summary.failed}
+        _link_runs(plan, results, [k for k in plan.runs if (k not in todo and k not in rerun) or k in finished])
         if not summary.interrupted:
             _run_after_hooks(plan, results, summary)
     _report(plan, summary, stream)
     return summary
+
+
+def _set_aside(plan: Plan, results: Path, key: str, reason: str, display: Progress) -> RunResult | None:
+    """Move a run whose DONE failed its check to results/quarantine/ (in the driver, under
+    the results lock, before it is submitted), so it runs again in a fresh directory; a
+    failed result if it cannot be moved (it is then not run: that would bless its files)."""
+    label = plan.runs[key].label
+    try:
+        where = cache.quarantine(results, key)
+    except OSError as err:
+        display.note(f"{label} ({key}) is {reason}; could not move it aside: {err}")
+        return RunResult(key, label, False, f"is {reason.split(':')[0]} and could not be moved to "
+                         f"{cache.quarantine_root(results)}/: {err}", str(cache.run_dir(results, key) / cache.LOG))
+    display.note(f"{label} ({key}) is {reason}; moved it to {where}; running it again from nothing")
+    return None
 
 
 def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cache.RunState], executor,
@@ -272,7 +304,21 @@ def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cach
     pending = set(todo)
     done = {k for k in plan.runs if states[k].state == "done"}
     order = {k: i for i, k in enumerate(plan.runs)}
-    ready = [k for k in todo if all(i.key() in done for i in plan.runs[k].inputs.values())]
+
+    def settled(key: str) -> bool:
+        # every input done, and nothing upstream of them still to run: a done input whose own
+        # input is rebuilt may yet be found stale and moved aside, so it is not read until then
+        return all(i.key() in done and settled(i.key()) for i in plan.runs[key].inputs.values())
+
+    for key in todo:
+        if states[key].rebuild:
+            unmovable = _set_aside(plan, results, key, states[key].reason, display)
+            if unmovable is not None:
+                summary.failed.append(unmovable)
+                display.finished(key, False, 0.0, unmovable.error, unmovable.log)
+                pending.discard(key)
+                _block_downstream(plan, key, consumers, pending, summary)
+    ready = [k for k in todo if k in pending and settled(k)]
     ready_set = set(ready)
     if isinstance(executor, str):
         ex: Executor = make_executor(executor, jobs)
@@ -297,9 +343,20 @@ def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cach
                 display.finished(key, res.ok, res.seconds, res.error, res.log)
                 if res.ok:
                     done.add(key)
-                    for nxt in consumers.get(key, []):
-                        if (nxt in pending and nxt not in ready_set
-                                and all(i.key() in done for i in plan.runs[nxt].inputs.values())):
+                    for nxt in _stale_consumers(plan, results, key, consumers, done, states):
+                        # a done run that consumed this one before it was rebuilt differently
+                        done.discard(nxt)
+                        summary.cached -= 1
+                        display.requeued()
+                        unmovable = _set_aside(plan, results, nxt, states[nxt].reason, display)
+                        if unmovable is None:
+                            pending.add(nxt)
+                        else:
+                            summary.failed.append(unmovable)
+                            display.finished(nxt, False, 0.0, unmovable.error, unmovable.log)
+                            _block_downstream(plan, nxt, consumers, pending, summary)
+                    for nxt in sorted(pending, key=order.__getitem__):
+                        if nxt not in ready_set and settled(nxt):
                             # start runs in plan order (stage registry order), so a run
                             # whose inputs just finished goes before later stages' runs
                             bisect.insort(ready, nxt, key=order.__getitem__)
@@ -318,15 +375,44 @@ def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cach
         ex.close(cancel=cancel)
 
 
+def _stale_consumers(plan: Plan, results: Path, key: str, consumers: dict[str, list[str]], done: set[str],
+                     states: dict[str, cache.RunState]) -> list[str]:
+    """The done runs that consumed `key` (just finished) as it was before: their recorded
+    digest of it differs from its new DONE's. Their states become partial, with the reason."""
+    out = []
+    rdir = cache.run_dir(results, key)
+    try:
+        new = {key: cache.RunState("done", done=cache.read_done(rdir))}
+    except (OSError, ValueError):
+        return out
+    for nxt in consumers.get(key, []):
+        st = states[nxt]
+        if nxt not in done or st.state != "done" or nxt in out:
+            continue
+        why = cache.stale_reason(plan.runs[nxt], st, results, new)
+        if why:
+            states[nxt] = cache.RunState("partial", why, st.env_steps, st.total, rebuild=True)
+            out.append(nxt)
+    return out
+
+
 def _block_downstream(plan: Plan, failed: str, consumers: dict[str, list[str]], pending: set[str],
                       summary: Summary) -> None:
+    """Every run still to run downstream of `failed`, through done runs too (a done run whose
+    input failed to rebuild is not read: its consumers wait for it, so they are blocked)."""
     stack = list(consumers.get(failed, []))
+    seen: set[str] = set()
     while stack:
         key = stack.pop()
-        if key not in pending:
+        if key in seen:
             continue
-        pending.discard(key)
-        summary.blocked.append((key, plan.runs[key].label, f"its input {plan.runs[failed].label} failed"))
+        seen.add(key)
+        if key in pending:
+            pending.discard(key)
+            direct = any(i.key() == failed for i in plan.runs[key].inputs.values())
+            why = f"its input {plan.runs[failed].label} failed" if direct else \
+                f"{plan.runs[failed].label}, upstream of it, failed"
+            summary.blocked.append((key, plan.runs[key].label, why))
         stack.extend(consumers.get(key, []))
 
 

@@ -61,6 +61,11 @@ class Progress:
     def note(self, text: str) -> None:
         self._event(text)
 
+    def requeued(self) -> None:
+        """A run counted done has to run again (an input it consumed was rebuilt differently);
+        the note saying so and where its directory went is the caller's."""
+        self.done = max(0, self.done - 1)
+
     # ---- drawing --------------------------------------------------------------------
     def counts(self) -> str:
         left = self.total - self.done - self.failed - len(self.running)

@@ -4,7 +4,11 @@
 
 It computes the same keys `reproduce` would (same profile, same --set) and looks each run
 directory up; a run counts as done only when its DONE manifest matches its files (--fast
-compares sizes only). It ends with the profile's wall time so far: the sum over the
+compares sizes only) and no input it consumed was rebuilt with different content since
+(graph.plan_status, the check `reproduce` acts on). A partial run's reason says which: "no
+DONE marker" resumes in place; "corrupt: ..." and "stale: ..." are moved to
+<results>/quarantine/ by the next `reproduce` and run again (status itself moves nothing).
+It ends with the profile's wall time so far: the sum over the
 `reproduce` invocations logged in `<results>/logs/<profile>/` (`walltime.py`), and the
 run-seconds of the done runs. Nothing is written.
 """
@@ -13,6 +17,8 @@ from __future__ import annotations
 
 import argparse
 import sys
+
+from pipeline.errors import UserError
 
 from .cli import add_common_arguments, resolve_common
 
@@ -32,12 +38,11 @@ def _steps(state) -> str:
 def run(args: argparse.Namespace) -> int:
     from . import graph
 
+    stages, profile = resolve_common(args)
     try:
-        stages, profile = resolve_common(args)
         plan = graph.build_plan(stages, profile, args.stages, args.runs)
     except ValueError as err:
-        print(f"error: {err}", file=sys.stderr)
-        return 2
+        raise UserError(str(err)) from None
     states = graph.plan_status(plan, args.results, verify=not args.fast)
     out = sys.stdout
 
@@ -56,6 +61,10 @@ def run(args: argparse.Namespace) -> int:
             st = states[key]
             detail = "  ".join(x for x in (_steps(st), st.reason) if x)
             out.write(f"  {st.state:<8} {plan.runs[key].name:<{width}}  {key}  {detail}".rstrip() + "\n")
+    rebuild = sum(states[k].rebuild for k in plan.runs)
+    if rebuild:
+        out.write(f"\n{rebuild} corrupt or stale run(s): the next reproduce moves each to "
+                  f"{args.results}/quarantine/<key>-<n>/ and runs it again from nothing\n")
     out.write("\n" + _time_summary(plan, states, args.results) + "\n")
     return 0
 

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import os
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +32,17 @@ from .spec import RunSpec, Stage, StageContext
 SLEEP_ENV = "PIPELINE_TOY_SLEEP"
 FAIL_ENV = "PIPELINE_TOY_FAIL"
 CRASH_ENV = "PIPELINE_TOY_CRASH"
+
+
+def checkpoint_steps(results: Path) -> dict[str, int]:
+    """{key: step} of the count runs under `results` that hold a checkpoint (tests of resume)."""
+    out = {}
+    for state in (Path(results) / "cache").glob("*/ckpt/state.json"):
+        try:
+            out[state.parent.parent.name] = json.loads(state.read_text())["step"]
+        except (OSError, ValueError):
+            pass
+    return out
 
 
 def _maybe_fail(ctx: RunContext) -> None:

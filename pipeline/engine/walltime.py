@@ -2,7 +2,7 @@
 
 A profile may take several invocations of `reproduce` (a session ends, the machine restarts;
 the cache resumes the work). Each invocation that has runs to do writes
-`reproduce-<UTC start>.log`: the command, then one line per run started or finished and a
+`reproduce-<UTC start>.log`: the command and the host (`host()`), then one line per run started or finished and a
 heartbeat every five minutes, each with the invocation's elapsed time (`progress.py`). The
 wall time of an invocation is the largest elapsed time in its log; killed, it is known to
 within one heartbeat. `python -m pipeline status` prints the sum.
@@ -13,8 +13,10 @@ The logs are small text and meant to be committed beside the results they produc
 from __future__ import annotations
 
 import contextlib
+import platform
 import re
 import time
+from importlib import metadata
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterator, TextIO
@@ -60,9 +62,32 @@ def open_log(results: Path, profile: str, command: str, enabled: bool = True) ->
         n += 1
         path = folder / f"reproduce-{stamp}-{n}.log"
     with open(path, "a", encoding="utf-8") as f:
-        f.write(f"# {command}\n")
+        f.write(f"# {command}\n# host: {host()}\n")
         f.flush()
         yield f
+
+
+VECTOR_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_tile", "asimd", "sve")
+
+
+def host() -> str:
+    """The CPU model, its vector extensions and the numeric libraries' versions: what decides
+    the last bits of a run's numbers (the same config and seed give the same results on the
+    same host kind; another kind takes other kernel paths, so its trajectories drift apart)."""
+    model, flags = platform.machine(), set()
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and model == platform.machine():
+                model = value.strip()
+            elif key.strip() in ("flags", "Features"):
+                flags |= set(value.split())
+    vector = ",".join(f for f in VECTOR_FLAGS if f in flags) or "none listed"
+    versions = []
+    for package in ("numpy", "torch"):
+        with contextlib.suppress(metadata.PackageNotFoundError):
+            versions.append(f"{package} {metadata.version(package)}")
+    return f"{model}; {vector}; python {platform.python_version()}; {', '.join(versions)}"
 
 
 def invocations(results: str | Path, profile: str) -> list[Invocation]:

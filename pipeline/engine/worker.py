@@ -4,18 +4,39 @@
 spec.json, sends the process's stdout and stderr to the run's log, calls
 `fn(config, seed, ctx)`, and on success writes DONE last. A failing run returns its error
 (the traceback is in its log) and leaves no DONE; it never raises.
+
+One process at a time runs a run folder: `execute` holds the folder's OS lock
+(`pipeline.io.folder_lock`, released by the kernel when its holder dies) from before spec.json
+until after DONE. A folder that another live process holds is not touched at all: the run is
+reported failed, "another process is running" it.
+
+A worker never outlives the driver that started it. The pool's initializer (`init_worker`)
+gets a `DriverLink`: the read end of a pipe whose only write end the driver holds, and the
+driver's pid and start time. A watchdog thread (`watch_driver`) exits the process with
+`os._exit` as soon as the pipe reads EOF or that pid no longer is the same process (a
+`kill -9` of the driver included); the run in flight is left partial, to resume. A worker
+forked by a fork server also asks the kernel for SIGKILL when the fork server dies
+(PR_SET_PDEATHSIG), and the fork server, which imports this module first, watches the driver
+the same way when the driver started it with `DRIVER_ENV` set (`executors.LocalExecutor`).
 """
 
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import io
 import os
+import select
+import signal
 import sys
+import threading
 import time
 import traceback
 from dataclasses import dataclass
+from multiprocessing import context, reduction
 from pathlib import Path
+
+from pipeline.io import FolderBusy, folder_lock
 
 from . import cache
 from .spec import RunSpec, resolve
@@ -58,13 +79,145 @@ def limit_threads() -> None:
             torch.set_num_interop_threads(1)
 
 
-def init_worker(environ: dict[str, str] | None = None) -> None:
+def init_worker(environ: dict[str, str] | None = None, driver: "DriverLink | None" = None) -> None:
     """Process-pool initializer: runs in each fresh worker before any task. `environ` is the
-    driver's environment (a fork server's own may be older)."""
+    driver's environment (a fork server's own may be older); `driver` ties this worker's life
+    to the driver's (module docstring)."""
+    if driver is not None:
+        parent = os.getppid()
+        if parent != driver.pid:           # forked by a fork server: go when it goes
+            _set_pdeathsig()
+            if os.getppid() != parent:     # it went before we asked
+                os._exit(DRIVER_GONE_EXIT)
+        watch_driver(driver)
     if environ is not None:
         os.environ.clear()
         os.environ.update(environ)
     limit_threads()
+
+
+# ---- a worker never outlives its driver ---------------------------------------------------
+
+DRIVER_ENV = "PIPELINE_ENGINE_DRIVER"   # "<pid>:<start time>", set only while a fork server starts
+DRIVER_GONE_EXIT = 75                   # the exit status of a process whose driver is gone
+WATCH_INTERVAL = 1.0                    # seconds between two looks at /proc/<driver pid>/stat
+_PR_SET_PDEATHSIG = 1
+_watching: set[int] = set()             # the pids (this process, after forks) that have a watchdog
+_in_flight: list[str] = []              # the label of the run this worker is executing, if any
+
+
+def proc_start_time(pid: int) -> int | None:
+    """The start time of process `pid` (clock ticks since boot, /proc/<pid>/stat field 22), or
+    None if there is no such process or it is a zombie: with the pid, a process's identity."""
+    try:
+        with open(f"/proc/{pid}/stat", "rb") as f:
+            stat = f.read()
+    except OSError:
+        return None
+    fields = stat[stat.rindex(b")") + 2:].split()
+    if fields[0] in (b"Z", b"X"):
+        return None
+    return int(fields[19])
+
+
+class DriverLink:
+    """What a worker watches to know its driver is alive: `fd`, the read end of a pipe whose
+    write end only the driver holds (it reads EOF the moment the driver dies, however), and
+    the driver's `pid` and `start` time (`proc_start_time`), which a reused pid cannot match.
+
+    Pickled into a pool's initializer arguments while multiprocessing starts a worker, the
+    fd travels with the worker (multiprocessing.reduction.DupFd); unpickled elsewhere it
+    becomes None and only the pid is watched."""
+
+    def __init__(self, pid: int, start: int | None, fd: int | None = None):
+        self.pid, self.start, self.fd = pid, start, fd
+
+    def __reduce__(self):
+        if self.fd is None or context.get_spawning_popen() is None:
+            return DriverLink, (self.pid, self.start, None)
+        return _rebuild_link, (self.pid, self.start, reduction.DupFd(self.fd))
+
+    def alive(self) -> bool:
+        return proc_start_time(self.pid) == self.start
+
+
+def _rebuild_link(pid: int, start: int | None, dup) -> DriverLink:
+    return DriverLink(pid, start, dup.detach())
+
+
+def _set_pdeathsig() -> None:
+    """Ask the kernel to SIGKILL this process when its parent thread dies (Linux only). Only
+    for a fork server's children: a fork server forks from its one (main) thread."""
+    with contextlib.suppress(Exception):
+        libc = ctypes.CDLL(None, use_errno=True)
+        arg = ctypes.c_ulong
+        libc.prctl(ctypes.c_int(_PR_SET_PDEATHSIG), arg(signal.SIGKILL), arg(0), arg(0), arg(0))
+
+
+def _driver_gone(link: DriverLink, grace: float) -> None:
+    time.sleep(grace)
+    label = _in_flight[-1] if _in_flight else None
+    if label is not None:   # fd 2 is the run's log: say why the attempt ends here
+        with contextlib.suppress(Exception):
+            os.write(2, f"==== {label} abandoned at {time.strftime('%Y-%m-%d %H:%M:%S')}: its driver (pid "
+                        f"{link.pid}) is gone; left partial, to resume\n".encode())
+    os._exit(DRIVER_GONE_EXIT)
+
+
+def _identity(fd: int) -> tuple[int, int]:
+    st = os.fstat(fd)
+    return st.st_dev, st.st_ino
+
+
+def _watch(link: DriverLink, grace: float) -> None:
+    pipe = None
+    if link.fd is not None:
+        try:
+            pipe = _identity(link.fd)
+        except OSError:
+            link.fd = None
+    while True:
+        if link.fd is not None:
+            try:
+                if _identity(link.fd) != pipe:  # closed and reused by the run: never read it
+                    raise OSError("the driver pipe's fd is no longer the pipe")
+                ready, _, _ = select.select([link.fd], [], [], WATCH_INTERVAL)
+                if ready and not os.read(link.fd, 1):
+                    _driver_gone(link, grace)   # EOF: every write end is closed
+            except OSError:
+                link.fd = None
+        else:
+            time.sleep(WATCH_INTERVAL)
+        if link.start is not None and not link.alive():
+            _driver_gone(link, grace)
+
+
+def watch_driver(link: DriverLink, grace: float = 0.0) -> None:
+    """Start a daemon thread that ends this process (os._exit) `grace` seconds after it sees
+    the driver gone; once per process (a forked child starts its own: threads do not survive
+    a fork)."""
+    if os.getpid() in _watching:
+        return
+    _watching.add(os.getpid())
+    threading.Thread(target=_watch, args=(link, grace), name="pipeline-driver-watchdog", daemon=True).start()
+
+
+def _watch_from_environment() -> None:
+    """In a fork server that preloads this module: watch the driver that `DRIVER_ENV` names,
+    when it is this process's parent (the driver sets it only while it starts its fork
+    server). Removed from the environment, so the workers forked from here never see it."""
+    value = os.environ.pop(DRIVER_ENV, None)
+    if not value:
+        return
+    try:
+        pid, start = (int(v) for v in value.split(":"))
+    except ValueError:
+        return
+    if pid == os.getppid() and proc_start_time(pid) == start:
+        # the workers see the driver go first (their pipe) and exit on their own, noting it in
+        # their runs' logs; a worker still there after the grace is SIGKILLed (PR_SET_PDEATHSIG).
+        # This thread never forks, imports or takes a lock a child could inherit held.
+        watch_driver(DriverLink(pid, start), grace=WATCH_INTERVAL)
 
 
 @contextlib.contextmanager
@@ -96,7 +249,31 @@ def _redirect_output(log_path: Path):
 
 
 def execute(job: Job) -> RunResult:
-    """Run one job to DONE (see module docstring)."""
+    """Run one job to DONE (see module docstring), holding its run folder's lock throughout;
+    a folder another live process holds is reported failed and left untouched."""
+    spec = job.spec
+    key, label = spec.key(), spec.label
+    rdir = cache.run_dir(job.results, key)
+    try:
+        rdir.mkdir(parents=True, exist_ok=True)
+        lock = folder_lock(rdir)
+        lock.__enter__()
+    except FolderBusy as err:
+        return RunResult(key, label, False, f"another process is running this run's folder: {err}",
+                         str(rdir / cache.LOG), 0.0)
+    except Exception as err:  # noqa: BLE001 - reported, never raised
+        return RunResult(key, label, False, f"could not lock {rdir}: {type(err).__name__}: {err}",
+                         str(rdir / cache.LOG), 0.0)
+    _in_flight.append(label)
+    try:
+        return _execute(job)
+    finally:
+        _in_flight.pop()
+        lock.__exit__(None, None, None)
+
+
+def _execute(job: Job) -> RunResult:
+    """`execute` once the run folder's lock is held."""
     spec = job.spec
     key, label = spec.key(), spec.label
     rdir = cache.run_dir(job.results, key)
@@ -133,3 +310,6 @@ def execute(job: Job) -> RunResult:
                              time.perf_counter() - t0)
         print(f"==== {label} done in {seconds:.1f}s", flush=True)
     return RunResult(key, label, True, "", str(log), seconds)
+
+
+_watch_from_environment()   # a fork server preloading this module watches its driver (DRIVER_ENV)

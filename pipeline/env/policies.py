@@ -13,10 +13,10 @@ import numpy as np
 
 from . import rng
 from .config import FIRE, LEFT, NOOP, NUM_ACTIONS, RIGHT, SwarmConfig
+from .registry import ENEMY_POLICIES
 from .state import SwarmState
 
 TeamPolicy = Callable[[SwarmConfig, SwarmState, int], np.ndarray]
-ENEMY_POLICIES: dict[str, TeamPolicy] = {}
 
 
 def register_enemy(name: str, fn: TeamPolicy | None = None):

@@ -24,18 +24,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pipeline.env import SwarmConfig
+    from pipeline.errors import UserError
 
     from .episode import make_policy, play_episode, write_recording
 
-    if args.seed < 0 or args.arena < 0:
-        raise SystemExit("--seed and --arena must be >= 0")
+    for flag, value in (("--seed", args.seed), ("--arena", args.arena)):
+        if value < 0:
+            raise UserError(f"{flag} must be >= 0, got {value}")
     try:
         cfg = SwarmConfig(n_per_team=args.scale, obstacles=args.obstacles, enemy=args.enemy)
     except ValueError as e:
-        raise SystemExit(str(e)) from None
-    trace = play_episode(cfg, make_policy(cfg, args.policy, args.seed), args.seed, arena=args.arena)
+        raise UserError(str(e)) from None
     out = args.out or default_out(args)
-    write_recording(trace, cfg, out, detection=not args.no_detection)
+    if out.is_dir():                  # refused before the episode is played
+        raise UserError(f"--out {out}: is a directory, not an .rrd file")
+    trace = play_episode(cfg, make_policy(cfg, args.policy, args.seed), args.seed, arena=args.arena)
+    try:
+        write_recording(trace, cfg, out, detection=not args.no_detection)
+    except UserError as err:
+        raise UserError(f"--out {out}: " + str(err).removeprefix(f"cannot write {out}: ")) from None
     verdict = {1: "red wins", 0: "draw", -1: "blue wins"}[trace.outcome]
     print(f"wrote {out}: {trace.length} steps, {verdict} "
           f"(red lost {trace.red_lost}, blue lost {trace.blue_lost})")

@@ -26,6 +26,7 @@ import numpy as np
 
 from pipeline.env import ACTION_NAMES, ENEMY_POLICIES, RedView, SwarmBatch, SwarmConfig, get_enemy
 from pipeline.env.state import SwarmState
+from pipeline.errors import UserError
 
 Policy = Callable[[RedView, SwarmState], np.ndarray]
 LabelsFn = Callable[[RedView, SwarmState], Sequence[str]]
@@ -234,8 +235,7 @@ def _atomic_rrd(path: str | os.PathLike, application_id: str, recording_id: str)
     import rerun as rr
     from rerun.error_utils import catch_and_log_exceptions
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    path = _writable_target(Path(path))
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
     # send_properties would stamp the wall-clock start time; log_time likewise. Without them
     # the same data gives files that `rerun rrd compare` accepts as equal.
@@ -243,7 +243,10 @@ def _atomic_rrd(path: str | os.PathLike, application_id: str, recording_id: str)
     rec.set_log_time_enabled(False)
     rec.set_log_tick_enabled(False)
     try:
-        rec.save(tmp)
+        try:
+            rec.save(tmp)
+        except RuntimeError as err:          # rerun's own "Failed to create file: ..."
+            raise UserError(f"cannot write {path}: {err}") from None
         # Strict: rerun otherwise turns misuse into a warning and writes a partial file.
         with catch_and_log_exceptions(context="write .rrd", strict=True):
             yield rec
@@ -254,6 +257,20 @@ def _atomic_rrd(path: str | os.PathLike, application_id: str, recording_id: str)
         rec.disconnect()
         tmp.unlink(missing_ok=True)
         raise
+
+
+def _writable_target(path: Path) -> Path:
+    """`path`, its folder made; a path that cannot be an .rrd file is a UserError naming it."""
+    if path.is_dir():
+        raise UserError(f"cannot write {path}: it is a directory, not an .rrd file")
+    blocking = next((p for p in path.parents if p.exists() and not p.is_dir()), None)
+    if blocking is not None:
+        raise UserError(f"cannot write {path}: {blocking} is a file, not a directory")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise UserError(f"cannot write {path}: cannot make {path.parent}: {err.strerror or err}") from None
+    return path
 
 
 def _steps(count: int, start: int = 0):
@@ -429,7 +446,12 @@ def write_curves(table, path: str | os.PathLike, recording_id: str | None = None
                  group_by: str | Sequence[str] | None = None, prefix: str = "curves") -> Path:
     """Every numeric column of `table` (a DataFrame) as scalars on the `x` timeline, one entity
     per metric (and per group of `group_by`): f"{prefix}/[{col}_{value}/...]{metric}". A
-    metric's missing values (NaN) are left out, so metrics logged at different rates mix."""
+    metric's missing values (NaN) are left out, so metrics logged at different rates mix.
+
+    Timing columns (`timing_columns`: wall_time_s, update_time_s, ...) are left out, of the
+    recording and of its id: they differ between two runs of the same thing, and a recording
+    must compare equal to its rerun's (they stay in the parquet tables)."""
+    table = table.drop(columns=timing_columns(c for c in table.columns if c != x))
     if x not in table.columns:
         raise ValueError(f"curve table needs an {x!r} column, has {list(table.columns)}")
     groups = [group_by] if isinstance(group_by, str) else list(group_by or [])
@@ -445,6 +467,25 @@ def write_curves(table, path: str | os.PathLike, recording_id: str | None = None
             for metric in metrics:
                 _send_curve(rec, f"{base}/{_entity_part(metric)}", part[x], part[metric], x)
     return Path(path)
+
+
+# A column is a timing (wall-clock) value when one of its name's words is one of these, or
+# when it ends in a seconds unit ("_s", "_sec", "_secs"; rates such as "env_steps_per_s" too).
+TIMING_WORDS = frozenset({"time", "times", "timing", "timestamp", "wall", "clock", "seconds", "secs",
+                          "sec", "duration", "elapsed", "runtime", "walltime"})
+_TIMING_UNIT = re.compile(r"_(s|sec|secs)$")
+
+
+def timing_columns(columns) -> list:
+    """The columns of `columns` that hold timings or wall-clock values, by name (see
+    TIMING_WORDS): never recorded, since they differ between identical runs."""
+    out = []
+    for c in columns:
+        name = str(c).lower()
+        words = set(re.split(r"[^a-z0-9]+", name))
+        if words & TIMING_WORDS or _TIMING_UNIT.search(name):
+            out.append(c)
+    return out
 
 
 def _send_curve(rec, entity: str, xs, ys, timeline: str) -> None:
@@ -480,4 +521,4 @@ def _table_recording_id(table) -> str:
 __all__ = ["ALIVE", "BOUNDS", "CONFIG", "CRASHES", "ENV_STEPS", "EVENT_LOG", "EpisodeTrace", "KILLS",
            "LABELS", "OBSTACLES", "OUTCOME", "STEP", "TEAMS", "TEAM_KINDS", "default_recording_id",
            "label_path", "make_policy", "play_episode", "policy_names", "random_policy",
-           "scripted_policy", "team_path", "write_curves", "write_recording"]
+           "scripted_policy", "team_path", "timing_columns", "write_curves", "write_recording"]

@@ -28,18 +28,23 @@ def run(args: argparse.Namespace) -> int:
     import matplotlib
     matplotlib.use("Agg")
 
+    from pipeline.errors import UserError
+
     from .figures import build_figures
     from .table import ReportError, load_references, load_runs
     from .table1 import build_tables
 
     results = Path(args.results)
+    if results.exists() and not results.is_dir():
+        raise UserError(f"--results {results}: is a file, not a results directory")
     try:
         runs = load_runs(results)
         refs = load_references(results)
     except ReportError as err:
-        raise SystemExit(f"error: {err}") from None
-    if args.fig4_recording is not None and not args.fig4_recording.exists():
-        raise SystemExit(f"error: --fig4-recording {args.fig4_recording} does not exist")
+        raise UserError(str(err)) from None
+    if args.fig4_recording is not None and not args.fig4_recording.is_file():
+        raise UserError(f"--fig4-recording {args.fig4_recording} "
+                        f"{'is a directory' if args.fig4_recording.is_dir() else 'does not exist'}")
     built = build_figures(runs, refs, results / "figures", results=results, fig4_recording=args.fig4_recording)
     paths = built.paths + build_tables(runs, refs, results / "tables")
     for warning in built.warnings:

@@ -42,6 +42,8 @@ from typing import Iterable
 
 import pandas as pd
 
+from pipeline.errors import UserError
+
 from . import stats
 from .io import write_bytes, write_parquet
 from .table import (METRICS, REFERENCES_FILE, RUNS_FILE, ReportError, collect_tables, empty_references,
@@ -193,12 +195,14 @@ def add_graph_arguments(p: argparse.ArgumentParser) -> None:
 def graph_of(args: argparse.Namespace) -> tuple[Path, list[str]]:
     """(results folder, run keys of the graph) from `add_graph_arguments`' options."""
     results = Path(args.results)
+    if results.exists() and not results.is_dir():
+        raise UserError(f"--results {results}: is a file, not a results directory")
     if not (results / "cache").is_dir():
-        raise SystemExit(f"error: {results / 'cache'} does not exist: nothing has run yet")
+        raise UserError(f"{results / 'cache'} does not exist: nothing has run yet")
     try:
         return results, profile_keys(args.profile, args.overrides)
     except ValueError as err:
-        raise SystemExit(f"error: {err}") from None
+        raise UserError(str(err)) from None
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -219,22 +223,24 @@ def run(args: argparse.Namespace) -> int:
     results, keys = graph_of(args)
     if args.check:
         if args.tables:
-            raise SystemExit("error: --check writes nothing; leave out --tables")
+            raise UserError("--check writes nothing; leave out --tables")
         published = args.against or results
+        if not Path(published).is_dir():
+            raise UserError(f"--against {published}: not a directory")
         try:
             report = check_against(results, published, keys)
         except (ReportError, ValueError) as err:
-            raise SystemExit(f"error: {err}") from None
+            raise UserError(str(err)) from None
         print(check_summary(report, published), end="")
         return 1 if (report["status"] == "differs").any() else 0
     if args.against is not None:
-        raise SystemExit("error: --against is an option of --check")
+        raise UserError("--against is an option of --check")
     if args.merge and not args.tables:
-        raise SystemExit("error: --merge is an option of --tables")
+        raise UserError("--merge is an option of --tables")
     try:
         df = finals(results, write_tables=args.tables, keys=keys, merge=args.merge)
     except ReportError as err:
-        raise SystemExit(f"error: {err}") from None
+        raise UserError(str(err)) from None
     df = df.sort_values(["obstacles", "scale", "variant", "algorithm", "env_steps"], kind="stable")
     tables = results / "tables"
     write_bytes(tables / "finals.csv", df.to_csv(index=False, float_format="%.4f").encode())

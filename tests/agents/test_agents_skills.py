@@ -104,5 +104,6 @@ def test_pretrain_command_writes_the_skills_and_reuses_a_finished_folder(tmp_pat
     stamp = (tmp_path / "skills.pt").stat().st_mtime_ns
     assert main(argv) == 0                                             # finished: nothing retrained
     assert (tmp_path / "skills.pt").stat().st_mtime_ns == stamp
-    with pytest.raises(SystemExit):
-        main(argv[:-2] + ["--set", "no_such_field=1"])
+    assert main(argv[:-2] + ["--set", "no_such_field=1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --set no_such_field=1")

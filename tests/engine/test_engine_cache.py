@@ -140,7 +140,8 @@ def test_run_directory_layout(tmp_path, toy_reproduce):
     assert output_files(rdir) == ["result.json"]        # spec, progress, log, DONE are not outputs
     assert not (rdir / "ckpt").exists()                  # checkpoints go once the run is done
     assert "started" in (rdir / LOG).read_text()
-    assert not list(rdir.glob(".*"))                     # no temporary files left behind
+    # no temporary files left behind; .lock stays (removing a flock file after use races)
+    assert [p.name for p in rdir.glob(".*")] == [".lock"]
 
 
 def test_report_progress_is_throttled_and_flushed(tmp_path):

@@ -12,8 +12,8 @@ import time
 from pathlib import Path
 
 from pipeline.engine import build_plan, get_profile, plan_status
-from pipeline.engine.cache import CKPT, DONE, LOG, run_dir
-from pipeline.engine.toy import SLEEP_ENV
+from pipeline.engine.cache import DONE, LOG, run_dir
+from pipeline.engine.toy import SLEEP_ENV, checkpoint_steps
 from pipeline.engine.walltime import log_files
 
 REPO = Path(__file__).resolve().parents[2]
@@ -26,16 +26,6 @@ def driver(results: Path, env: dict | None = None) -> subprocess.Popen:
            "--stages-module", "pipeline.engine.toy", "--results", str(results)]
     return subprocess.Popen(cmd, cwd=REPO, env={**os.environ, **(env or {})}, start_new_session=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
-def checkpoint_steps(results: Path) -> dict[str, int]:
-    out = {}
-    for state in (results / "cache").glob(f"*/{CKPT}/state.json"):
-        try:
-            out[state.parent.parent.name] = json.loads(state.read_text())["step"]
-        except (OSError, ValueError):
-            pass
-    return out
 
 
 def test_sigkill_mid_stage_resumes_to_the_same_results(tmp_path, toy_reproduce, outputs):

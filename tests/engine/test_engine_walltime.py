@@ -16,6 +16,7 @@ def test_each_reproduce_with_work_leaves_one_log(tmp_path, toy_reproduce):
     assert len(logs) == 1
     lines = logs[0].read_text().splitlines()
     assert lines[0].startswith("# ")
+    assert lines[1].startswith("# host: ") and "numpy " in lines[1]   # the kind of CPU decides the last bits
     assert sum(" start " in line for line in lines) == len(plan.runs)
     assert sum(" done  " in line for line in lines) == len(plan.runs)
     assert " finished  [runs: %d done" % len(plan.runs) in lines[-1]

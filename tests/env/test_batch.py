@@ -13,6 +13,8 @@ from pipeline.env import SwarmBatch, SwarmConfig, get_enemy, register_enemy
 from pipeline.env.config import FIRE, LEFT, NOOP
 from pipeline.env.dynamics import initial_state
 from pipeline.env.observe import red_view
+from pipeline.errors import ConfigError
+from pipeline.fields import bounds_of
 
 VIEW_FIELDS = ("obs", "state", "action_mask", "alive")
 STATE_FIELDS = ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode")
@@ -199,30 +201,50 @@ def test_unknown_config_field_is_named():
         SwarmConfig.from_dict({"n_per_tem": 3})
     with pytest.raises(TypeError, match="n_per_tem"):
         SwarmConfig(n_per_tem=3)
+    with pytest.raises(ConfigError, match=r"unknown SwarmConfig field\(s\): bogus \(known: n_per_team, "):
+        SwarmConfig(bogus=1)
     with pytest.raises(ValueError, match="bogus"):
         SwarmConfig().replace(bogus=1)
 
 
 @pytest.mark.parametrize("changes, pattern", [
-    ({"n_per_team": -1}, r"n_per_team must be >= 1, got -1"),
-    ({"n_per_team": 0}, r"n_per_team must be >= 1"),
-    ({"ammo": -1}, r"ammo must be >= 0, got -1"),
+    ({"n_per_team": -1}, r"SwarmConfig.n_per_team must be in \[1, 1000\], got -1"),
+    ({"n_per_team": 0}, r"n_per_team must be in \[1, 1000\]"),
+    ({"ammo": -1}, r"ammo must be in \[0, 100000\], got -1"),
     ({"n_per_team": 2.5}, r"n_per_team must be an integer"),
     ({"speed_min": 40.0, "speed_max": 40.0}, r"speed range is empty: speed_min=40.0 >= speed_max=40.0"),
     ({"speed_min": 45.0, "speed_max": 40.0}, r"speed range is empty"),
     ({"speed_init": 50.0}, r"speed_init"),
     ({"p_kill": 1.5}, r"p_kill must be in \[0, 1\]"),
-    ({"max_steps": 0}, r"max_steps must be >= 1"),
-    ({"attack_range": -600.0}, r"attack_range must be > 0"),
+    ({"p_kill": "0.5"}, r"p_kill must be a number, got '0.5'"),
+    ({"max_steps": 0}, r"max_steps must be in \[1, 100000\]"),
+    ({"attack_range": -600.0}, r"attack_range must be in \(0, 1e\+06\]"),
     ({"detect_range": float("nan")}, r"detect_range must be a finite number"),
     ({"state_mode": "global"}, r"state_mode must be one of"),
     ({"obstacles": 1}, r"obstacles must be a bool"),
+    ({"dt": 1e308}, r"SwarmConfig.dt must be in \(0, 10\], got 1e\+308"),
+    ({"n_obstacles": 10**6}, r"n_obstacles must be in \[0, 100\], got 1000000"),
+    ({"n_per_team": 1001}, r"n_per_team must be in \[1, 1000\]"),
+    ({"enemy": 3}, r"enemy must be a string"),
+    ({"enemy": "nobody"}, r"enemy='nobody' is not a registered enemy policy"),
 ])
 def test_bad_config_values_are_named(changes, pattern):
-    with pytest.raises(ValueError, match=pattern):
+    with pytest.raises(ConfigError, match=pattern) as err:
         SwarmConfig(**changes)
+    assert isinstance(err.value, TypeError) and isinstance(err.value, ValueError)
     with pytest.raises(ValueError, match=pattern):
         SwarmConfig.from_dict(changes)
+
+
+def test_every_numeric_field_declares_its_bounds_and_they_admit_100_vs_100():
+    for f in dataclasses.fields(SwarmConfig):
+        if f.type in ("int", "float"):
+            assert bounds_of(SwarmConfig, f.name) is not None, f.name
+    cfg = SwarmConfig(n_per_team=100, obstacles=True, dy=30.0)
+    sim = SwarmBatch(cfg, num_envs=2, seed=0)
+    view = sim.reset()
+    out = sim.step(np.zeros((2, 100), np.int64))
+    assert view.obs.shape[:2] == (2, 100) and np.isfinite(out.view.obs).all()
 
 
 def test_numpy_scalars_in_a_config_become_python_numbers():

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import shutil
 from pathlib import Path
 
@@ -152,16 +154,17 @@ def test_an_empty_table_and_an_unreadable_recording_still_make_every_figure(tmp_
     assert main(["figures", "--results", str(results), "--fig4-recording", str(bad)]) == 0
     assert len(outputs(results)) == 2 * len(FIGURES) + len(TABLES)
     assert "warning: fig4: cannot read" in capsys.readouterr().err
-    with pytest.raises(SystemExit, match="does not exist"):
-        main(["figures", "--results", str(results), "--fig4-recording", str(tmp_path / "none.rrd")])
+    capsys.readouterr()
+    assert main(["figures", "--results", str(results), "--fig4-recording", str(tmp_path / "none.rrd")]) == 2
+    assert "does not exist" in capsys.readouterr().err
 
 
-def test_missing_or_corrupt_runs_table_is_one_clear_error(tmp_path):
-    with pytest.raises(SystemExit, match=r"^error: .*runs.parquet does not exist") as err:
-        main(["figures", "--results", str(tmp_path)])
-    assert "\n" not in str(err.value)
+def test_missing_or_corrupt_runs_table_is_one_clear_error(tmp_path, capsys):
+    assert main(["figures", "--results", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.match(r"^error: .*runs.parquet does not exist", err[0])
     (tmp_path / RUNS_FILE).write_bytes(b"garbage")
-    with pytest.raises(SystemExit, match=r"^error: .*runs.parquet is corrupt") as err:
-        main(["figures", "--results", str(tmp_path)])
-    assert "\n" not in str(err.value)
+    assert main(["figures", "--results", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and re.match(r"^error: .*runs.parquet is corrupt", err[0])
     assert not (tmp_path / "figures").exists()

@@ -149,7 +149,7 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     assert not (tmp_path / "tables").exists()          # --check writes nothing
     missing = pipeline("finals", "--results", str(results), "--profile", "smoke", "--check",
                        "--against", str(tmp_path / "nowhere"))
-    assert missing.returncode != 0 and "runs.parquet does not exist" in missing.stderr
+    assert missing.returncode == 2 and missing.stderr.strip() == f"error: --against {tmp_path / 'nowhere'}: not a directory"
 
 
 def test_finals_merge_adds_finished_runs_to_the_published_tables(smoke, tmp_path):
