@@ -43,6 +43,24 @@ def state_dim(cfg: SwarmConfig) -> int:
     return obs_dim(cfg)
 
 
+BOUND_SLACK = 1e-4   # float32 rounding: cos(a)cos(b) + sin(a)sin(b) can come out at 1 + 1e-7
+
+
+def observation_bounds(cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high), each (obs_dim,) f32: the range of every local observation feature (the
+    functions below divide positions by the arena, distances by the detection range, which
+    local observations never exceed, angles by pi), widened by BOUND_SLACK."""
+    own_lo = [-1, -1, -1, -1, 0, 0, 0, 0]
+    pair_lo = [0, 0, -1, -1, 0, -1, -1, -1, -1, 0, 0, 0]
+    reach = 1 + cfg.obstacle_radius / cfg.detect_range      # an obstacle seen within D of its edge
+    obst_lo = [0, -reach, -reach, -cfg.obstacle_radius / cfg.detect_range, 0]
+    obst_hi = [1, reach, reach, 1, cfg.obstacle_radius / cfg.detect_range]
+    m = cfg.n_agents - 1
+    low = np.array(own_lo + pair_lo * m + obst_lo * cfg.n_obstacles, np.float32) - BOUND_SLACK
+    high = np.array([1] * (OWN + PAIR * m) + obst_hi * cfg.n_obstacles, np.float32) + BOUND_SLACK
+    return low, high
+
+
 def _own_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
     """[E, n, OWN] f32."""
     n = cfg.n_per_team

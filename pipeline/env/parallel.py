@@ -19,6 +19,19 @@ the batch's arena 0, reshaped into per-agent dicts. Conventions:
   constructor's `seed` (default 0), so unseeded use is reproducible too.
 - `state()` is the concatenation of every red agent's critic input row s_i, in agent order:
   shape (n * state_dim(cfg),), float32 (rows of destroyed agents included, as the batch gives).
+
+Two switches make the same env fit the clients researchers use (`uav_swarm_v0` exposes them
+with every SwarmConfig field as a keyword):
+
+- `obs_format`: "dict" (the default above: {"observation", "action_mask"}); "flat", the
+  observation alone as a bounded Box, with the mask in `infos[agent]["action_mask"]` and
+  from `env.action_mask(agent)` (SuperSuit, SB3); "rllib", {"observations", "action_mask"}
+  (the keys of RLlib's action-masking module).
+- `dead_agents`: "remove" (PettingZoo's standard, above) or "keep": the team stays whole
+  until the episode ends (SuperSuit's black-death convention): a destroyed UAV stays in
+  `agents` with a zero observation, a no-op-only mask and reward 0, and is terminated or
+  truncated with everyone at the end. Either way an action for a UAV that has left is
+  ignored (a client that keeps stepping every agent it knows is not an error).
 """
 
 from __future__ import annotations
@@ -32,36 +45,47 @@ from pettingzoo import ParallelEnv
 
 from .batch import StepOut, SwarmBatch
 from .config import ACTION_NAMES, NOOP, NUM_ACTIONS, SwarmConfig
-from .observe import RedView, obs_dim, state_dim
+from .observe import RedView, observation_bounds, state_dim
+from .render import LiveWindow, render_arena
+
+OBS_FORMATS = ("dict", "flat", "rllib")
+DEAD_AGENTS = ("remove", "keep")
 
 
 class SwarmParallelEnv(ParallelEnv):
     """PettingZoo ParallelEnv: the red team acts, blue flies `cfg.enemy`."""
 
     # One frame is one simulated second (dt = 1 s); 10 fps plays an episode at ten times speed.
-    metadata = {"name": "uav_swarm_v0", "render_modes": ["rgb_array"], "render_fps": 10,
+    metadata = {"name": "uav_swarm_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
 
     def __init__(self, cfg: SwarmConfig | None = None, render_mode: str | None = None,
-                 seed: int = 0):
+                 seed: int = 0, obs_format: str = "dict", dead_agents: str = "remove"):
         cfg = SwarmConfig() if cfg is None else cfg
         if not isinstance(cfg, SwarmConfig):
             raise TypeError(f"cfg must be a SwarmConfig, got {type(cfg).__name__}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
                              f"got {render_mode!r}")
+        if obs_format not in OBS_FORMATS:
+            raise ValueError(f"obs_format must be one of {OBS_FORMATS}, got {obs_format!r}")
+        if dead_agents not in DEAD_AGENTS:
+            raise ValueError(f"dead_agents must be one of {DEAD_AGENTS}, got {dead_agents!r}")
         self.cfg = cfg
         self.render_mode = render_mode
+        self.obs_format, self.dead_agents = obs_format, dead_agents
         self.possible_agents = [f"red_{i}" for i in range(cfg.n_per_team)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         # One space object per agent: PettingZoo seeds them separately.
-        self.observation_spaces = {a: _observation_space(cfg) for a in self.possible_agents}
+        self.observation_spaces = {a: _observation_space(cfg, obs_format) for a in self.possible_agents}
         self.action_spaces = {a: spaces.Discrete(NUM_ACTIONS) for a in self.possible_agents}
         self.state_space = spaces.Box(-np.inf, np.inf, (cfg.n_per_team * state_dim(cfg),), np.float32)
         self._seed_rng = np.random.default_rng(seed)
         self.batch: SwarmBatch | None = None
         self._view: RedView | None = None
+        self._gone: set[str] = set()        # "keep": destroyed UAVs still listed in `agents`
+        self._window = None                 # "human": the live view
         self.last_step: StepOut | None = None
         """The simulator's full result of the latest step (events for recorders), None after reset."""
         self.render_labels: Any = None
@@ -93,57 +117,82 @@ class SwarmParallelEnv(ParallelEnv):
         else:
             self._view = self.batch.reset(mask=np.ones(1, bool))
         self.agents = self.possible_agents[:]
+        self._gone = set()
         self.last_step = None
-        return {a: self._observe(a) for a in self.agents}, {a: {} for a in self.agents}
+        return {a: self._observe(a) for a in self.agents}, {a: self._info(a) for a in self.agents}
 
     def step(self, actions: dict[str, Any]):
-        """actions: {agent: int in 0..5} for live agents (missing ones: no-op).
+        """actions: {agent: int in 0..5} for live agents (missing ones: no-op; a UAV that has
+        left is ignored).
 
         -> (observations, rewards, terminations, truncations, infos), keyed by the agents that
-        were live before this step."""
+        were in `agents` before this step."""
         if self.batch is None:
             raise RuntimeError("step called before reset")
         if not self.agents:
             raise RuntimeError("the episode is over; call reset")
         joint = np.full((1, self.cfg.n_per_team), NOOP, np.int64)
         for agent, action in actions.items():
-            joint[0, self._index[self._live(agent)]] = _check_action(agent, action)
+            if agent not in self._index:
+                raise ValueError(f"action for unknown agent {agent!r}; possible agents: {self.possible_agents}")
+            a = _check_action(agent, action)
+            if agent in self.agents and agent not in self._gone:
+                joint[0, self._index[agent]] = a
 
         out = self.batch.step(joint)
         self.last_step, self._view = out, out.view
-        live = self.agents
+        listed = self.agents
         alive = out.view.alive[0]
         done, truncated = bool(out.done[0]), bool(out.truncated[0])
         tr = out.transition
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}
-        for agent in live:
+        for agent in listed:
             i = self._index[agent]
+            was_gone = agent in self._gone
+            died = not alive[i] and not was_gone
             obs[agent] = self._observe(agent)
-            rew[agent] = float(out.reward[0, i])
-            died = not alive[i]
-            term[agent] = died or (done and not truncated)
-            trunc[agent] = not died and truncated
-            infos[agent] = {}
+            rew[agent] = 0.0 if was_gone else float(out.reward[0, i])
+            leaves = died and self.dead_agents == "remove"
+            term[agent] = leaves or (done and (not truncated or not alive[i]))
+            trunc[agent] = done and truncated and alive[i]
+            infos[agent] = self._info(agent)
             if died:
                 infos[agent]["death"] = "shot" if tr.shot_down[0, i] else "crash"
             if done:
                 infos[agent].update(outcome=int(out.outcome[0]), red_win=bool(out.outcome[0] > 0),
                                     red_lost=int(out.red_lost[0]), blue_lost=int(out.blue_lost[0]),
                                     length=int(out.length[0]))
-        self.agents = [] if done else [a for a in live if alive[self._index[a]]]
+        if done:
+            self.agents = []
+        elif self.dead_agents == "keep":
+            self._gone |= {a for a in listed if not alive[self._index[a]]}
+        else:
+            self.agents = [a for a in listed if alive[self._index[a]]]
+        if self.render_mode == "human":
+            self.render()
         return obs, rew, term, trunc, infos
 
-    def _live(self, agent: str) -> str:
-        if agent not in self._index:
-            raise ValueError(f"action for unknown agent {agent!r}; possible agents: {self.possible_agents}")
-        if agent not in self.agents:
-            raise ValueError(f"action for agent {agent!r}, which is no longer live (destroyed or episode over)")
-        return agent
-
-    def _observe(self, agent: str) -> dict[str, np.ndarray]:
+    def _observe(self, agent: str):
         i = self._index[agent]
-        return {"observation": self._view.obs[0, i].copy(),
-                "action_mask": self._view.action_mask[0, i].copy()}
+        if agent in self._gone or (self.dead_agents == "keep" and not self._view.alive[0, i]):
+            o = np.zeros(self._view.obs.shape[-1], np.float32)
+        else:
+            o = self._view.obs[0, i].copy()
+        if self.obs_format == "flat":
+            return o
+        if self.obs_format == "rllib":
+            return {"observations": o, "action_mask": self.action_mask(agent)}
+        return {"observation": o, "action_mask": self.action_mask(agent)}
+
+    def action_mask(self, agent: str) -> np.ndarray:
+        """(6,) int8, 1 = available, of `agent` now: a destroyed UAV has only the no-op."""
+        i = self._index[self._known(agent)]
+        if self._view is None:
+            raise RuntimeError("action_mask called before reset")
+        return self._view.action_mask[0, i].copy()
+
+    def _info(self, agent: str) -> dict:
+        return {"action_mask": self.action_mask(agent)} if self.obs_format == "flat" else {}
 
     # ---- global views ------------------------------------------------------------------
     def state(self) -> np.ndarray:
@@ -158,16 +207,28 @@ class SwarmParallelEnv(ParallelEnv):
             raise RuntimeError("snapshot called before reset")
         return self.batch.snapshot(0)
 
-    def render(self) -> np.ndarray | None:
-        """(H, W, 3) uint8 frame in "rgb_array" mode; None (with a warning) without a render mode."""
+    def render(self, *args: Any, **kwargs: Any) -> np.ndarray | None:
+        """(H, W, 3) uint8 frame in "rgb_array" mode; in "human" mode the frame goes to a live
+        window (None is returned; on a machine without a display, a warning once and nothing
+        shown); None, with a warning, without a render mode. Extra arguments (RLlib passes
+        some) are ignored."""
         if self.render_mode is None:
             gymnasium.logger.warn("render called without a render_mode; pass render_mode='rgb_array'")
             return None
-        from .render import render_arena   # matplotlib only when frames are wanted
-        return render_arena(self.snapshot(), self.cfg, labels=self.render_labels)
+        if self._view is None:
+            return None
+        frame = render_arena(self.snapshot(), self.cfg, labels=self.render_labels)
+        if self.render_mode == "rgb_array":
+            return frame
+        if self._window is None:
+            self._window = LiveWindow(self.metadata["render_fps"])
+        self._window.show(frame)
+        return None
 
     def close(self) -> None:
-        pass
+        if self._window is not None:
+            self._window.close()
+            self._window = None
 
 
 def _check_action(agent: str, action: Any) -> int:
@@ -180,7 +241,11 @@ def _check_action(agent: str, action: Any) -> int:
     return int(a)
 
 
-def _observation_space(cfg: SwarmConfig) -> spaces.Dict:
-    return spaces.Dict({
-        "observation": spaces.Box(-np.inf, np.inf, (obs_dim(cfg),), np.float32),
-        "action_mask": spaces.Box(0, 1, (NUM_ACTIONS,), np.int8)})
+def _observation_space(cfg: SwarmConfig, obs_format: str) -> spaces.Space:
+    low, high = observation_bounds(cfg)
+    box = spaces.Box(low, high, dtype=np.float32)
+    if obs_format == "flat":
+        return box
+    if obs_format == "rllib":
+        return spaces.Dict({"observations": box, "action_mask": spaces.Box(0, 1, (NUM_ACTIONS,), np.int8)})
+    return spaces.Dict({"observation": box, "action_mask": spaces.Box(0, 1, (NUM_ACTIONS,), np.int8)})

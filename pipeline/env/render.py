@@ -7,8 +7,12 @@ rendering holds no global state and works in worker processes without a display.
 
 from __future__ import annotations
 
+import os
+import sys
+import warnings
 from typing import Any, Mapping, Sequence
 
+import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.collections import PatchCollection
@@ -108,3 +112,46 @@ def _label_items(labels: Any, n: int) -> list[tuple[int, str]]:
         if not 0 <= i < n:
             raise ValueError(f"label for red UAV {i}, but there are {n}")
     return [(i, str(v)) for i, v in pairs if v is not None and str(v) != ""]
+
+
+class LiveWindow:
+    """`render_mode="human"`: each frame shown in a matplotlib window as the episode runs, at
+    most `fps` frames a second. Without a display (a headless machine, or a non-interactive
+    backend such as Agg) it warns once and shows nothing: record the episode instead
+    (`python -m pipeline record`) and open it in Rerun's web viewer."""
+
+    def __init__(self, fps: float):
+        self.interval = 1.0 / fps
+        self._plt = None
+        self._image = None
+        display = sys.platform in ("darwin", "win32") or bool(os.environ.get("DISPLAY") or
+                                                               os.environ.get("WAYLAND_DISPLAY"))
+        backend = matplotlib.get_backend().lower()
+        if not display or backend in NON_INTERACTIVE:
+            warnings.warn(f"render_mode='human': no display to show a window on (DISPLAY unset or matplotlib "
+                          f"backend {backend!r}); nothing is shown. Use render_mode='rgb_array', or record the "
+                          f"episode (python -m pipeline record) and open it with `rerun FILE --web-viewer`",
+                          stacklevel=3)
+            return
+        import matplotlib.pyplot as plt   # only for a window: pyplot holds global state
+        self._plt = plt
+        plt.ion()
+
+    def show(self, frame: np.ndarray) -> None:
+        if self._plt is None:
+            return
+        if self._image is None:
+            fig, ax = self._plt.subplots(num="uav_swarm_v0")
+            ax.set_axis_off()
+            self._image = ax.imshow(frame)
+        else:
+            self._image.set_data(frame)
+        self._plt.pause(self.interval)
+
+    def close(self) -> None:
+        if self._plt is not None and self._image is not None:
+            self._plt.close(self._image.figure)
+        self._image = None
+
+
+NON_INTERACTIVE = {"agg", "pdf", "ps", "svg", "pgf", "cairo", "template", "module://matplotlib_inline.backend_inline"}

@@ -174,8 +174,14 @@ def test_dead_agents_leave():
         assert term[a] and not trunc[a] and rew[a] <= CFG.reward_death + CFG.reward_kill
         assert infos[a]["death"] in ("shot", "crash")
         assert obs[a]["action_mask"].tolist() == [1, 0, 0, 0, 0, 0]
+    # a client that keeps stepping every agent it knows (TorchRL) is not an error: ignored
+    live = env.agents[:]
+    obs, rew, term, trunc, infos = env.step({dead[0]: FIRE, **{a: NOOP for a in live}})
+    assert dead[0] not in obs and set(obs) == set(live)
+    with pytest.raises(ValueError, match="unknown agent 'red_99'"):
+        env.step({"red_99": NOOP})
     with pytest.raises(ValueError, match=re.escape(repr(dead[0]))):
-        env.step({dead[0]: NOOP})
+        env.step({dead[0]: 7})
 
 
 def test_time_limit_truncates_everyone():
