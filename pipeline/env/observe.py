@@ -46,19 +46,32 @@ def state_dim(cfg: SwarmConfig) -> int:
 BOUND_SLACK = 1e-4   # float32 rounding: cos(a)cos(b) + sin(a)sin(b) can come out at 1 + 1e-7
 
 
-def observation_bounds(cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high), each (obs_dim,) f32: the range of every local observation feature (the
-    functions below divide positions by the arena, distances by the detection range, which
-    local observations never exceed, angles by pi), widened by BOUND_SLACK."""
+def observation_bounds(cfg: SwarmConfig, local: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high), each (obs_dim,) f32: the range of every feature of a local observation
+    (`local`: other UAVs and obstacles only within the detection range D) or of an
+    agent-specific state row (everything, anywhere in the arena). The functions below divide
+    positions by the arena's half width, distances by D and angles by pi; widened by BOUND_SLACK."""
+    r = cfg.obstacle_radius / cfg.detect_range
+    span = 1.0 if local else 2 * np.sqrt(2) * cfg.arena_half / cfg.detect_range   # largest distance / D
+    far = span                      # relative x, y are in the UAV's own frame: as far as the distance
     own_lo = [-1, -1, -1, -1, 0, 0, 0, 0]
-    pair_lo = [0, 0, -1, -1, 0, -1, -1, -1, -1, 0, 0, 0]
-    reach = 1 + cfg.obstacle_radius / cfg.detect_range      # an obstacle seen within D of its edge
-    obst_lo = [0, -reach, -reach, -cfg.obstacle_radius / cfg.detect_range, 0]
-    obst_hi = [1, reach, reach, 1, cfg.obstacle_radius / cfg.detect_range]
+    pair_lo = [0, 0, -far, -far, 0, -1, -1, -1, -1, 0, 0, 0]
+    pair_hi = [1, 1, far, far, span, 1, 1, 1, 1, 1, 1, 1]
+    reach = span + r                                                 # an obstacle's centre, its edge within span
+    obst_lo = [0, -reach, -reach, -r, 0]
+    obst_hi = [1, reach, reach, span, r]
     m = cfg.n_agents - 1
     low = np.array(own_lo + pair_lo * m + obst_lo * cfg.n_obstacles, np.float32) - BOUND_SLACK
-    high = np.array([1] * (OWN + PAIR * m) + obst_hi * cfg.n_obstacles, np.float32) + BOUND_SLACK
+    high = np.array([1] * OWN + pair_hi * m + obst_hi * cfg.n_obstacles, np.float32) + BOUND_SLACK
     return low, high
+
+
+def state_bounds(cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high), each (state_dim,) f32, of one agent's critic input s_i (cfg.state_mode)."""
+    if cfg.state_mode == "concat":
+        low, high = observation_bounds(cfg)
+        return np.tile(low, cfg.n_per_team), np.tile(high, cfg.n_per_team)
+    return observation_bounds(cfg, local=False)
 
 
 def _own_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:

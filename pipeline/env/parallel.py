@@ -19,6 +19,7 @@ the batch's arena 0, reshaped into per-agent dicts. Conventions:
   constructor's `seed` (default 0), so unseeded use is reproducible too.
 - `state()` is the concatenation of every red agent's critic input row s_i, in agent order:
   shape (n * state_dim(cfg),), float32 (rows of destroyed agents included, as the batch gives).
+  Observation and state spaces are Boxes bounded by `observe.observation_bounds`/`state_bounds`.
 
 Two switches make the same env fit the clients researchers use (`uav_swarm_v0` exposes them
 with every SwarmConfig field as a keyword):
@@ -45,7 +46,7 @@ from pettingzoo import ParallelEnv
 
 from .batch import StepOut, SwarmBatch
 from .config import ACTION_NAMES, NOOP, NUM_ACTIONS, SwarmConfig
-from .observe import RedView, observation_bounds, state_dim
+from .observe import RedView, observation_bounds, state_bounds
 from .render import LiveWindow, render_arena
 
 OBS_FORMATS = ("dict", "flat", "rllib")
@@ -80,7 +81,8 @@ class SwarmParallelEnv(ParallelEnv):
         # One space object per agent: PettingZoo seeds them separately.
         self.observation_spaces = {a: _observation_space(cfg, obs_format) for a in self.possible_agents}
         self.action_spaces = {a: spaces.Discrete(NUM_ACTIONS) for a in self.possible_agents}
-        self.state_space = spaces.Box(-np.inf, np.inf, (cfg.n_per_team * state_dim(cfg),), np.float32)
+        low, high = state_bounds(cfg)
+        self.state_space = spaces.Box(np.tile(low, cfg.n_per_team), np.tile(high, cfg.n_per_team), dtype=np.float32)
         self._seed_rng = np.random.default_rng(seed)
         self.batch: SwarmBatch | None = None
         self._view: RedView | None = None

@@ -11,7 +11,7 @@ import pytest
 
 from pipeline.env import SwarmBatch, SwarmConfig, obs_dim, state_dim
 from pipeline.env.config import FIRE
-from pipeline.env.observe import red_view
+from pipeline.env.observe import observation_bounds, red_view, state_bounds
 
 # UAV-slot features, in the order of pipeline.env.observe.PAIR
 PRESENT, ENEMY, RX, RY, DIST, COS_DH, SIN_DH, BEARING, ITS_BEARING, SPEED, IN_MY_ZONE, ME_IN_ITS = range(12)
@@ -261,3 +261,20 @@ def test_masks_after_a_death_in_a_step(make_state, step_state):
     v = red_view(cfg, tr.state)
     assert v.alive[0].tolist() == [False, True]
     assert v.action_mask[0, 0].tolist() == [1, 0, 0, 0, 0, 0]
+
+
+@pytest.mark.parametrize("n, obstacles, mode", [(3, True, "agent_specific"), (10, True, "agent_specific"),
+                                                (2, False, "concat"), (5, True, "concat")])
+def test_observations_and_states_stay_within_their_declared_bounds(n, obstacles, mode):
+    """The bounded spaces of the PettingZoo face hold every value a random episode produces
+    (deaths, crashes, arena walls included)."""
+    cfg = SwarmConfig(n_per_team=n, obstacles=obstacles, state_mode=mode)
+    lo, hi = observation_bounds(cfg)
+    slo, shi = state_bounds(cfg)
+    sim = SwarmBatch(cfg, num_envs=32, seed=n)
+    view = sim.reset()
+    g = np.random.default_rng(0)
+    for _ in range(300):
+        assert ((view.obs >= lo) & (view.obs <= hi)).all()
+        assert ((view.state >= slo) & (view.state <= shi)).all()
+        view = sim.step(g.integers(0, 6, (32, n))).view

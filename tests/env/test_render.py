@@ -2,6 +2,8 @@
 
 import time
 
+import warnings
+
 import numpy as np
 import pytest
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -76,4 +78,19 @@ def test_env_render():
     with pytest.warns(UserWarning):
         assert plain.render() is None
     with pytest.raises(ValueError, match="render_mode"):
-        parallel_env(CFG, render_mode="human")
+        parallel_env(CFG, render_mode="ansi")
+    assert env.render(0, mode="ignored").shape == img.shape          # RLlib passes arguments
+
+
+def test_human_render_without_a_display_warns_once_and_does_not_crash(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = parallel_env(CFG, render_mode="human")
+    env.reset(seed=0)
+    with pytest.warns(UserWarning, match="no display"):
+        assert env.render() is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")                               # once only
+        env.step({a: 0 for a in env.agents})
+        assert env.render() is None
+    env.close()
