@@ -7,7 +7,7 @@ STAMP  := $(VENV)/.installed
 PROFILE ?= paper
 RESULTS ?= results
 
-.PHONY: install test bench reproduce figures status clean
+.PHONY: install test bench reproduce figures status clean chromium browser-test
 
 install: $(STAMP)
 
@@ -17,8 +17,8 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,ray,clients]'
 	touch $(STAMP)
 
-test: $(STAMP)
-	MPLBACKEND=Agg $(PY) -m pytest
+test: $(STAMP) chromium
+	WEB_VIEWER_TEST=required MPLBACKEND=Agg $(PY) -m pytest
 
 bench: $(STAMP)
 	$(PY) -m pipeline bench
@@ -34,3 +34,17 @@ status: $(STAMP)
 
 clean:
 	rm -rf $(VENV) .pytest_cache
+
+# Debian's Chromium for the web-viewer test (tests/record/test_web_viewer.py): installed when
+# /usr/bin/chromium is missing (as root, else through sudo). With WEB_VIEWER_TEST=required a
+# missing Chromium fails that test instead of skipping it.
+chromium:
+	@if [ ! -x /usr/bin/chromium ]; then \
+	  sudo=$$([ "$$(id -u)" = 0 ] || echo sudo); \
+	  $$sudo apt-get update -qq && \
+	  $$sudo env DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends chromium; \
+	fi
+
+# Rerun's web viewer on a fresh recording in headless Chromium alone (15-40 s; `make test` runs it too)
+browser-test: $(STAMP) chromium
+	WEB_VIEWER_TEST=required MPLBACKEND=Agg $(PY) -m pytest tests/record/test_web_viewer.py

@@ -6,11 +6,14 @@ the batch's arena 0, reshaped into per-agent dicts. Conventions:
 - agents "red_0".."red_{n-1}"; a UAV leaves `agents` after the step in which it is destroyed
   (that step still reports its observation, reward and termination=True, and info["death"]).
 - the episode ends when one side is wiped out (every remaining agent: termination=True) or at
-  the time limit (truncation=True); the final step's infos carry outcome (+1 red win, 0 draw,
+  the time limit (every remaining agent: truncation=True; one destroyed in that step, or kept
+  after its death under "keep", is also termination=True, so that `all(truncations)` marks
+  the end for clients such as RLlib); the final step's infos carry outcome (+1 red win, 0 draw,
   -1 loss), red_win, red_lost, blue_lost and length.
-- an agent missing from the action dict flies a no-op this step (action 0); an action for an
-  unknown or departed agent, or outside 0..5, raises ValueError naming the agent; a masked
-  action (fire with no target) is legal and wastes the shot, as in the simulator.
+- an agent missing from the action dict flies a no-op this step (action 0); an action for a
+  departed agent is ignored; one for an unknown agent, or outside 0..5, raises ValueError
+  naming the agent; a masked action (fire with no target) is legal and wastes the shot, as
+  in the simulator.
 - the +3 win bonus the simulator also credits to red UAVs destroyed earlier is not delivered
   here: those agents have left, PettingZoo has no way to reward them.
 - `reset(seed=s)` starts episode 0 of the simulator's stream s; a later `reset()` starts the
@@ -156,7 +159,7 @@ class SwarmParallelEnv(ParallelEnv):
             rew[agent] = 0.0 if was_gone else float(out.reward[0, i])
             leaves = died and self.dead_agents == "remove"
             term[agent] = leaves or (done and (not truncated or not alive[i]))
-            trunc[agent] = done and truncated and alive[i]
+            trunc[agent] = done and truncated      # dead ones too: the time limit ends it for all
             infos[agent] = self._info(agent)
             if died:
                 infos[agent]["death"] = "shot" if tr.shot_down[0, i] else "crash"

@@ -6,6 +6,7 @@ Imports of rerun itself are deferred to the writers, so playing an episode stays
 from .episode import (
     EpisodeTrace,
     default_recording_id,
+    episode_blueprint,
     label_path,
     make_policy,
     play_episode,
@@ -18,6 +19,6 @@ from .episode import (
 )
 from .read import entity_paths, rows_per_entity
 
-__all__ = ["EpisodeTrace", "default_recording_id", "entity_paths", "label_path", "make_policy",
-           "play_episode", "policy_names", "random_policy", "rows_per_entity", "scripted_policy",
-           "team_path", "write_curves", "write_recording"]
+__all__ = ["EpisodeTrace", "default_recording_id", "entity_paths", "episode_blueprint", "label_path",
+           "make_policy", "play_episode", "policy_names", "random_policy", "rows_per_entity",
+           "scripted_policy", "team_path", "write_curves", "write_recording"]

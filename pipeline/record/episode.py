@@ -5,6 +5,10 @@ snapshot arrays of both teams and, per step, the events of the transition. `writ
 turns that trace into an `.rrd` file with one columnar send per entity; `write_curves` does
 the same for a table of training metrics.
 
+Every episode recording carries its own blueprint (`episode_blueprint`), so the viewer, native
+or web, opens it in one layout: the arena large on the left, the outcome, the alive counts and
+the event log beside it. Its ids derive from the recording id, and it holds no wall-clock time.
+
 Frame t of a trace is the arena after t steps (t = 0 .. length), so every per-frame entity
 has length + 1 rows on the `step` timeline; the events of step k (frame k-1 -> k) and the
 labels chosen in frame k are shown at step k.
@@ -65,6 +69,13 @@ def team_path(team: str, kind: str) -> str:
 
 def label_path(agent: int) -> str:
     return f"{LABELS}/red_{agent}"
+
+
+# Labels drawn in the arena: only the red agents' (name and current label: the macro, for the
+# hierarchy). Blue names, obstacle names and the kill/crash texts stay in the data (hovering a
+# point shows them) and in the event log; drawn, they would pile up in an 8 km arena.
+SHOWN_LABELS = {team_path("red", "uavs"): True, team_path("blue", "uavs"): False,
+                OBSTACLES: False, KILLS: False, CRASHES: False}
 
 
 # ---- the episode ------------------------------------------------------------------------
@@ -216,6 +227,7 @@ def write_recording(trace: EpisodeTrace, cfg: SwarmConfig, path: str | os.PathLi
         raise ValueError(f"trace has {trace.n} UAVs per team, cfg {cfg.n_per_team}")
     rid = recording_id or default_recording_id(cfg, trace)
     with _atomic_rrd(path, application_id, rid) as rec:
+        _send_blueprint(rec, application_id, episode_blueprint(cfg, rid))
         obstacles = " obstacles" if cfg.obstacles else ""
         rec.send_recording_name(f"{trace.policy} {trace.n}v{trace.n}{obstacles} "
                                 f"seed {trace.seed} arena {trace.arena}")
@@ -257,6 +269,80 @@ def _atomic_rrd(path: str | os.PathLike, application_id: str, recording_id: str)
         rec.disconnect()
         tmp.unlink(missing_ok=True)
         raise
+
+
+# ---- the blueprint ----------------------------------------------------------------------
+
+def episode_blueprint(cfg: SwarmConfig, recording_id: str):
+    """The layout an episode recording opens in (the viewer shows its last frame):
+
+        +----------------------------+------------------------------+
+        |                            | outcome (TextDocument)       |
+        |  arena (Spatial2D): all of +------------------------------+
+        |  arena/, both teams,       | alive (TimeSeries: red, blue)|
+        |  obstacles, kills, crashes;+------------------------------+
+        |  bounds: the arena square  | [events] [labels] [config]   |
+        |                            |  tabs: TextLog, TextLog, Doc |
+        +----------------------------+------------------------------+
+        | time panel, simplified (step)                             |
+
+    Two thirds of the width go to the arena; the blueprint and selection panels start
+    collapsed; no view is added automatically. Every view and container id is derived from
+    `recording_id` (rerun would draw random ones), so a rewrite carries the same blueprint."""
+    import rerun.blueprint as rrb
+
+    h = cfg.arena_half * 1.03          # a margin, so the UAVs on the border stay whole
+    n = cfg.n_per_team
+    arena = rrb.Spatial2DView(
+        name="arena", origin="/arena", contents="$origin/**",
+        visual_bounds=rrb.VisualBounds2D(x_range=[-h, h], y_range=[-h, h]))
+    outcome = rrb.TextDocumentView(name="outcome", origin=f"/{OUTCOME}")
+    alive = rrb.TimeSeriesView(
+        name="alive", origin=f"/{ALIVE}", axis_y=rrb.ScalarAxis(range=[0.0, n + 0.5]),
+        plot_legend=rrb.PlotLegend(rrb.Corner2D.LeftBottom))
+    # The event log is one entity: its path column would only take room from the text.
+    events = rrb.TextLogView(name="events", origin=f"/{EVENT_LOG}", columns=rrb.TextLogColumns(
+        text_log_columns=[rrb.components.TextLogColumn("entitypath", visible=False),
+                          rrb.components.TextLogColumn("loglevel"),
+                          rrb.components.TextLogColumn("body")]))
+    labels = rrb.TextLogView(name="labels", origin=f"/{LABELS}")
+    config = rrb.TextDocumentView(name="config", origin=f"/{CONFIG}")
+    logs = rrb.Tabs(events, labels, config, active_tab=0, name="log")
+    side = rrb.Vertical(outcome, alive, logs, row_shares=[1.2, 1.3, 2.0], name="summary")
+    root = rrb.Horizontal(arena, side, column_shares=[2.0, 1.0], name="episode")
+    parts = {"arena": arena, "outcome": outcome, "alive": alive, "events": events,
+             "labels": labels, "config": config, "logs": logs, "side": side, "root": root}
+    for role, part in parts.items():
+        part.id = _blueprint_uuid(recording_id, role)
+    return rrb.Blueprint(root, rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"),
+                         rrb.TimePanel(state="collapsed", timeline=STEP),
+                         auto_layout=False, auto_views=False)
+
+
+def _blueprint_uuid(recording_id: str, role: str) -> uuid.UUID:
+    return uuid.uuid5(uuid.NAMESPACE_URL, f"h_maddpg/blueprint/{recording_id}/{role}")
+
+
+def _send_blueprint(rec, application_id: str, blueprint, make_active: bool = True) -> None:
+    """`blueprint` into the recording's file, made active and default for `application_id`.
+
+    Like `rec.send_blueprint`, less its wall clock: rerun's own blueprint stream stamps every
+    row with `log_time`, so this one is built by hand with log time and log tick off. (Rerun
+    still names the blueprint store with a random id of its own, which `rerun rrd compare`
+    does not look at; see `read.blueprint_rows`.)"""
+    import rerun as rr
+    import rerun_bindings as bindings
+
+    stream = rr.RecordingStream._from_native(bindings.new_blueprint(
+        application_id=application_id, make_default=False, make_thread_default=False,
+        default_enabled=True))
+    stream.set_log_time_enabled(False)
+    stream.set_log_tick_enabled(False)
+    stream.set_time("blueprint", sequence=0)
+    blueprint._log_to_stream(stream)
+    storage = stream.memory_recording().storage
+    bindings.send_blueprint(storage, make_active, True, recording=rec.to_native())
 
 
 def _writable_target(path: Path) -> Path:
@@ -302,6 +388,7 @@ def _send_static(rec, cfg: SwarmConfig, trace: EpisodeTrace) -> None:
             centers=_screen(trace.obstacles[:, :2]), half_sizes=np.stack([r, r], 1),
             colors=_rgba(OBSTACLE_COLOR, k), line_radii=np.full(k, 8.0),
             labels=[f"obstacle_{i}" for i in range(k)]).partition([k]))
+        _show_labels(rec, OBSTACLES, rr.Ellipses2D)
     text = "```json\n" + json.dumps(cfg.to_dict(), indent=1, sort_keys=True) + "\n```"
     rec.send_columns(CONFIG, [], rr.TextDocument.columns(
         text=[text], media_type=["text/markdown"]).partition([1]))
@@ -318,6 +405,7 @@ def _send_team(rec, cfg: SwarmConfig, trace: EpisodeTrace, team: str, detection:
         positions=_screen(pos.reshape(-1, 2)), colors=colors.reshape(-1, 4),
         radii=np.where(alive, UAV_RADIUS_DRAWN, UAV_RADIUS_DRAWN * 0.6).reshape(-1),
         labels=_point_labels(trace, team)).partition(np.full(frames, n)))
+    _show_labels(rec, team_path(team, "uavs"), rr.Points2D)
     # Headings, sectors and detection ranges only for the UAVs still flying: a ragged batch
     # per frame, with an empty batch once the whole team is down.
     per_frame = alive.sum(1)
@@ -337,6 +425,13 @@ def _send_team(rec, cfg: SwarmConfig, trace: EpisodeTrace, team: str, detection:
             line_radii=np.full(a, 4.0)).partition(per_frame))
     rec.send_columns(f"{ALIVE}/{team}", _steps(frames), rr.Scalars.columns(
         scalars=per_frame.astype(np.float64)))
+    rec.log(f"{ALIVE}/{team}", rr.SeriesLines(colors=[COLORS[team]], names=[f"{team} alive"],
+                                              widths=[2.0]), static=True)
+
+
+def _show_labels(rec, path: str, archetype) -> None:
+    """Whether the viewer draws `path`'s labels (SHOWN_LABELS), as a static component."""
+    rec.log(path, archetype.from_fields(show_labels=SHOWN_LABELS[path]), static=True)
 
 
 def _wedges(pos: np.ndarray, heading: np.ndarray, radius: float, half_angle: float) -> np.ndarray:
@@ -349,7 +444,8 @@ def _wedges(pos: np.ndarray, heading: np.ndarray, radius: float, half_angle: flo
 
 def _point_labels(trace: EpisodeTrace, team: str) -> list[str]:
     """F * n labels: red shows each agent's label of that frame (the last one repeated in the
-    final frame, where nothing is chosen), blue only its name."""
+    final frame, where nothing is chosen), blue only its name; a UAV that is down has none
+    (its kill or crash marker names it), so the wreckage does not bury the live labels."""
     frames = len(trace.pos)
     out = []
     for t in range(frames):
@@ -357,7 +453,7 @@ def _point_labels(trace: EpisodeTrace, team: str) -> list[str]:
             name = trace.name(team, i)
             chosen = trace.labels[min(t, trace.length - 1)][i] if team == "red" else ""
             alive = trace.alive[t, i if team == "red" else trace.n + i]
-            out.append(f"{name} {chosen}" if chosen and alive else name)
+            out.append("" if not alive else f"{name} {chosen}" if chosen else name)
     return out
 
 
@@ -391,6 +487,7 @@ def _send_markers(rec, trace: EpisodeTrace, path: str, steps: np.ndarray, victim
     rec.send_columns(path, [rr.TimeColumn(STEP, sequence=event_steps)], rr.Points2D.columns(
         positions=_screen(trace.pos[steps[sites], victims[sites]]), colors=colors,
         radii=np.full(len(sites), 70.0), labels=[labels[i] for i in sites]).partition(counts))
+    _show_labels(rec, path, rr.Points2D)
 
 
 def _event_text(trace: EpisodeTrace, kind: str, row: int, victim: int, short: bool = False) -> str:
@@ -519,6 +616,7 @@ def _table_recording_id(table) -> str:
 
 
 __all__ = ["ALIVE", "BOUNDS", "CONFIG", "CRASHES", "ENV_STEPS", "EVENT_LOG", "EpisodeTrace", "KILLS",
-           "LABELS", "OBSTACLES", "OUTCOME", "STEP", "TEAMS", "TEAM_KINDS", "default_recording_id",
-           "label_path", "make_policy", "play_episode", "policy_names", "random_policy",
-           "scripted_policy", "team_path", "timing_columns", "write_curves", "write_recording"]
+           "LABELS", "OBSTACLES", "OUTCOME", "SHOWN_LABELS", "STEP", "TEAMS", "TEAM_KINDS",
+           "default_recording_id", "episode_blueprint", "label_path", "make_policy", "play_episode",
+           "policy_names", "random_policy", "scripted_policy", "team_path", "timing_columns",
+           "write_curves", "write_recording"]

@@ -5,6 +5,7 @@ Entity paths are returned without the leading "/" that rerun adds, i.e. as they 
 
 from __future__ import annotations
 
+import json
 import os
 from collections import defaultdict
 
@@ -59,3 +60,30 @@ def recording_ids(path: str | os.PathLike) -> list[tuple[str, str]]:
     """(application_id, recording_id) of each recording in the file."""
     import rerun as rr
     return [(s.application_id, s.recording_id) for s in rr.chunk.RrdReader(path).recordings()]
+
+
+def blueprint_ids(path: str | os.PathLike) -> list[tuple[str, str]]:
+    """(application_id, recording_id) of each blueprint in the file. Rerun's SDK names every
+    blueprint store with a fresh random id (it has no way to choose one), so only the
+    application id, which ties the blueprint to the recording, is worth comparing."""
+    import rerun as rr
+    return [(s.application_id, s.recording_id) for s in rr.chunk.RrdReader(path).blueprints()]
+
+
+def blueprint_rows(path: str | os.PathLike) -> list[tuple[str, dict]]:
+    """Every row of the file's first blueprint as (entity path, {column: value}), row ids left
+    out, sorted: what a rewrite of the same recording must reproduce (`rerun rrd compare`
+    looks at the recording only, not at its blueprint)."""
+    import rerun as rr
+    reader = rr.chunk.RrdReader(path)
+    stores = reader.blueprints()
+    if not stores:
+        return []
+    rows = []
+    for c in reader.stream(store=stores[0]):
+        batch = c.to_record_batch()
+        names = [n for n in batch.schema.names if n != "rerun.controls.RowId"]
+        columns = {n: batch.column(n).to_pylist() for n in names}
+        for i in range(batch.num_rows):
+            rows.append((_entity(c), {n: columns[n][i] for n in names}))
+    return sorted(rows, key=lambda row: (row[0], json.dumps(row[1], sort_keys=True, default=repr)))
