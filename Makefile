@@ -17,8 +17,10 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,ray,clients]'
 	touch $(STAMP)
 
+# One pytest worker per core, a test file per worker (the files share their smoke runs):
+# 4.7 min on 2 cores against 7.1 serially
 test: $(STAMP) chromium
-	WEB_VIEWER_TEST=required MPLBACKEND=Agg $(PY) -m pytest
+	WEB_VIEWER_TEST=required MPLBACKEND=Agg $(PY) -m pytest -n auto --dist loadfile
 
 bench: $(STAMP)
 	$(PY) -m pipeline bench

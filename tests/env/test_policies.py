@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 
 from pipeline.env import SwarmConfig
 from pipeline.env.config import FIRE, LEFT, NOOP, RIGHT
