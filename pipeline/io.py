@@ -10,6 +10,7 @@ from __future__ import annotations
 import fcntl
 import hashlib
 import os
+import re
 import shutil
 import uuid
 from contextlib import contextmanager
@@ -53,6 +54,25 @@ def sha256_file(path: str | os.PathLike) -> str:
         for block in iter(lambda: f.read(1 << 22), b""):
             h.update(block)
     return h.hexdigest()
+
+
+# A column is a timing (wall-clock) value when one of its name's words is one of these, or
+# when it ends in a seconds unit ("_s", "_sec", "_secs"; rates such as "env_steps_per_s" too).
+TIMING_WORDS = frozenset({"time", "times", "timing", "timestamp", "wall", "clock", "seconds", "secs",
+                          "sec", "duration", "elapsed", "runtime", "walltime"})
+_TIMING_UNIT = re.compile(r"_(s|sec|secs)$")
+
+
+def timing_columns(columns) -> list:
+    """The columns of `columns` that hold timings or wall-clock values, by name (see
+    TIMING_WORDS): left out of recordings and digests, since they differ between identical runs."""
+    out = []
+    for c in columns:
+        name = str(c).lower()
+        words = set(re.split(r"[^a-z0-9]+", name))
+        if words & TIMING_WORDS or _TIMING_UNIT.search(name):
+            out.append(c)
+    return out
 
 
 LOCK_FILE = ".lock"

@@ -25,10 +25,10 @@ from pathlib import Path
 from typing import Any
 
 from pipeline.engine.cache import RunContext
+from pipeline.io import timing_columns
 
 SKILLS_FILE = "skills.pt"
 EPISODE_FILE = "eval_episode.rrd"
-TIMING_COLUMNS = ("wall_time_s", "update_time_s")   # differ on every run of the same config
 
 
 # ---- digests -----------------------------------------------------------------------------
@@ -65,11 +65,13 @@ def _feed(h: "hashlib._Hash", obj: Any) -> None:
         raise TypeError(f"cannot digest a {type(obj).__name__}")
 
 
-def _feed_table(h: "hashlib._Hash", path: Path, drop: tuple[str, ...] = TIMING_COLUMNS) -> None:
-    """A parquet table's columns (name, dtype, values in row order) without `drop`."""
+def _feed_table(h: "hashlib._Hash", path: Path) -> None:
+    """A parquet table's columns (name, dtype, values in row order) without its timing
+    columns (`pipeline.io.timing_columns`), which differ on every run of the same config."""
     import pandas as pd
 
     table = pd.read_parquet(path)
+    drop = set(timing_columns(table.columns))
     _feed(h, path.name)
     for column in table.columns:
         if column in drop:

@@ -97,23 +97,12 @@ def _start_forkserver(link: worker.DriverLink) -> None:
 
 def process_table() -> dict[int, tuple[int, int]]:
     """{pid: (parent pid, start time)} of every live process (zombies left out), from /proc."""
-    out = {}
     try:
         names = os.listdir("/proc")
     except OSError:              # not Linux: nothing to guard by pid
-        return out
-    for name in names:
-        if not name.isdigit():
-            continue
-        try:
-            with open(f"/proc/{name}/stat", "rb") as f:
-                stat = f.read()
-        except OSError:
-            continue
-        fields = stat[stat.rindex(b")") + 2:].split()
-        if fields[0] not in (b"Z", b"X"):
-            out[int(name)] = (int(fields[1]), int(fields[19]))
-    return out
+        return {}
+    stats = ((int(name), worker.proc_stat(int(name))) for name in names if name.isdigit())
+    return {pid: stat for pid, stat in stats if stat is not None}
 
 
 def _children(pid: int) -> dict[int, int]:

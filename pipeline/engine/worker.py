@@ -106,9 +106,9 @@ _watching: set[int] = set()             # the pids (this process, after forks) t
 _in_flight: list[str] = []              # the label of the run this worker is executing, if any
 
 
-def proc_start_time(pid: int) -> int | None:
-    """The start time of process `pid` (clock ticks since boot, /proc/<pid>/stat field 22), or
-    None if there is no such process or it is a zombie: with the pid, a process's identity."""
+def proc_stat(pid: int) -> tuple[int, int] | None:
+    """(parent pid, start time) of live process `pid` (/proc/<pid>/stat fields 4 and 22, the
+    start in clock ticks since boot), or None if there is no such process or it is a zombie."""
     try:
         with open(f"/proc/{pid}/stat", "rb") as f:
             stat = f.read()
@@ -117,7 +117,13 @@ def proc_start_time(pid: int) -> int | None:
     fields = stat[stat.rindex(b")") + 2:].split()
     if fields[0] in (b"Z", b"X"):
         return None
-    return int(fields[19])
+    return int(fields[1]), int(fields[19])
+
+
+def proc_start_time(pid: int) -> int | None:
+    """The start time of process `pid` (`proc_stat`): with the pid, a process's identity."""
+    stat = proc_stat(pid)
+    return None if stat is None else stat[1]
 
 
 class DriverLink:

@@ -31,6 +31,7 @@ import numpy as np
 from pipeline.env import ACTION_NAMES, ENEMY_POLICIES, RedView, SwarmBatch, SwarmConfig, get_enemy
 from pipeline.env.state import SwarmState
 from pipeline.errors import UserError
+from pipeline.io import timing_columns
 
 Policy = Callable[[RedView, SwarmState], np.ndarray]
 LabelsFn = Callable[[RedView, SwarmState], Sequence[str]]
@@ -564,25 +565,6 @@ def write_curves(table, path: str | os.PathLike, recording_id: str | None = None
             for metric in metrics:
                 _send_curve(rec, f"{base}/{_entity_part(metric)}", part[x], part[metric], x)
     return Path(path)
-
-
-# A column is a timing (wall-clock) value when one of its name's words is one of these, or
-# when it ends in a seconds unit ("_s", "_sec", "_secs"; rates such as "env_steps_per_s" too).
-TIMING_WORDS = frozenset({"time", "times", "timing", "timestamp", "wall", "clock", "seconds", "secs",
-                          "sec", "duration", "elapsed", "runtime", "walltime"})
-_TIMING_UNIT = re.compile(r"_(s|sec|secs)$")
-
-
-def timing_columns(columns) -> list:
-    """The columns of `columns` that hold timings or wall-clock values, by name (see
-    TIMING_WORDS): never recorded, since they differ between identical runs."""
-    out = []
-    for c in columns:
-        name = str(c).lower()
-        words = set(re.split(r"[^a-z0-9]+", name))
-        if words & TIMING_WORDS or _TIMING_UNIT.search(name):
-            out.append(c)
-    return out
 
 
 def _send_curve(rec, entity: str, xs, ys, timeline: str) -> None:

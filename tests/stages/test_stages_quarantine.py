@@ -27,7 +27,7 @@ from stages import baselines, obstacles, pretrain_skills, runs as run_fns, train
 from stages._common import COLLECT
 
 REPO = Path(__file__).resolve().parents[2]
-TIMING = list(run_fns.TIMING_COLUMNS)
+TIMING = ["wall_time_s", "update_time_s"]     # the learner table's timing columns
 
 
 def mini_stages() -> list[Stage]:
