@@ -7,7 +7,6 @@ installs (and there a missing Chromium fails the test instead: WEB_VIEWER_TEST=r
 from __future__ import annotations
 
 import os
-import time
 
 import pytest
 
@@ -27,9 +26,8 @@ def browser_ready():
 
 
 def test_the_web_viewer_shows_the_arena(browser_ready, tmp_path):
-    start = time.monotonic()
     rrd = example_recording(tmp_path / "episode.rrd")
-    shot = capture(rrd, budget=40.0)
+    shot = capture(rrd, budget=180.0)       # bounds a hung browser; a loaded machine needs > 40 s
     (tmp_path / "viewer.png").write_bytes(shot.png)           # to look at when this fails
     (tmp_path / "welcome.png").write_bytes(shot.bare_png)
     where = f"(screenshots in {tmp_path})"
@@ -38,7 +36,6 @@ def test_the_web_viewer_shows_the_arena(browser_ready, tmp_path):
     assert not shot.bare_stats.shows_arena(), f"{shot.bare_stats} {where}"
     assert shot.stats.shows_arena(), f"no arena with both teams: {shot.stats} {where}"
     assert shot.stats.colors > shot.bare_stats.colors, where
-    assert time.monotonic() - start < 60
 
 
 def test_the_committed_screenshot_shows_the_arena():

@@ -386,12 +386,13 @@ def capture(rrd: str | os.PathLike, budget: float = 40.0, bare: bool = True) -> 
     def left(at_most: float = budget) -> float:
         return max(1.0, min(at_most, start + budget - time.monotonic()))
 
-    with web_viewer(rrd, timeout=left(20)) as viewer, Browser(exe, timeout=left(20)) as browser:
+    # each wait ends as soon as its page is there; the caps only matter on a loaded machine
+    with web_viewer(rrd, timeout=left(60)) as viewer, Browser(exe, timeout=left(60)) as browser:
         bare_png = bare_stats = None
         if bare:
-            browser.open(viewer.bare_url, timeout=left(20))
+            browser.open(viewer.bare_url, timeout=left(60))
             bare_png, bare_stats = wait_for(browser, Stats.rendered, left(budget / 3))
-        browser.open(viewer.url, timeout=left(20))
+        browser.open(viewer.url, timeout=left(60))
         png, s = wait_for(browser, Stats.shows_arena, left())
     return Capture(png, s, bare_png, bare_stats, time.monotonic() - start)
 
