@@ -11,9 +11,13 @@ ablation switches learner.action_mask, learner.death_mask, env.state_mode, hiera
 
 from __future__ import annotations
 
+from pipeline.agents.hmaddpg import HierarchyConfig
+from pipeline.core.fields import dotted
+from pipeline.core.io import copy_atomic
 from pipeline.engine import Profile, Stage, StageContext
 from pipeline.engine.spec import RunSpec
-from pipeline.io import copy_atomic
+from pipeline.env import SwarmConfig
+from pipeline.training.config import train_config
 
 SCALES = (3, 5, 10)                       # UAVs per team: the paper's three scenarios
 ALGORITHMS = ("hmaddpg", "maddpg", "iddpg")
@@ -28,27 +32,17 @@ COLLECT = "stages.runs:collect_results"
 def learner_config(profile: Profile, algo: str, scale: int, obstacles: bool = False,
                    steps_budget: str = "env_steps", learner: dict | None = None, env: dict | None = None,
                    hierarchy: dict | None = None) -> dict:
-    """The resolved config of one learner run: defaults (for h-MADDPG with the high level's
-    own, HIGH_LEVEL_LEARNER), the changes given, then the profile."""
-    from pipeline.agents import HIERARCHICAL
-    from pipeline.agents.hmaddpg import HIGH_LEVEL_LEARNER
-    from pipeline.agents.train import TrainConfig
-    from pipeline.env import SwarmConfig
+    """The resolved config of one learner run: `pipeline.training.config.train_config` (the
+    command line's builder) with the changes given, then the profile."""
 
-    base = TrainConfig(algo=algo, env=SwarmConfig(n_per_team=scale, obstacles=obstacles)).to_dict()
+    changes = {"env": {"n_per_team": scale, "obstacles": obstacles, **(env or {})},
+               "learner": learner or {}, "hierarchy": hierarchy or {}}
+    base = train_config(algo, dotted(changes)).to_dict()
     del base["seed"]                      # the spec's seed
-    base["env"].update(env or {})
-    if algo in HIERARCHICAL:
-        base["learner"].update(HIGH_LEVEL_LEARNER)
-    base["learner"].update(learner or {})
-    if hierarchy:
-        base["hierarchy"].update(hierarchy)
     return profile.apply(base, steps=steps_budget, **{"learner.learning_starts": "learning_starts"})
 
 
 def reference_config(profile: Profile, policy: str, scale: int, obstacles: bool) -> dict:
-    from pipeline.agents.hmaddpg import HierarchyConfig
-    from pipeline.env import SwarmConfig
 
     h = HierarchyConfig()
     base = {"policy": policy, "env": SwarmConfig(n_per_team=scale, obstacles=obstacles).to_dict(),

@@ -13,8 +13,15 @@ Writes   (after hook, every reproduce) results/runs.parquet, results/references.
 
 from __future__ import annotations
 
-from pipeline.io import copy_atomic
+import matplotlib
+import pandas as pd
+
+from pipeline.core.io import copy_atomic
+from pipeline.report.figures import build_figures
 from pipeline.report.io import write_text
+from pipeline.report.recording import find_fig4_recording
+from pipeline.report.table import load_references, load_runs
+from pipeline.report.table1 import build_tables
 
 from . import ablations, baselines, interval_sweep, obstacles, pretrain_skills, train_high
 from ._common import COLLECT, Profile, RunSpec, Stage, StageContext
@@ -32,15 +39,9 @@ def runs(profile: Profile) -> list[RunSpec]:
 
 
 def after(ctx: StageContext) -> None:
-    import matplotlib
 
     matplotlib.use("Agg")
-    import pandas as pd
 
-    from pipeline.report.figures import build_figures
-    from pipeline.report.recording import find_fig4_recording
-    from pipeline.report.table import load_references, load_runs
-    from pipeline.report.table1 import build_tables
 
     (spec, rdir), = ctx.runs
     for name in TABLES:

@@ -7,8 +7,7 @@ Writes   as train_high and baselines.
 """
 
 from . import pretrain_skills
-from ._common import (REFERENCES, SCALES, TRAIN, Profile, RunSpec, Stage, learner_config, publish_recordings,
-                      run_name)
+from ._common import REFERENCES, SCALES, TRAIN, Profile, RunSpec, Stage, learner_config, publish_recordings, run_name
 from .baselines import baseline_run
 from .train_high import reference_run
 

@@ -9,12 +9,13 @@ Writes   skills.pt, pretrain.parquet (learning log), skill_quality.parquet, eval
          results/recordings/pretrain_skills/.
 """
 
+from pipeline.training.pretrain import PretrainConfig
+
 from ._common import PRETRAIN, Profile, RunSpec, Stage, publish_recordings
 
 
 def skills_run(profile: Profile, seed: int) -> RunSpec:
     """The skills of `seed`: every h-MADDPG run and reference of that seed consumes this run."""
-    from pipeline.agents.pretrain import PretrainConfig
 
     base = PretrainConfig().to_dict()
     del base["seed"]

@@ -1,7 +1,7 @@
 """The run functions the stages declare: each is `fn(config, seed, ctx)` over a real learner.
 
-    pretrain_skills    the five low-level skills of one seed (pipeline.agents.pretrain)
-    train_learner      one i-DDPG, MADDPG or h-MADDPG run (pipeline.agents.train); h-MADDPG
+    pretrain_skills    the five low-level skills of one seed (pipeline.training.pretrain)
+    train_learner      one i-DDPG, MADDPG or h-MADDPG run (pipeline.training.train); h-MADDPG
                        flies the skills of its `skills` input
     evaluate_reference the expert or random macro policy over the pretrained skills of its
                        `skills` input, on the learners' evaluation episodes
@@ -24,8 +24,22 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+import pandas as pd
+
+from pipeline.core import checkpoint as ckpt
+from pipeline.core.io import timing_columns
 from pipeline.engine.cache import RunContext
-from pipeline.io import timing_columns
+from pipeline.env import SwarmConfig
+from pipeline.hierarchy import REFERENCES, MacroTeam
+from pipeline.hierarchy.skills import load_skills
+from pipeline.record import play_episode, write_recording
+from pipeline.report.io import write_parquet
+from pipeline.report.table import collect
+from pipeline.training.config import TrainConfig
+from pipeline.training.evaluate import eval_seed, evaluate_references
+from pipeline.training.pretrain import PretrainConfig, pretrain
+from pipeline.training.train import train
 
 SKILLS_FILE = "skills.pt"
 EPISODE_FILE = "eval_episode.rrd"
@@ -36,7 +50,6 @@ EPISODE_FILE = "eval_episode.rrd"
 def _feed(h: "hashlib._Hash", obj: Any) -> None:
     """Hash `obj` (nested dicts, lists, tensors, arrays, plain scalars) canonically: dict keys
     sorted, every array with its dtype and shape."""
-    import numpy as np
 
     if isinstance(obj, dict):
         h.update(b"{")
@@ -67,8 +80,7 @@ def _feed(h: "hashlib._Hash", obj: Any) -> None:
 
 def _feed_table(h: "hashlib._Hash", path: Path) -> None:
     """A parquet table's columns (name, dtype, values in row order) without its timing
-    columns (`pipeline.io.timing_columns`), which differ on every run of the same config."""
-    import pandas as pd
+    columns (`pipeline.core.io.timing_columns`), which differ on every run of the same config."""
 
     table = pd.read_parquet(path)
     drop = set(timing_columns(table.columns))
@@ -102,7 +114,6 @@ def _skills_path(ctx: RunContext) -> str:
 def pretrain_skills(config: dict, seed: int, ctx: RunContext) -> None:
     """Pretrain the skills, then record the expert macro policy flying them (the low level's
     recording: its labels are the macros, its motion is the skills')."""
-    from pipeline.agents.pretrain import PretrainConfig, pretrain
 
     cfg = PretrainConfig.from_dict({**config, "seed": seed})
     ctx.report_progress(0, total=cfg.steps)
@@ -113,7 +124,6 @@ def pretrain_skills(config: dict, seed: int, ctx: RunContext) -> None:
 
 
 def _check_pretrain(config: dict) -> None:
-    from pipeline.agents.pretrain import PretrainConfig
 
     PretrainConfig.from_dict({**config, "seed": 0})
 
@@ -121,7 +131,6 @@ def _check_pretrain(config: dict) -> None:
 def _digest_skills(run_dir: Path) -> str:
     """The skills (weights and header, less its wall time: skills.pt's bytes differ on every
     pretraining) and skill_quality.parquet, which collect_results reads."""
-    from pipeline.agents import checkpoint as ckpt
 
     def skills(h) -> None:
         d = ckpt.load(run_dir / SKILLS_FILE)
@@ -142,7 +151,6 @@ pretrain_skills.digest = _digest_skills  # type: ignore[attr-defined]
 # ---- learners ----------------------------------------------------------------------------
 
 def _train_config(config: dict, seed: int, skills: str | None):
-    from pipeline.agents.train import TrainConfig
 
     d = json.loads(json.dumps(config))
     if d.get("hierarchy") is not None:
@@ -153,7 +161,6 @@ def _train_config(config: dict, seed: int, skills: str | None):
 def train_learner(config: dict, seed: int, ctx: RunContext) -> None:
     """One learner run in the run directory; a killed run resumes from ctx.checkpoint_dir
     (the training loop's own ckpt/, which is the engine's)."""
-    from pipeline.agents.train import train
 
     hierarchical = config.get("hierarchy") is not None
     cfg = _train_config(config, seed, _skills_path(ctx) if hierarchical else None)
@@ -172,7 +179,6 @@ def _digest_learner(run_dir: Path) -> str:
     """The evaluation table without its timing columns, and the final learner state (weights,
     optimisers, random streams) and env steps of final.pt (not its table, which has the same
     timings, nor the skills file's sha256, which differs with the skills' wall time)."""
-    from pipeline.agents import checkpoint as ckpt
 
     def table(h) -> None:
         _feed_table(h, run_dir / "eval.parquet")
@@ -195,11 +201,7 @@ REFERENCE_KEYS = {"policy", "env", "interval", "fire_interrupt", "eval_episodes"
 
 def evaluate_reference(config: dict, seed: int, ctx: RunContext) -> None:
     """One row of metrics.parquet: the reference on the evaluation episodes of `env`."""
-    import pandas as pd
 
-    from pipeline.agents.evaluate import evaluate_references
-    from pipeline.env import SwarmConfig
-    from pipeline.report.io import write_parquet
 
     _check_reference(config)
     env = SwarmConfig.from_dict(config["env"])
@@ -219,8 +221,6 @@ def evaluate_reference(config: dict, seed: int, ctx: RunContext) -> None:
 
 
 def _check_reference(config: dict) -> None:
-    from pipeline.env import SwarmConfig
-    from pipeline.macro import REFERENCES
 
     unknown = sorted(set(config) - REFERENCE_KEYS)
     missing = sorted(REFERENCE_KEYS - set(config))
@@ -243,14 +243,9 @@ evaluate_reference.digest = _digest_reference  # type: ignore[attr-defined]
 
 def _record_macro_policy(name: str, env, skills: str, interval: int, fire_interrupt: bool, out: Path) -> None:
     """Evaluation episode 0 of `env` under the reference `name` over the skills, labelled."""
-    from pipeline.agents.evaluate import eval_seed
-    from pipeline.agents.skills import load_skills
-    from pipeline.macro import REFERENCES, MacroController
-    from pipeline.record import play_episode, write_recording
 
-    policy = REFERENCES[name]
-    controller = MacroController(env, policy, load_skills(skills), interval=interval, fire_interrupt=fire_interrupt)
-    trace = play_episode(env, controller, seed=eval_seed(env), arena=0, labels_fn=controller.labels)
+    team = MacroTeam(env, REFERENCES[name], load_skills(skills), interval=interval, fire_interrupt=fire_interrupt)
+    trace = play_episode(env, team.red_policy(), seed=eval_seed(env), arena=0, labels_fn=team.labels)
     write_recording(trace, env, out)
 
 
@@ -259,10 +254,7 @@ def _record_macro_policy(name: str, env, skills: str, interval: int, fire_interr
 def collect_results(config: dict, seed: int, ctx: RunContext) -> None:
     """runs.parquet and references.parquet of every learner and reference input (labels from
     their spec.json), and skill_quality.parquet of the skills inputs (one block per skills seed)."""
-    import pandas as pd
 
-    from pipeline.report.io import write_parquet
-    from pipeline.report.table import collect
 
     skills = {name: d for name, d in sorted(ctx.inputs.items()) if (d / SKILLS_FILE).exists()}
     collect([d for name, d in sorted(ctx.inputs.items()) if name not in skills], results=ctx.run_dir)

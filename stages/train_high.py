@@ -9,8 +9,19 @@ Writes   eval.parquet (learning curve), final.pt, eval_episode.rrd (macro labels
 """
 
 from . import pretrain_skills
-from ._common import (REFERENCE, REFERENCES, SCALES, TRAIN, Profile, RunSpec, Stage, learner_config,
-                      publish_recordings, reference_config, run_name)
+from ._common import (
+    REFERENCE,
+    REFERENCES,
+    SCALES,
+    TRAIN,
+    Profile,
+    RunSpec,
+    Stage,
+    learner_config,
+    publish_recordings,
+    reference_config,
+    run_name,
+)
 
 
 def hmaddpg_run(profile: Profile, scale: int, seed: int) -> RunSpec:

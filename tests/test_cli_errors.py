@@ -43,10 +43,14 @@ def test_bad_set_value_names_the_flag_and_the_field(tmp_path):
 
 @pytest.mark.parametrize("item, words", [
     ("nope=1", ["--set nope=1", "unknown", "DDPGConfig", "lr_actor"]),      # lists the known fields
-    ("lr_actor", ["--set lr_actor", "FIELD=VALUE"]),
+    ("lr_actor", ["--set lr_actor", "KEY=VALUE"]),
     ("action_mask=maybe", ["--set action_mask=maybe", "DDPGConfig.action_mask", "bool"]),
     ("hidden=64,x", ["--set hidden=64,x", "DDPGConfig.hidden", "integers"]),
     ("lr_actor=5", ["--set lr_actor=5", "DDPGConfig.lr_actor"]),           # out of range (the config's check)
+    ("learner.lr_actor=-1", ["--set learner.lr_actor=-1: DDPGConfig.lr_actor must be in (0, 1], got -1.0"]),
+    ("env.dt=abc", ["--set env.dt=abc: SwarmConfig.dt must be a float, got 'abc'"]),
+    ("env.nope=1", ["--set env.nope=1: unknown key 'env.nope'", "SwarmConfig"]),
+    ("hierarchy.interval=3", ["--set hierarchy.interval=3: TrainConfig.hierarchy is for"]),
 ])
 def test_every_refused_set_item_is_one_line_naming_it(tmp_path, item, words):
     line = one_error_line(pipeline(*TRAIN, "--set", item, "--out", str(tmp_path / "run")))
@@ -55,13 +59,22 @@ def test_every_refused_set_item_is_one_line_naming_it(tmp_path, item, words):
 
 def test_a_bad_flag_value_names_the_field(tmp_path):
     line = one_error_line(pipeline(*[a if a != "600" else "0" for a in TRAIN], "--out", str(tmp_path / "run")))
-    assert "TrainConfig.steps" in line and "got 0" in line
+    assert line == "error: --steps 0: TrainConfig.steps must be >= 1, got 0"
+
+
+def test_a_hierarchy_flag_is_refused_for_a_primitive_learner(tmp_path):
+    line = one_error_line(pipeline(*TRAIN, "--interval", "3", "--out", str(tmp_path / "run")))
+    assert line == "error: --interval is for --algo hmaddpg, not maddpg"
+    assert not (tmp_path / "run").exists()
 
 
 def test_pretrain_bad_set_value_names_the_field(tmp_path):
     line = one_error_line(pipeline("pretrain", "--out", str(tmp_path / "p"), "--steps", "600", "--no-progress",
                                    "--set", "gamma=abc"))
     assert line == "error: --set gamma=abc: PretrainConfig.gamma must be a float, got 'abc'"
+    line = one_error_line(pipeline("pretrain", "--out", str(tmp_path / "p"), "--set", "env.n_per_team=0"))
+    assert line == "error: --set env.n_per_team=0: SwarmConfig.n_per_team must be in [1, 1000], got 0"
+    assert not (tmp_path / "p").exists()
 
 
 def test_reproduce_keeps_its_error_line():
@@ -75,8 +88,8 @@ def test_bench_refuses_a_window_that_never_ends():
 
 # ---- paths ------------------------------------------------------------------------------
 
-# train() makes its run folder itself (pipeline/agents/train.py, not the command's code): this
-# test passes only once train() raises pipeline.errors.UserError for an --out that is a file or
+# train() makes its run folder itself (pipeline/training/train.py, not the command's code): this
+# test passes only once train() raises pipeline.core.errors.UserError for an --out that is a file or
 # cannot be made. Until then it fails with the OSError's traceback.
 @pytest.mark.parametrize("where", ["file", "proc"])
 def test_train_out_that_cannot_be_a_folder(tmp_path, where):
@@ -134,7 +147,7 @@ def test_debug_shows_the_traceback_of_a_user_error(tmp_path):
     result = pipeline("--debug", *TRAIN, "--set", "lr_actor=abc", "--out", str(tmp_path / "run"))
     assert result.returncode == 1 and "Traceback" in result.stderr
     assert result.stderr.rstrip().endswith(
-        "pipeline.errors.ConfigError: --set lr_actor=abc: DDPGConfig.lr_actor must be a float, got 'abc'")
+        "pipeline.core.errors.ConfigError: --set lr_actor=abc: DDPGConfig.lr_actor must be a float, got 'abc'")
 
 
 def test_status_into_a_closed_pipe_ends_quietly():

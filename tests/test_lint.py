@@ -1,5 +1,6 @@
-"""The code passes its linter (ruff, configured in pyproject.toml): unused imports and names,
-undefined names, syntax-level mistakes fail the suite, not a reviewer's eye."""
+"""The code passes its checkers, configured in pyproject.toml: ruff (lint and format), the
+import-linter contracts (the layers of the house, no cycles inside a package) and mypy.
+A mistake they catch fails the suite, not a reviewer's eye."""
 
 from __future__ import annotations
 
@@ -11,9 +12,29 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
+def tool(name: str) -> str:
+    found = shutil.which(name, path=str(Path(sys.executable).parent)) or shutil.which(name)
+    assert found, f"{name} is in the dev extra: make install"
+    return found
+
+
+def check(*command: str, timeout: int = 300) -> None:
+    result = subprocess.run(command, cwd=REPO, capture_output=True, text=True, timeout=timeout)
+    assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-3000:]
+
+
 def test_ruff_is_clean():
-    ruff = shutil.which("ruff", path=str(Path(sys.executable).parent)) or shutil.which("ruff")
-    assert ruff, "ruff is in the dev extra: make install"
-    result = subprocess.run([ruff, "check", "--no-cache", "pipeline", "stages", "tests"], cwd=REPO,
-                            capture_output=True, text=True, timeout=120)
-    assert result.returncode == 0, result.stdout + result.stderr
+    check(tool("ruff"), "check", "--no-cache", "pipeline", "stages", "tests")
+
+
+def test_ruff_format_leaves_the_code_as_it_is():
+    check(tool("ruff"), "format", "--check", "--no-cache", "pipeline", "stages", "tests")
+
+
+def test_the_layers_are_kept_and_no_package_has_a_cycle():
+    check(tool("lint-imports"), "--no-cache")
+
+
+def test_mypy_is_clean():
+    # its cache stays in the repository's .mypy_cache (git-ignored): a fresh clone pays ~1 min
+    check(tool("mypy"))

@@ -1,22 +1,24 @@
-"""Learners (i-DDPG, MADDPG on primitive actions; the h-MADDPG high level over macros), the
-pretrained low-level skills, their training loops and evaluation.
+"""Learners (i-DDPG, MADDPG on primitive actions; the h-MADDPG high level over macros), their
+networks, Gumbel sampling and the replay buffer. The loops that drive them are in
+`pipeline.training`, the low-level skills in `pipeline.hierarchy`.
 
 `LEARNERS` maps an algorithm name to its class; every learner shares `DDPGLearner` and
-differs only in `critic_input` (what the critic sees) and its action set (`action_count`).
+differs only in `critic_input` (what the critic sees), its action set (`action_count`) and
+how a run collects its experience (`collector`: primitive steps or macro decisions).
 """
 
 from __future__ import annotations
 
+from pipeline.agents.base import DDPGConfig, DDPGLearner
+from pipeline.agents.hmaddpg import HMADDPG, HierarchyConfig
+from pipeline.agents.iddpg import IDDPG
+from pipeline.agents.maddpg import MADDPG
 from pipeline.env import SwarmConfig, obs_dim, state_dim
 
-from .base import DDPGConfig, DDPGLearner
-from .hmaddpg import HMADDPG, HierarchyConfig
-from .iddpg import IDDPG
-from .maddpg import MADDPG
-
 LEARNERS: dict[str, type[DDPGLearner]] = {"iddpg": IDDPG, "maddpg": MADDPG, "hmaddpg": HMADDPG}
-HIERARCHICAL = ("hmaddpg",)
-"""Learners that choose macros (and run in `hrun.py` over a MacroBatch)."""
+HIERARCHICAL = tuple(name for name, cls in LEARNERS.items() if cls.collector == "macro")
+"""Learners that choose macros (their `collector` is "macro": a run steps them over a
+MacroBatch, `pipeline.training.collectors.MacroCollector`)."""
 
 
 def make_learner(algo: str, cfg: DDPGConfig, env: SwarmConfig, seed: int, **options) -> DDPGLearner:

@@ -35,17 +35,16 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from pipeline.agents.buffer import Batch
+from pipeline.agents.gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, sample_actions
+from pipeline.agents.networks import Actor, Critic
+from pipeline.core.fields import Config, bounded, strict_init
 from pipeline.env import NUM_ACTIONS
-from pipeline.fields import bounded, check_fields, strict_init
-
-from .buffer import Batch
-from .gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, sample_actions
-from .networks import Actor, Critic
 
 
 @strict_init
 @dataclass(frozen=True)
-class DDPGConfig:
+class DDPGConfig(Config):
     """Hyperparameters of a DDPG-family learner; defaults are the paper's (section 5.1)."""
 
     lr_actor: float = bounded(4e-4, gt=0, le=1.0)
@@ -79,10 +78,12 @@ class DDPGConfig:
     critic_on_dead: bool = True
     """Dead agents' samples still train the critic (their target is the win bonus) [ours]."""
 
-    def __post_init__(self) -> None:
-        if isinstance(self.hidden, list):          # from JSON
-            object.__setattr__(self, "hidden", tuple(self.hidden))
-        check_fields(self)
+
+@torch.no_grad()
+def polyak(net: torch.nn.Module, target: torch.nn.Module, tau: float) -> None:
+    """Soft target update, target <- target + tau * (net - target), in place (every learner
+    here and the skills' DQN)."""
+    torch._foreach_lerp_(list(target.parameters()), list(net.parameters()), tau)
 
 
 class DDPGLearner:
@@ -95,6 +96,9 @@ class DDPGLearner:
     """Whether `critic_input` reads the observations (death masking skips them otherwise)."""
     action_count = NUM_ACTIONS
     """Size of the discrete action set (`make_learner` sizes the actor with it)."""
+    collector = "primitive"
+    """How a run gathers this learner's experience: "primitive" (one transition per arena-step)
+    or "macro" (one per macro decision); `pipeline.training.collectors` maps it to a class."""
 
     def __init__(self, cfg: DDPGConfig, n_agents: int, obs_dim: int, state_dim: int,
                  n_actions: int, seed: int):
@@ -145,8 +149,8 @@ class DDPGLearner:
         self._step(self.critic_opt, self.critic, critic_loss)
         actor_loss, reg = self.actor_loss(b)
         self._step(self.actor_opt, self.actor, actor_loss + self.cfg.logit_reg * reg)
-        self._polyak(self.actor, self.actor_target)
-        self._polyak(self.critic, self.critic_target)
+        polyak(self.actor, self.actor_target, self.cfg.tau)
+        polyak(self.critic, self.critic_target, self.cfg.tau)
         return {"loss/critic": critic_loss.item(), "loss/actor": actor_loss.item(),
                 "q/mean": q.detach().mean().item()}
 
@@ -220,10 +224,6 @@ class DDPGLearner:
         if self.cfg.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(net.parameters(), self.cfg.grad_clip)
         opt.step()
-
-    @torch.no_grad()
-    def _polyak(self, net: torch.nn.Module, target: torch.nn.Module) -> None:
-        torch._foreach_lerp_(list(target.parameters()), list(net.parameters()), self.cfg.tau)
 
     # ---- persistence -----------------------------------------------------------------
     def state_dict(self) -> dict:

@@ -20,7 +20,7 @@ R_t summed over the interval) and, with `steps=True`, the primitive steps each t
 (for SMDP discounting); the next row is the next decision's view, as above.
 
 Rows are exported and imported by range, so a checkpoint writes only the rows added since
-the previous one (see `pipeline/agents/checkpoint.py`).
+the previous one (see `pipeline/core/checkpoint.py`).
 """
 
 from __future__ import annotations

@@ -5,7 +5,7 @@ Every `interval` primitive steps the shared actor picks a macro for every red UA
 its local observation o_i (a softmax-policy sample while training, the argmax in evaluation),
 masked to the available macros (-inf logits, paper section 4.4); the frozen pretrained low
 level (`skills.py`) then flies each UAV inside its macro's primitive subset for the interval
-(`pipeline.macro.MacroBatch`). Agent i's critic sees the agent-specific global state s_i and
+(`pipeline.hierarchy.MacroBatch`). Agent i's critic sees the agent-specific global state s_i and
 the joint macro choice (omega_1, ..., omega_n), exactly MADDPG's critic with macros for
 actions; death masking as in the other learners.
 
@@ -19,23 +19,23 @@ form instead [ours, a switch]: the in-interval rewards discounted, R_t = sum_k g
 r_{t+k}, and the bootstrap factor gamma^k with k the primitive steps the interval actually took.
 
 Everything else (networks, Gumbel-softmax actor loss of eq. 6, masks, soft targets) is
-MADDPG's (`maddpg.py`, `base.py`). The run loop that drives it is `hrun.py`.
+MADDPG's (`maddpg.py`, `base.py`). Its experience comes from
+`pipeline.training.collectors.MacroCollector` (`collector = "macro"`); docs/algorithm1.md maps
+Algorithm 1 to the code.
 """
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from pipeline.agents.buffer import Batch
+from pipeline.agents.maddpg import MADDPG
+from pipeline.core.fields import Config, bounded, strict_init
 from pipeline.env import RedView
-from pipeline.fields import bounded, check_fields, strict_init
-from pipeline.macro import NUM_MACROS, MacroView
-
-from .buffer import Batch
-from .maddpg import MADDPG
+from pipeline.hierarchy import NUM_MACROS, MacroView
 
 REWARD_MODES = ("agent", "team")
 
@@ -50,7 +50,7 @@ training win rate; the runs are in the README."""
 
 @strict_init
 @dataclass(frozen=True)
-class HierarchyConfig:
+class HierarchyConfig(Config):
     """The hierarchy's own settings (the high level's hyperparameters are a DDPGConfig)."""
 
     skills: str | None = None
@@ -66,23 +66,21 @@ class HierarchyConfig:
     reward: str = bounded("agent", choices=REWARD_MODES)
     """"agent": each UAV's own extrinsic reward (paper); "team": every UAV gets the team's mean
     [ours, an option: DESIGN.md's prototype collapsed to all-escape draws with per-agent reward]."""
-    obstacle_guard: bool = False
+    obstacle_guard: bool = bounded(False, omit_default=True)
     """The scripted low level's obstacle swerve overrides the skills' action wherever it applies
-    and the macro's subset allows the turn (`pipeline.macro.with_obstacle_guard`) [ours, an
+    and the macro's subset allows the turn (`pipeline.hierarchy.with_obstacle_guard`) [ours, an
     option, off: the pretrained skills fly about one h-MADDPG UAV in ten into an obstacle per
     episode]. Left out of the config dict when off, so the cache keys of runs made before it
-    existed still hold (`TrainConfig.to_dict`)."""
-
-    def __post_init__(self) -> None:
-        if isinstance(self.skills, os.PathLike):
-            object.__setattr__(self, "skills", os.fspath(self.skills))
-        check_fields(self)
+    existed still hold."""
 
 
 class HMADDPG(MADDPG):
+    """MADDPG's critic Q(s_i, omega_1, ..., omega_n) over macros; eq. 7's discount."""
+
     name = "hmaddpg"
     uses_state = True
     action_count = NUM_MACROS
+    collector = "macro"
 
     def __init__(self, cfg, n_agents: int, obs_dim: int, state_dim: int, n_actions: int, seed: int,
                  smdp_discount: bool = False):

@@ -8,10 +8,12 @@ from __future__ import annotations
 
 import torch
 
-from .base import DDPGLearner
+from pipeline.agents.base import DDPGLearner
 
 
 class IDDPG(DDPGLearner):
+    """Independent critic Q(o_i, a_i)."""
+
     name = "iddpg"
     uses_state = False
 

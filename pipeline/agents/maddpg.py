@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import torch
 
-from .base import DDPGLearner
+from pipeline.agents.base import DDPGLearner
 
 
 class MADDPG(DDPGLearner):
+    """Centralised critic Q(s_i, a_1, ..., a_n)."""
+
     name = "maddpg"
     uses_state = True
     uses_obs = False

@@ -46,6 +46,7 @@ class PartsLinear(nn.Module):
             # as reshape would copy it)
             term = torch.matmul(x.contiguous(), w.t())
             y = term if y is None else _add(y, term)
+        assert y is not None  # every network here has an input part (observations at least)
         return _add(y, self.agent + self.bias)
 
 

@@ -12,12 +12,12 @@ Public names:
     build_plan, reproduce            graph.py
 """
 
-from .cache import RunContext
-from .graph import Plan, Summary, build_plan, check_configs, execute, plan_status, reproduce
-from .profiles import BUDGET_KEYS, PROFILES, Profile, get_profile
-from .spec import RunSpec, Stage, StageContext
+from pipeline.engine.cache import RunContext
+from pipeline.engine.graph import Plan, Summary, build_plan, check_configs, execute, plan_status, reproduce
+from pipeline.engine.profiles import BUDGET_KEYS, PROFILES, Profile, get_profile
+from pipeline.engine.spec import RunSpec, Stage, StageContext, load_stages
 
 __all__ = [
     "BUDGET_KEYS", "PROFILES", "Plan", "Profile", "RunContext", "RunSpec", "Stage", "StageContext", "Summary",
-    "build_plan", "check_configs", "execute", "get_profile", "plan_status", "reproduce",
+    "build_plan", "check_configs", "execute", "get_profile", "load_stages", "plan_status", "reproduce",
 ]

@@ -45,9 +45,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from pipeline.io import LOCK_FILE, FolderBusy, folder_lock, sha256_file
-
-from .spec import RunSpec, canonical_json, resolve
+from pipeline.core.io import LOCK_FILE, FolderBusy, folder_lock, sha256_file
+from pipeline.engine.spec import RunSpec, canonical_json, resolve
 
 SPEC, PROGRESS, LOG, DONE, CKPT = "spec.json", "progress.json", "run.log", "DONE", "ckpt"
 RESERVED = frozenset({SPEC, PROGRESS, LOG, DONE, CKPT})
@@ -287,7 +286,7 @@ def quarantine(results: str | os.PathLike, key: str) -> Path:
 
 @contextlib.contextmanager
 def _unless_in_use(rdir: Path):
-    """Hold the run folder's lock (pipeline.io.folder_lock, which a worker holds while it runs
+    """Hold the run folder's lock (pipeline.core.io.folder_lock, which a worker holds while it runs
     the folder) around a move; an OSError if another live process holds it. A folder without
     a .lock file has no holder: none is created there (the folder is moved as it is)."""
     if not (rdir / LOCK_FILE).exists():

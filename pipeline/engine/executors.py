@@ -35,8 +35,9 @@ import time
 from pathlib import Path
 from typing import Any, Protocol
 
-from . import worker
-from .worker import Job, RunResult
+from pipeline.engine import worker
+from pipeline.engine.cache import LOG, run_dir
+from pipeline.engine.worker import Job, RunResult
 
 
 class Executor(Protocol):
@@ -57,7 +58,6 @@ def available_cpus() -> int:
 
 
 def _crashed(job: Job, err: BaseException) -> RunResult:
-    from .cache import LOG, run_dir
 
     spec = job.spec
     return RunResult(spec.key(), spec.label, False, f"{type(err).__name__}: {err}",
@@ -314,6 +314,7 @@ class RayExecutor:
             self._ray.shutdown()
             self._owns = False
         if self._reaper is not None:       # whatever the shutdown left: SIGKILL, then it exits
+            assert self._reaper.stdin is not None  # started with stdin=PIPE
             with contextlib.suppress(OSError):
                 self._reaper.stdin.close()
             with contextlib.suppress(subprocess.TimeoutExpired):

@@ -32,12 +32,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, TextIO
 
-from . import cache, walltime
-from .executors import Executor, make_executor
-from .profiles import BUDGET_KEYS, Profile, has_path
-from .progress import Progress
-from .spec import RunSpec, Stage, StageContext, resolve
-from .worker import Job, RunResult
+from pipeline.engine import cache, walltime
+from pipeline.engine.executors import Executor, make_executor
+from pipeline.engine.profiles import BUDGET_KEYS, Profile, has_path
+from pipeline.engine.progress import Progress
+from pipeline.engine.spec import RunSpec, Stage, StageContext, resolve
+from pipeline.engine.worker import Job, RunResult
 
 LOCK = ".lock"
 LINKS_DIR = "runs"
@@ -325,7 +325,7 @@ def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cach
     elif callable(executor) and not hasattr(executor, "submit"):
         ex = executor()
     else:
-        ex = executor  # type: ignore[assignment]
+        ex = executor
     limit = max(1, min(jobs or ex.jobs, ex.jobs))
     in_flight: dict[object, str] = {}
     cancel = False
@@ -379,7 +379,7 @@ def _stale_consumers(plan: Plan, results: Path, key: str, consumers: dict[str, l
                      states: dict[str, cache.RunState]) -> list[str]:
     """The done runs that consumed `key` (just finished) as it was before: their recorded
     digest of it differs from its new DONE's. Their states become partial, with the reason."""
-    out = []
+    out: list[str] = []
     rdir = cache.run_dir(results, key)
     try:
         new = {key: cache.RunState("done", done=cache.read_done(rdir))}

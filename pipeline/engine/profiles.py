@@ -18,9 +18,10 @@ checks override keys against every run's config before anything is written.
 from __future__ import annotations
 
 import copy
-import json
 from dataclasses import dataclass, field
 from typing import Any, Mapping
+
+from pipeline.core.fields import parse_set
 
 # budget key -> what it means (every profile sets every key)
 BUDGET_KEYS: dict[str, str] = {
@@ -59,19 +60,10 @@ def _check_budget(name: str, budget: Mapping[str, Any]) -> None:
 
 
 def parse_overrides(items: list[str] | None) -> dict[str, Any]:
-    """`["lr=1e-3", "tag=x"]` -> {"lr": 0.001, "tag": "x"}; a value is JSON when it parses, else a string."""
-    out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, text = item.partition("=")
-        key = key.strip()
-        if not sep or not key:
-            raise ValueError(f"--set {item!r}: expected KEY=VALUE")
-        try:
-            value = json.loads(text)
-        except json.JSONDecodeError:
-            value = text
-        out[key] = value
-    return out
+    """`["learner.lr_actor=1e-3", "tag=x"]` -> {"learner.lr_actor": 0.001, "tag": "x"}: the one
+    `--set` parser (`pipeline.core.fields.parse_set`); values without a type to go by (none,
+    true/false, JSON, else the string), since they apply to config dicts of every kind."""
+    return parse_set(items)
 
 
 @dataclass(frozen=True)

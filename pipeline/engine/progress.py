@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 from typing import TextIO
 
-from .cache import read_progress
+from pipeline.engine.cache import read_progress
 
 
 def clock(seconds: float) -> str:

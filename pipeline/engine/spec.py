@@ -20,11 +20,13 @@ import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import ModuleType
 from typing import TYPE_CHECKING, Any, Callable
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .profiles import Profile
+    from pipeline.engine.profiles import Profile
 
+DEFAULT_REGISTRY = "stages"  # the module whose ALL lists the paper's stages
 KEY_LENGTH = 16  # hex digits of the sha256 kept in a key (64 bits)
 _FN_PATH = re.compile(r"^[A-Za-z_][\w.]*:[A-Za-z_][\w.]*$")
 _NAME = re.compile(r"^[A-Za-z0-9_][A-Za-z0-9_.=+-]*$")
@@ -184,3 +186,24 @@ class Stage:
         run) builds it with the owner's helper, so both get the same key: one run."""
         return RunSpec(stage=self.name, name=name, fn=fn, config=config, seed=seed,
                        inputs=dict(inputs or {}), code_version=self.code_version)
+
+
+def load_stages(module_name: str = DEFAULT_REGISTRY) -> list[Stage]:
+    """The stage registry: `<module>.ALL`, a list of Stage objects or modules exposing STAGE."""
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as err:
+        if err.name and module_name.startswith(err.name):
+            raise ValueError(f"no stage registry: cannot import {module_name!r}") from None
+        raise
+    registry = getattr(module, "ALL", None)
+    if registry is None:
+        raise ValueError(f"no stage registry: {module_name} must define ALL = [...] "
+                         f"(the stages in order, e.g. stages/__init__.py)")
+    stages = []
+    for item in registry:
+        stage = getattr(item, "STAGE", None) if isinstance(item, ModuleType) else item
+        if not isinstance(stage, Stage):
+            raise ValueError(f"{module_name}.ALL: {item!r} is neither a Stage nor a module exposing STAGE")
+        stages.append(stage)
+    return stages

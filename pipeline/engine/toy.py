@@ -22,12 +22,14 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import torch
 
-from .cache import RunContext, write_atomic
-from .profiles import Profile
-from .spec import RunSpec, Stage, StageContext
+from pipeline.engine.cache import RunContext, write_atomic
+from pipeline.engine.profiles import Profile
+from pipeline.engine.spec import RunSpec, Stage, StageContext
 
 SLEEP_ENV = "PIPELINE_TOY_SLEEP"
 FAIL_ENV = "PIPELINE_TOY_FAIL"
@@ -56,7 +58,7 @@ def count_run(config: dict, seed: int, ctx: RunContext) -> None:
     steps, scale = int(config["steps"]), float(config["scale"])
     sleep = float(os.environ.get(SLEEP_ENV, "0") or 0)
     ckpt = ctx.checkpoint_dir / "state.json"
-    state = {"step": 0, "values": []}
+    state: dict[str, Any] = {"step": 0, "values": []}  # the checkpoint's JSON
     if ckpt.exists():
         state = json.loads(ckpt.read_text())
         print(f"resumed at step {state['step']}")
@@ -99,7 +101,6 @@ def sum_run(config: dict, seed: int, ctx: RunContext) -> None:
 
 def threads_run(config: dict, seed: int, ctx: RunContext) -> None:
     """Writes the thread settings a worker gives a run that imports torch."""
-    import torch
 
     write_atomic(ctx.run_dir / "threads.json", json.dumps({
         "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),

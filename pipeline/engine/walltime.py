@@ -16,8 +16,8 @@ import contextlib
 import platform
 import re
 import time
-from importlib import metadata
 from dataclasses import dataclass
+from importlib import metadata
 from pathlib import Path
 from typing import Iterator, TextIO
 

@@ -6,7 +6,7 @@ spec.json, sends the process's stdout and stderr to the run's log, calls
 (the traceback is in its log) and leaves no DONE; it never raises.
 
 One process at a time runs a run folder: `execute` holds the folder's OS lock
-(`pipeline.io.folder_lock`, released by the kernel when its holder dies) from before spec.json
+(`pipeline.core.io.folder_lock`, released by the kernel when its holder dies) from before spec.json
 until after DONE. A folder that another live process holds is not touched at all: the run is
 reported failed, "another process is running" it.
 
@@ -36,10 +36,9 @@ from dataclasses import dataclass
 from multiprocessing import context, reduction
 from pathlib import Path
 
-from pipeline.io import FolderBusy, folder_lock
-
-from . import cache
-from .spec import RunSpec, resolve
+from pipeline.core.io import FolderBusy, folder_lock
+from pipeline.engine import cache
+from pipeline.engine.spec import RunSpec, resolve
 
 THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS",
                "VECLIB_MAXIMUM_THREADS")

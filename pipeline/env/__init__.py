@@ -1,14 +1,14 @@
 """The UAV swarm confrontation scenario: batched simulator, observations, PettingZoo face."""
 
-from .batch import StepOut, SwarmBatch
-from .config import ACTION_NAMES, NUM_ACTIONS, SwarmConfig
-from .observe import RedView, obs_dim, state_dim
-from .policies import ENEMY_POLICIES, get_enemy, register_enemy
+from pipeline.env.batch import StepOut, SwarmBatch
+from pipeline.env.config import ACTION_NAMES, NUM_ACTIONS, SwarmConfig
+from pipeline.env.observe import RedView, obs_dim, state_dim
+from pipeline.env.policies import ENEMY_POLICIES, get_enemy, register_enemy
 
 
 def parallel_env(cfg: SwarmConfig | None = None, render_mode: str | None = None, **kwargs):
     """The PettingZoo ParallelEnv over the red team (imported lazily: pettingzoo is heavy)."""
-    from .parallel import SwarmParallelEnv
+    from pipeline.env.parallel import SwarmParallelEnv
     return SwarmParallelEnv(cfg, render_mode=render_mode, **kwargs)
 
 

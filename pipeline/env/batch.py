@@ -6,11 +6,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import NUM_ACTIONS, SwarmConfig
-from .dynamics import Transition, initial_state, restart, transition
-from .observe import RedView, red_view
-from .policies import get_enemy
-from .state import SwarmState
+from pipeline.env.config import NUM_ACTIONS, SwarmConfig
+from pipeline.env.dynamics import Transition, initial_state, restart, transition
+from pipeline.env.observe import RedView, red_view
+from pipeline.env.policies import get_enemy
+from pipeline.env.state import SwarmState
 
 
 @dataclass(frozen=True)
@@ -82,6 +82,7 @@ class SwarmBatch:
         if self.autoreset and tr.done.any():
             self.state = restart(self.cfg, tr.state, tr.done)
             if observe:
+                assert final is not None  # built above when observing
                 view = _rows_replaced(final, red_view_rows(self.cfg, self.state, tr.done), tr.done)
         n = self.cfg.n_per_team
         return StepOut(view=view, final=final, reward=tr.reward[:, :n], done=tr.done,

@@ -8,17 +8,12 @@ construction with the cross-field rules below; a bad field raises `ConfigError` 
 
 from __future__ import annotations
 
-import dataclasses
 import math
-from dataclasses import dataclass, fields
-from typing import Any, Mapping
+from dataclasses import dataclass
 
-import numpy as np
-
-from pipeline.errors import ConfigError
-from pipeline.fields import bounded, check_fields, strict_init
-
-from .registry import ENEMY_POLICIES
+from pipeline.core.errors import ConfigError
+from pipeline.core.fields import Config, bounded, check_fields, strict_init
+from pipeline.env.registry import ENEMY_POLICIES
 
 # Primitive actions, in the order of DESIGN.md section 3.
 NOOP, LEFT, RIGHT, ACCEL, DECEL, FIRE = range(6)
@@ -30,7 +25,7 @@ STATE_MODES = ("agent_specific", "concat")
 
 @strict_init
 @dataclass(frozen=True)
-class SwarmConfig:
+class SwarmConfig(Config):
     """One red-vs-blue confrontation scenario. Every field is validated on construction."""
 
     n_per_team: int = bounded(3, ge=1, le=1000)
@@ -107,13 +102,7 @@ class SwarmConfig:
     """Critic input: "agent_specific" global state (paper section 4.5) or "concat" of local observations."""
 
     def __post_init__(self) -> None:
-        # numpy scalars (from np.arange, pandas, ...) become Python numbers, so that configs
-        # compare, hash and serialise the same whatever built them.
-        for f in fields(self):
-            value = getattr(self, f.name)
-            if isinstance(value, np.generic):
-                object.__setattr__(self, f.name, value.item())
-        check_fields(self)      # types and the bounds declared beside each field
+        check_fields(self)      # types and the bounds declared beside each field (numpy scalars as numbers)
         if not self.speed_min < self.speed_max:
             raise ConfigError(
                 f"SwarmConfig speed range is empty: speed_min={self.speed_min} >= speed_max={self.speed_max}")
@@ -150,16 +139,3 @@ class SwarmConfig:
     def obstacle_slots(self) -> int:
         """Obstacle rows in observations and snapshots: fixed per config, zero when disabled."""
         return self.n_obstacles if self.obstacles else 0
-
-    # ---- construction from untyped input ----------------------------------------------
-    @classmethod
-    def from_dict(cls, values: Mapping[str, Any]) -> "SwarmConfig":
-        """Build from a mapping, naming any key that is not a field (ConfigError)."""
-        return cls(**values)
-
-    def replace(self, **changes: Any) -> "SwarmConfig":
-        return self.from_dict({**dataclasses.asdict(self), **changes})
-
-    def to_dict(self) -> dict[str, Any]:
-        return dataclasses.asdict(self)
-

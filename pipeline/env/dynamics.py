@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import rng
-from .config import ACCEL, DECEL, FIRE, LEFT, RIGHT, SwarmConfig
-from .state import SwarmState, compute_geometry, wrap_angle
+from pipeline.env import rng
+from pipeline.env.config import ACCEL, DECEL, FIRE, LEFT, RIGHT, SwarmConfig
+from pipeline.env.state import SwarmState, compute_geometry, wrap_angle
 
 # Turn direction p and acceleration sign of each primitive action, indexed by action id.
 _TURN = np.array([0.0, 1.0, -1.0, 0.0, 0.0, 0.0])

@@ -14,8 +14,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from .config import FIRE, NOOP, NUM_ACTIONS, SwarmConfig
-from .state import SwarmState
+from pipeline.env.config import FIRE, NOOP, NUM_ACTIONS, SwarmConfig
+from pipeline.env.state import SwarmState
 
 OWN = 8     # x, y, cos h, sin h, speed, ammo, alive, t/T
 PAIR = 12   # present, enemy, rel x, rel y, dist, cos dh, sin dh, bearing, its bearing to me,

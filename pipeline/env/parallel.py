@@ -47,10 +47,10 @@ import numpy as np
 from gymnasium import spaces
 from pettingzoo import ParallelEnv
 
-from .batch import StepOut, SwarmBatch
-from .config import ACTION_NAMES, NOOP, NUM_ACTIONS, SwarmConfig
-from .observe import RedView, observation_bounds, state_bounds
-from .render import LiveWindow, render_arena
+from pipeline.env.batch import StepOut, SwarmBatch
+from pipeline.env.config import ACTION_NAMES, NOOP, NUM_ACTIONS, SwarmConfig
+from pipeline.env.observe import RedView, observation_bounds, state_bounds
+from pipeline.env.render import LiveWindow, render_arena
 
 OBS_FORMATS = ("dict", "flat", "rllib")
 DEAD_AGENTS = ("remove", "keep")
@@ -60,7 +60,7 @@ class SwarmParallelEnv(ParallelEnv):
     """PettingZoo ParallelEnv: the red team acts, blue flies `cfg.enemy`."""
 
     # One frame is one simulated second (dt = 1 s); 10 fps plays an episode at ten times speed.
-    metadata = {"name": "uav_swarm_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10,
+    metadata: dict[str, Any] = {"name": "uav_swarm_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10,
                 "is_parallelizable": True}
 
     def __init__(self, cfg: SwarmConfig | None = None, render_mode: str | None = None,
@@ -83,21 +83,21 @@ class SwarmParallelEnv(ParallelEnv):
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
         # One space object per agent: PettingZoo seeds them separately.
         self.observation_spaces = {a: _observation_space(cfg, obs_format) for a in self.possible_agents}
-        self.action_spaces = {a: spaces.Discrete(NUM_ACTIONS) for a in self.possible_agents}
+        self.action_spaces: dict[str, spaces.Discrete] = {a: spaces.Discrete(NUM_ACTIONS) for a in self.possible_agents}
         low, high = state_bounds(cfg)
         self.state_space = spaces.Box(np.tile(low, cfg.n_per_team), np.tile(high, cfg.n_per_team), dtype=np.float32)
         self._seed_rng = np.random.default_rng(seed)
         self.batch: SwarmBatch | None = None
         self._view: RedView | None = None
         self._gone: set[str] = set()        # "keep": destroyed UAVs still listed in `agents`
-        self._window = None                 # "human": the live view
+        self._window: LiveWindow | None = None  # "human": the live view
         self.last_step: StepOut | None = None
         """The simulator's full result of the latest step (events for recorders), None after reset."""
         self.render_labels: Any = None
         """Per-red-agent text drawn by `render` (sequence of n, or mapping agent/index -> str)."""
 
     # ---- spaces ------------------------------------------------------------------------
-    def observation_space(self, agent: str) -> spaces.Dict:
+    def observation_space(self, agent: str) -> spaces.Space:  # a Box when obs_format="flat"
         return self.observation_spaces[self._known(agent)]
 
     def action_space(self, agent: str) -> spaces.Discrete:
@@ -145,6 +145,7 @@ class SwarmParallelEnv(ParallelEnv):
                 joint[0, self._index[agent]] = a
 
         out = self.batch.step(joint)
+        assert out.view is not None  # the batch observes unless told not to
         self.last_step, self._view = out, out.view
         listed = self.agents
         alive = out.view.alive[0]
@@ -178,6 +179,7 @@ class SwarmParallelEnv(ParallelEnv):
         return obs, rew, term, trunc, infos
 
     def _observe(self, agent: str):
+        assert self._view is not None  # called by reset and step, which set it
         i = self._index[agent]
         if agent in self._gone or (self.dead_agents == "keep" and not self._view.alive[0, i]):
             o = np.zeros(self._view.obs.shape[-1], np.float32)

@@ -11,10 +11,10 @@ from typing import Callable
 
 import numpy as np
 
-from . import rng
-from .config import FIRE, LEFT, NOOP, NUM_ACTIONS, RIGHT, SwarmConfig
-from .registry import ENEMY_POLICIES
-from .state import SwarmState
+from pipeline.env import rng
+from pipeline.env.config import FIRE, LEFT, NOOP, NUM_ACTIONS, RIGHT, SwarmConfig
+from pipeline.env.registry import ENEMY_POLICIES
+from pipeline.env.state import SwarmState
 
 TeamPolicy = Callable[[SwarmConfig, SwarmState, int], np.ndarray]
 

@@ -19,7 +19,7 @@ from matplotlib.collections import PatchCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Circle, Wedge
 
-from .config import SwarmConfig
+from pipeline.env.config import SwarmConfig
 
 TEAM_COLORS = ("#d62728", "#1f77b4")   # red, blue
 OBSTACLE_COLOR = "0.55"
@@ -133,7 +133,7 @@ class LiveWindow:
                           f"episode (python -m pipeline record) and open it with `rerun FILE --web-viewer`",
                           stacklevel=3)
             return
-        import matplotlib.pyplot as plt   # only for a window: pyplot holds global state
+        import matplotlib.pyplot as plt  # only for a window: pyplot holds global state
         self._plt = plt
         plt.ion()
 

@@ -44,7 +44,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 from supersuit.vector.multiproc_vec import ProcConcatVec, decompress_info
 from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 
-from . import uav_swarm_v0
+from pipeline.env import uav_swarm_v0
 
 MASK_METHOD = "action_masks"   # the name sb3-contrib's get_action_masks looks up
 

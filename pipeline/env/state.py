@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .config import SwarmConfig
+from pipeline.env.config import SwarmConfig
 
 RED, BLUE = 0, 1
 

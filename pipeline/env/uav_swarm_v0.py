@@ -18,10 +18,9 @@ from typing import Any
 
 from pettingzoo.utils import parallel_to_aec, wrappers
 
-from pipeline.errors import ConfigError
-
-from .config import SwarmConfig
-from .parallel import SwarmParallelEnv
+from pipeline.core.errors import ConfigError
+from pipeline.env.config import SwarmConfig
+from pipeline.env.parallel import SwarmParallelEnv
 
 ENV_KEYS = ("render_mode", "obs_format", "dead_agents", "seed")
 

@@ -1,9 +1,6 @@
-"""Rerun recordings of episodes and training curves (DESIGN.md section 8).
+"""Rerun recordings of episodes and training curves (DESIGN.md section 8)."""
 
-Imports of rerun itself are deferred to the writers, so playing an episode stays light.
-"""
-
-from .episode import (
+from pipeline.record.episode import (
     EpisodeTrace,
     default_recording_id,
     episode_blueprint,
@@ -17,7 +14,7 @@ from .episode import (
     write_curves,
     write_recording,
 )
-from .read import entity_paths, rows_per_entity
+from pipeline.record.read import entity_paths, rows_per_entity
 
 __all__ = ["EpisodeTrace", "default_recording_id", "entity_paths", "episode_blueprint", "label_path",
            "make_policy", "play_episode", "policy_names", "random_policy", "rows_per_entity",

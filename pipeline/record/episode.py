@@ -27,11 +27,17 @@ from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 import numpy as np
+import pandas as pd
+import rerun as rr
+import rerun.blueprint as rrb
+import rerun_bindings as bindings
+from rerun.error_utils import catch_and_log_exceptions
 
-from pipeline.env import ACTION_NAMES, ENEMY_POLICIES, RedView, SwarmBatch, SwarmConfig, get_enemy
+from pipeline.core.errors import UserError
+from pipeline.core.io import timing_columns
+from pipeline.env import ACTION_NAMES, ENEMY_POLICIES, RedView, StepOut, SwarmBatch, SwarmConfig, get_enemy, rollout
+from pipeline.env.dynamics import Transition
 from pipeline.env.state import SwarmState
-from pipeline.errors import UserError
-from pipeline.io import timing_columns
 
 Policy = Callable[[RedView, SwarmState], np.ndarray]
 LabelsFn = Callable[[RedView, SwarmState], Sequence[str]]
@@ -123,33 +129,51 @@ def play_episode(cfg: SwarmConfig, policy: Policy, seed: int, arena: int = 0,
     """Run episode 0 of arena `arena` under `seed` with `policy(view, state) -> [1, n]` flying
     red. `labels_fn(view, state)` names each red agent's current macro; without it the label is
     the primitive action the agent took."""
-    n = cfg.n_per_team
     sim = SwarmBatch(cfg, num_envs=1, seed=seed, autoreset=False, first_arena=arena)
-    view = sim.reset()
-    frames, steps, labels = [_frame(sim.state)], [], []
-    done = False
-    while not done:
-        before = sim.state
-        chosen = _check_labels(labels_fn(view, before), n) if labels_fn is not None else None
-        actions = np.asarray(policy(view, before))
-        out = sim.step(actions)
-        steps.append(_events(out.transition, before, actions[0]))
-        labels.append(chosen or _action_labels(actions[0], view.alive[0]))
-        frames.append(_frame(sim.state))
-        view, done = out.view, bool(out.done[0])
-    tr = out.transition
+    tracer = _Tracer(sim, policy, labels_fn)
+    rollout.play(sim, tracer.act, tracer.record)
+    end = sim.state
+    assert end is not None and tracer.last is not None  # played to the end, a step at least
+    frames, steps, tr = tracer.frames + [_frame(end)], tracer.steps, tracer.last
 
     def stack(key: str, rows: list[dict]) -> np.ndarray:
         return np.stack([r[key] for r in rows])
 
     return EpisodeTrace(
-        policy=getattr(policy, "__name__", "policy"), seed=int(seed), arena=int(arena), n=n,
+        policy=getattr(policy, "__name__", "policy"), seed=int(seed), arena=int(arena), n=cfg.n_per_team,
         pos=stack("pos", frames), heading=stack("heading", frames), speed=stack("speed", frames),
         alive=stack("alive", frames), ammo=stack("ammo", frames),
-        obstacles=sim.state.obstacles[0].copy(), actions=stack("actions", steps),
+        obstacles=end.obstacles[0].copy(), actions=stack("actions", steps),
         fired=stack("fired", steps), hit=stack("hit", steps), shot_down=stack("shot_down", steps),
-        crashed=stack("crashed", steps), target=stack("target", steps), labels=tuple(labels),
+        crashed=stack("crashed", steps), target=stack("target", steps), labels=tuple(tracer.labels),
         outcome=int(tr.outcome[0]), red_lost=int(tr.red_lost[0]), blue_lost=int(tr.blue_lost[0]))
+
+
+class _Tracer:
+    """What `play_episode` keeps of arena 0 while `rollout.play` steps it: the frame each step
+    starts from, the step's events, and the labels chosen for it."""
+
+    def __init__(self, sim: SwarmBatch, policy: Policy, labels_fn: LabelsFn | None):
+        self.sim, self.policy, self.labels_fn = sim, policy, labels_fn
+        self.frames: list[dict] = []
+        self.steps: list[dict] = []
+        self.labels: list[tuple[str, ...]] = []
+        self.last: Transition | None = None
+
+    def act(self, view: RedView) -> np.ndarray:
+        before = self.sim.state
+        assert before is not None  # play resets the batch before its first decision
+        n = self.sim.cfg.n_per_team
+        self.chosen = _check_labels(self.labels_fn(view, before), n) if self.labels_fn is not None else None
+        self.view, self.before, self.actions = view, before, np.asarray(self.policy(view, before))
+        self.frames.append(_frame(before))
+        return self.actions
+
+    def record(self, out: StepOut) -> None:
+        """The step just taken (the simulator accepted the actions)."""
+        self.steps.append(_events(out.transition, self.before, self.actions[0]))
+        self.labels.append(self.chosen or _action_labels(self.actions[0], self.view.alive[0]))
+        self.last = out.transition
 
 
 def _frame(state: SwarmState) -> dict[str, np.ndarray]:
@@ -245,8 +269,6 @@ def write_recording(trace: EpisodeTrace, cfg: SwarmConfig, path: str | os.PathLi
 def _atomic_rrd(path: str | os.PathLike, application_id: str, recording_id: str) -> Iterator:
     """A recording stream saving to a temporary file beside `path`, renamed onto `path` only
     once everything is written and the footer is out; on error nothing is left behind."""
-    import rerun as rr
-    from rerun.error_utils import catch_and_log_exceptions
 
     path = _writable_target(Path(path))
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
@@ -290,7 +312,6 @@ def episode_blueprint(cfg: SwarmConfig, recording_id: str):
     Two thirds of the width go to the arena; the blueprint and selection panels start
     collapsed; no view is added automatically. Every view and container id is derived from
     `recording_id` (rerun would draw random ones), so a rewrite carries the same blueprint."""
-    import rerun.blueprint as rrb
 
     h = cfg.arena_half * 1.03          # a margin, so the UAVs on the border stay whole
     n = cfg.n_per_team
@@ -332,8 +353,6 @@ def _send_blueprint(rec, application_id: str, blueprint, make_active: bool = Tru
     row with `log_time`, so this one is built by hand with log time and log tick off. (Rerun
     still names the blueprint store with a random id of its own, which `rerun rrd compare`
     does not look at; see `read.blueprint_rows`.)"""
-    import rerun as rr
-    import rerun_bindings as bindings
 
     stream = rr.RecordingStream._from_native(bindings.new_blueprint(
         application_id=application_id, make_default=False, make_thread_default=False,
@@ -361,7 +380,6 @@ def _writable_target(path: Path) -> Path:
 
 
 def _steps(count: int, start: int = 0):
-    import rerun as rr
     return [rr.TimeColumn(STEP, sequence=np.arange(start, start + count))]
 
 
@@ -377,7 +395,6 @@ def _rgba(color, count: int) -> np.ndarray:
 
 
 def _send_static(rec, cfg: SwarmConfig, trace: EpisodeTrace) -> None:
-    import rerun as rr
     h = cfg.arena_half
     square = _screen([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]])
     rec.send_columns(BOUNDS, [], rr.LineStrips2D.columns(
@@ -396,7 +413,6 @@ def _send_static(rec, cfg: SwarmConfig, trace: EpisodeTrace) -> None:
 
 
 def _send_team(rec, cfg: SwarmConfig, trace: EpisodeTrace, team: str, detection: bool) -> None:
-    import rerun as rr
     n = trace.n
     own = slice(0, n) if team == "red" else slice(n, 2 * n)
     pos, alive = trace.pos[:, own], trace.alive[:, own]
@@ -461,7 +477,6 @@ def _point_labels(trace: EpisodeTrace, team: str) -> list[str]:
 def _send_events(rec, trace: EpisodeTrace) -> None:
     """Kills and crashes as markers at the victims' positions and as one text line each,
     followed by the outcome line."""
-    import rerun as rr
     lines = []   # (step, level, text)
     for kind, path, mask in (("kill", KILLS, trace.shot_down), ("crash", CRASHES, trace.crashed)):
         rows, victims = np.nonzero(mask)   # sorted by step
@@ -480,7 +495,6 @@ def _send_markers(rec, trace: EpisodeTrace, path: str, steps: np.ndarray, victim
                   labels: list[str]) -> None:
     """Cumulative markers: each event step shows every site so far, because the viewer shows
     the latest row of an entity, not the union of its rows."""
-    import rerun as rr
     event_steps = np.unique(steps)
     counts = np.searchsorted(steps, event_steps, side="right")
     sites = np.concatenate([np.arange(c) for c in counts])
@@ -507,7 +521,6 @@ def _outcome_text(trace: EpisodeTrace) -> str:
 
 def _send_labels(rec, trace: EpisodeTrace) -> None:
     """Each red agent's label as a text log, one line whenever it changes."""
-    import rerun as rr
     for i in range(trace.n):
         steps, text, prev = [], [], None
         for t, chosen in enumerate(row[i] for row in trace.labels):
@@ -521,7 +534,6 @@ def _send_labels(rec, trace: EpisodeTrace) -> None:
 
 
 def _send_outcome(rec, cfg: SwarmConfig, trace: EpisodeTrace) -> None:
-    import rerun as rr
     n = trace.n
     doc = "\n".join([
         f"## {_outcome_text(trace).split(': ', 1)[1]}",
@@ -568,7 +580,6 @@ def write_curves(table, path: str | os.PathLike, recording_id: str | None = None
 
 
 def _send_curve(rec, entity: str, xs, ys, timeline: str) -> None:
-    import rerun as rr
     keep = ys.notna().to_numpy() & xs.notna().to_numpy()
     if not keep.any():
         return
@@ -591,7 +602,6 @@ def _entity_part(name: str) -> str:
 
 
 def _table_recording_id(table) -> str:
-    import pandas as pd
     digest = hashlib.sha256(json.dumps([str(c) for c in table.columns]).encode())
     digest.update(pd.util.hash_pandas_object(table, index=False).to_numpy().tobytes())
     return str(uuid.uuid5(uuid.NAMESPACE_URL, "h_maddpg/curves/" + digest.hexdigest()))

@@ -8,12 +8,14 @@ from __future__ import annotations
 import json
 import os
 from collections import defaultdict
+from typing import Any
+
+import rerun as rr
 
 
 def chunks(path: str | os.PathLike) -> list:
     """Every chunk of the file's first recording, in file order."""
-    import rerun as rr
-    return list(rr.chunk.RrdReader(path).stream())
+    return list(rr.chunk.RrdReader(os.fspath(path)).stream())
 
 
 def _entity(chunk) -> str:
@@ -39,9 +41,10 @@ def rows_per_entity(path: str | os.PathLike, timeline: str = "step") -> dict[str
 
 
 def column(path: str | os.PathLike, entity: str, component: str,
-           timeline: str | None = "step") -> list[tuple[int | None, object]]:
+           timeline: str | None = "step") -> list[tuple[int | None, Any]]:
     """(time, value) of every row of `entity` that has `component` (e.g. "Points2D:labels"),
-    sorted by `timeline`; the time is None for static rows or with timeline=None."""
+    sorted by `timeline`; the time is None for static rows or with timeline=None. The value is
+    what pyarrow's `to_pylist` gives for the component (a list, a string, ...)."""
     out = []
     for c in chunks(path):
         if _entity(c) != entity.lstrip("/"):
@@ -58,24 +61,21 @@ def column(path: str | os.PathLike, entity: str, component: str,
 
 def recording_ids(path: str | os.PathLike) -> list[tuple[str, str]]:
     """(application_id, recording_id) of each recording in the file."""
-    import rerun as rr
-    return [(s.application_id, s.recording_id) for s in rr.chunk.RrdReader(path).recordings()]
+    return [(s.application_id, s.recording_id) for s in rr.chunk.RrdReader(os.fspath(path)).recordings()]
 
 
 def blueprint_ids(path: str | os.PathLike) -> list[tuple[str, str]]:
     """(application_id, recording_id) of each blueprint in the file. Rerun's SDK names every
     blueprint store with a fresh random id (it has no way to choose one), so only the
     application id, which ties the blueprint to the recording, is worth comparing."""
-    import rerun as rr
-    return [(s.application_id, s.recording_id) for s in rr.chunk.RrdReader(path).blueprints()]
+    return [(s.application_id, s.recording_id) for s in rr.chunk.RrdReader(os.fspath(path)).blueprints()]
 
 
 def blueprint_rows(path: str | os.PathLike) -> list[tuple[str, dict]]:
     """Every row of the file's first blueprint as (entity path, {column: value}), row ids left
     out, sorted: what a rewrite of the same recording must reproduce (`rerun rrd compare`
     looks at the recording only, not at its blueprint)."""
-    import rerun as rr
-    reader = rr.chunk.RrdReader(path)
+    reader = rr.chunk.RrdReader(os.fspath(path))
     stores = reader.blueprints()
     if not stores:
         return []

@@ -2,7 +2,7 @@
 
 Compute steps never plot and plot steps never compute: the stages write the tidy tables
 (`table.collect` -> results/runs.parquet, results/references.parquet), and the report reads
-them back (`python -m pipeline figures`, `cli.py`).
+them back (`python -m pipeline figures`, `pipeline/cli/figures.py`).
 
 - `table`: the tables' schema, `validate`, `collect`, `load_runs`, `load_references`;
 - `stats`: window-3 moving average, Student-t bands over seeds, final rates, IQM and
@@ -12,8 +12,20 @@ them back (`python -m pipeline figures`, `cli.py`).
 - `table1`: Table 1 beside the paper's numbers, and the aggregate across tasks.
 """
 
-from .table import (ALGORITHMS, REFERENCE_POLICIES, ReportError, RunLabels, SchemaError, collect, collect_tables,
-                    labels_from_spec, load_references, load_runs, validate, validate_references)
+from pipeline.report.table import (
+                    ALGORITHMS,
+                    REFERENCE_POLICIES,
+                    ReportError,
+                    RunLabels,
+                    SchemaError,
+                    collect,
+                    collect_tables,
+                    labels_from_spec,
+                    load_references,
+                    load_runs,
+                    validate,
+                    validate_references,
+)
 
 __all__ = ["ALGORITHMS", "REFERENCE_POLICIES", "ReportError", "RunLabels", "SchemaError", "collect", "collect_tables",
            "labels_from_spec", "load_references", "load_runs", "validate", "validate_references"]

@@ -27,17 +27,18 @@ from typing import Callable
 
 import numpy as np
 import pandas as pd
+from matplotlib import colormaps
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter
 
+from pipeline.env import SwarmBatch, SwarmConfig
 from pipeline.env.render import TEAM_COLORS, draw_arena
-
-from . import stats
-from .io import save_png, write_csv
-from .recording import EpisodeFrames, find_fig4_recording, read_episode
-from .table import interval_of
+from pipeline.report import stats
+from pipeline.report.io import save_png, write_csv
+from pipeline.report.recording import EpisodeFrames, find_fig4_recording, read_episode
+from pipeline.report.table import interval_of
 
 SCALES = (3, 5, 10)
 FIG4_TIMES = (7, 21, 35)
@@ -115,7 +116,6 @@ def fig9_series(runs: pd.DataFrame) -> list[Series]:
 
 
 def _viridis(k: int) -> list[str]:
-    from matplotlib import colormaps
     cmap = colormaps["viridis"]
     return ["#%02x%02x%02x" % tuple(int(round(255 * c)) for c in cmap(x)[:3])
             for x in (np.linspace(0.0, 0.85, k) if k > 1 else [0.0])]
@@ -277,7 +277,6 @@ def fig4(episode: EpisodeFrames | None, source: str = "") -> tuple[Figure, pd.Da
 
 def fig5(seed: int = FIG5_SEED) -> tuple[Figure, pd.DataFrame, list[str]]:
     """The initial 3v3 scene with obstacles, from the simulator under a fixed seed."""
-    from pipeline.env import SwarmBatch, SwarmConfig
 
     cfg = SwarmConfig(n_per_team=3, obstacles=True)
     sim = SwarmBatch(cfg, num_envs=1, seed=seed, autoreset=False)

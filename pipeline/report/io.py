@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from pipeline.io import atomic_write
+from pipeline.core.io import atomic_write
 
 PNG_DPI = 150                       # fixed, so regenerated figures are byte-identical
 PNG_METADATA = {"Software": None}   # matplotlib writes its version here otherwise

@@ -24,7 +24,7 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterable
+from typing import Any, Iterable, cast
 
 import numpy as np
 import pandas as pd
@@ -85,8 +85,14 @@ def is_episode(path: str | os.PathLike) -> bool:
         return False
 
 
+def _timed(rows: list[tuple[int | None, Any]]) -> list[tuple[int, Any]]:
+    """Rows read on the step timeline from an entity logged per frame: only static rows lack
+    a time, and these entities have none."""
+    return cast(list[tuple[int, Any]], rows)
+
+
 def _per_frame(path, entity: str, component: str) -> dict[int, list]:
-    return {int(t): v for t, v in read.column(path, entity, component)}
+    return {int(t): v for t, v in _timed(read.column(path, entity, component))}
 
 
 def read_episode(path: str | os.PathLike) -> EpisodeFrames:
@@ -118,6 +124,7 @@ def read_episode(path: str | os.PathLike) -> EpisodeFrames:
         team_pos.append(p)
         team_alive.append(alive)
         team_heading.append(heading)
+    assert frames is not None  # set by the first of the two teams
     centers = read.column(path, ep.OBSTACLES, "Ellipses2D:centers", timeline=None)
     sizes = read.column(path, ep.OBSTACLES, "Ellipses2D:half_sizes", timeline=None)
     if centers:
@@ -128,7 +135,7 @@ def read_episode(path: str | os.PathLike) -> EpisodeFrames:
         obstacles = np.zeros((0, 3))
     labels = np.full((frames, n), "", dtype=object)
     for i in range(n):
-        changes = read.column(path, ep.label_path(i), "TextLog:text")
+        changes = _timed(read.column(path, ep.label_path(i), "TextLog:text"))
         for t, text in changes:
             labels[int(t):, i] = text[0] if isinstance(text, list) else str(text)
     return EpisodeFrames(cfg=cfg, pos=np.concatenate(team_pos, 1), heading=np.concatenate(team_heading, 1),

@@ -135,7 +135,7 @@ def final_rates(df: pd.DataFrame, keys: Sequence[str], value: str = "win_rate", 
 TaskScores = Mapping[object, Sequence[float]]   # task -> per-seed scores
 
 
-def iqm(scores: Sequence[float]) -> float:
+def iqm(scores: Sequence[float] | np.ndarray) -> float:
     """Interquartile mean: drop the lowest and highest floor(N/4), average the rest."""
     x = np.asarray(scores, np.float64).ravel()
     return float(sps.trim_mean(x, 0.25)) if len(x) else float("nan")

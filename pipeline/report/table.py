@@ -51,7 +51,7 @@ from typing import Any, Iterable, Mapping
 import numpy as np
 import pandas as pd
 
-from .io import write_parquet
+from pipeline.report.io import write_parquet
 
 RUNS_FILE = "runs.parquet"
 REFERENCES_FILE = "references.parquet"
@@ -142,8 +142,8 @@ def _validate(df: pd.DataFrame, columns: Mapping[str, str], algorithms: tuple[st
             out[col] = values.astype(np.int64)
         else:
             arr = pd.to_numeric(values, errors="coerce").to_numpy(np.float64)
-            for i in np.flatnonzero(~np.isfinite(arr)):
-                bad(col, int(i), "expected a finite number")
+            for row in np.flatnonzero(~np.isfinite(arr)):
+                bad(col, int(row), "expected a finite number")
             out[col] = arr
     for i, a in enumerate(out["algorithm"]):
         if a not in algorithms:
@@ -158,15 +158,15 @@ def _validate(df: pd.DataFrame, columns: Mapping[str, str], algorithms: tuple[st
                                   "no_death_mask, concat_obs or interval_<n> with n >= 1")
     for col in RATES:
         arr = out[col].to_numpy()
-        for i in np.flatnonzero((arr < 0) | (arr > 1)):
-            bad(col, int(i), "a rate must lie in [0, 1]")
+        for row in np.flatnonzero((arr < 0) | (arr > 1)):
+            bad(col, int(row), "a rate must lie in [0, 1]")
     total = out[list(RATES)].sum(axis=1).to_numpy()
-    for i in np.flatnonzero(np.abs(total - 1) > SUM_TOLERANCE):
-        bad("win_rate", int(i), f"win_rate + draw_rate + loss_rate = {total[i]:.6g}, not 1")
+    for row in np.flatnonzero(np.abs(total - 1) > SUM_TOLERANCE):
+        bad("win_rate", int(row), f"win_rate + draw_rate + loss_rate = {total[row]:.6g}, not 1")
     for col in ("kills", "losses"):
         arr = out[col].to_numpy()
-        for i in np.flatnonzero(arr < 0):
-            bad(col, int(i), "a count must be >= 0")
+        for row in np.flatnonzero(arr < 0):
+            bad(col, int(row), "a count must be >= 0")
     dup = out.duplicated(list(identity), keep="first").to_numpy()
     if dup.any():
         i = int(np.flatnonzero(dup)[0])
@@ -278,7 +278,8 @@ def collect_tables(run_dirs: Iterable[str | os.PathLike | tuple[str | os.PathLik
     row of its metrics table (env_steps required); a reference run (algorithm expert or
     random) exactly one row. The same run listed twice (a run shared by two stages) counts once.
     """
-    runs, refs = [], []
+    runs: list[pd.DataFrame] = []
+    refs: list[pd.DataFrame] = []
     seen: set[tuple[str, str]] = set()
     for item in run_dirs:
         run_dir, labels = (item if isinstance(item, tuple) else (item, None))

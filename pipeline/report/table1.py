@@ -28,9 +28,9 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
-from . import stats
-from .io import write_csv, write_text
-from .table import ALGORITHMS, REFERENCE_POLICIES
+from pipeline.report import stats
+from pipeline.report.io import write_csv, write_text
+from pipeline.report.table import ALGORITHMS, REFERENCE_POLICIES
 
 TABLE1_COLUMNS = ["scale", "obstacles", "algorithm", "win_rate_mean", "ci95_low", "ci95_high", "seeds",
                   "paper_win_rate"]

@@ -13,8 +13,8 @@ import torch
 
 from pipeline.agents.base import DDPGConfig
 from pipeline.agents.buffer import Batch
-from pipeline.agents.train import TrainConfig
 from pipeline.env import SwarmConfig
+from pipeline.training.config import TrainConfig
 
 
 @pytest.fixture

@@ -11,10 +11,10 @@ from pathlib import Path
 import pytest
 import torch
 
-from pipeline.agents import checkpoint as ckpt
-from pipeline.agents import cli
-from pipeline.agents.cli import add_arguments
-from pipeline.agents.train import train
+from pipeline.cli import train as cli
+from pipeline.cli.train import add_arguments
+from pipeline.core import checkpoint as ckpt
+from pipeline.training.train import train
 
 ROOT = Path(__file__).resolve().parents[2]
 

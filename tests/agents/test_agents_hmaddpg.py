@@ -6,22 +6,24 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
+from test_agents_checkpoint import Stop, assert_same_learner, weights
 
-from pipeline.agents import checkpoint as ckpt
-from pipeline.agents import cli, make_learner
+from pipeline.agents import make_learner
 from pipeline.agents.base import DDPGConfig
 from pipeline.agents.buffer import Batch
-from pipeline.agents.evaluate import evaluate_references
 from pipeline.agents.hmaddpg import HIGH_LEVEL_LEARNER, HierarchyConfig
-from pipeline.agents.skills import SkillNet, save_skills
-from pipeline.agents.train import TrainConfig, make_run, train
+from pipeline.cli import train as cli
+from pipeline.core import checkpoint as ckpt
 from pipeline.env import RedView, SwarmBatch, SwarmConfig, obs_dim
 from pipeline.env.dynamics import episode_over
-from pipeline.macro import MACRO_NAMES, NUM_MACROS
+from pipeline.hierarchy import MACRO_NAMES, NUM_MACROS
+from pipeline.hierarchy.skills import SkillNet, save_skills
 from pipeline.record import read
 from pipeline.record.episode import label_path
-
-from test_agents_checkpoint import Stop, assert_same_learner, weights
+from pipeline.training.collectors import low_level_of
+from pipeline.training.config import TrainConfig
+from pipeline.training.evaluate import evaluate_references
+from pipeline.training.train import make_run, train
 
 ENV = SwarmConfig(n_per_team=2, max_steps=40, x_min=-700.0, x_max=700.0)
 
@@ -38,7 +40,7 @@ def test_high_level_decides_every_interval_and_stores_the_summed_reward(tmp_path
     run = make_run(tiny_hrun(hierarchy={"interval": 3}), tmp_path)       # T = 40 ends mid-interval
     decisions, rewards, stepped = [], [], []
     act = run.learner.act
-    monkeypatch.setattr(run.learner, "act", lambda v, explore: decisions.append(run.sim.state.t.copy()) or act(v, explore))
+    monkeypatch.setattr(run.learner, "act", lambda v, explore: decisions.append(run.collector.sim.state.t.copy()) or act(v, explore))
     step = SwarmBatch.step
 
     def spy(self, actions, observe=True):
@@ -211,6 +213,5 @@ def test_obstacle_guard_is_left_out_of_the_config_dict_when_off(tiny_hrun, tmp_p
     assert TrainConfig.from_dict(tiny_hrun().to_dict()) == tiny_hrun()
     with pytest.raises(ValueError, match="obstacle_guard must be a bool"):
         HierarchyConfig(obstacle_guard="yes")
-    from pipeline.agents.hrun import low_level_of
     assert low_level_of(None, obstacle_guard=True).__name__ == "scripted_low_level+obstacle_guard"
-    assert make_run(on, tmp_path).low_level.__name__ == "scripted_low_level+obstacle_guard"
+    assert make_run(on, tmp_path).collector.low_level.__name__ == "scripted_low_level+obstacle_guard"

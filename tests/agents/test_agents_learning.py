@@ -4,10 +4,11 @@ import pandas as pd
 import pytest
 import torch
 
-from pipeline.agents import checkpoint as ckpt
 from pipeline.agents.base import DDPGConfig
-from pipeline.agents.train import TrainConfig, train
+from pipeline.core import checkpoint as ckpt
 from pipeline.env import SwarmConfig
+from pipeline.training.config import TrainConfig
+from pipeline.training.train import train
 
 # One red UAV against a blue UAV that flies straight and never fires, starting 1.2 km apart
 # with headings jittered by up to 45 degrees: red wins by turning toward it and firing when

@@ -4,13 +4,20 @@ import numpy as np
 import pytest
 import torch
 
-from pipeline.agents import checkpoint as ckpt
-from pipeline.agents.pretrain import PretrainConfig, pretrain
-from pipeline.agents.skill_quality import skill_quality
-from pipeline.agents.skills import (SkillNet, Skills, SkillsError, load_skills, random_low_level, save_skills,
-                                    skills_header)
+from pipeline.core import checkpoint as ckpt
 from pipeline.env import SwarmConfig
-from pipeline.macro import SUBSETS, MacroBatch, random_policy
+from pipeline.hierarchy import SUBSETS, MacroBatch, random_policy
+from pipeline.hierarchy.skill_quality import skill_quality
+from pipeline.hierarchy.skills import (
+    SkillNet,
+    Skills,
+    SkillsError,
+    load_skills,
+    random_low_level,
+    save_skills,
+    skills_header,
+)
+from pipeline.training.pretrain import PretrainConfig, pretrain
 
 TINY = SwarmConfig(n_per_team=2, obstacles=True, max_steps=40, x_min=-700.0, x_max=700.0)
 

@@ -14,13 +14,14 @@ import pytest
 import torch
 
 from pipeline.agents.base import DDPGConfig, DDPGLearner
-from pipeline.agents.finite import TrainingDiverged
 from pipeline.agents.hmaddpg import HierarchyConfig
-from pipeline.agents.pretrain import PretrainConfig, pretrain
-from pipeline.agents.train import TrainConfig, train
 from pipeline.cli import main
-from pipeline.errors import ConfigError, UserError
-from pipeline.io import FolderBusy, folder_lock
+from pipeline.core.errors import ConfigError, UserError
+from pipeline.core.finite import TrainingDiverged
+from pipeline.core.io import FolderBusy, folder_lock
+from pipeline.training.config import TrainConfig
+from pipeline.training.pretrain import PretrainConfig, pretrain
+from pipeline.training.train import train
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -83,13 +84,14 @@ def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
 
 
 @pytest.mark.parametrize("setting", ["gumbel_temperature=0", "lr_actor=1e30", "lr_actor=nan", "lr_actor=-1",
-                                     "grad_clip=-1"])
+                                     "grad_clip=-1", "learner.tau=0"])
 def test_train_refuses_a_bad_setting_before_writing(tmp_path, setting, capsys):
     out = tmp_path / "run"
     assert main(["train", "--algo", "maddpg", "--scale", "3", "--steps", "200", "--out", str(out),
                  "--set", setting]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"error: --set {setting}: DDPGConfig.{setting.split('=')[0]} must be")
+    field = setting.split("=")[0].removeprefix("learner.")
+    assert len(err) == 1 and err[0].startswith(f"error: --set {setting}: DDPGConfig.{field} must be")
     assert not out.exists()
 
 
@@ -136,7 +138,7 @@ def test_a_run_whose_loss_goes_nan_stops_and_is_not_finished(tmp_path, tiny_run,
 
 
 def test_non_finite_weights_are_named(tmp_path):
-    from pipeline.agents.finite import check_finite_weights
+    from pipeline.core.finite import check_finite_weights
 
     state = {"actor": {"net.0.weight": torch.zeros(3), "net.0.bias": torch.tensor([0.0, math.inf])}}
     with pytest.raises(TrainingDiverged, match=r"env step 7: tensor actor.net.0.bias holds 1 non-finite"):
@@ -199,7 +201,7 @@ def test_out_that_cannot_be_a_folder_is_one_error_line(tmp_path, target):
 def test_a_folder_another_process_runs_is_refused(tmp_path, tiny_run):
     out = tmp_path / "run"
     out.mkdir()
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from pipeline.io import folder_lock\n"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from pipeline.core.io import folder_lock\n"
                                "with folder_lock(sys.argv[1]):\n print('held', flush=True); time.sleep(60)", str(out)],
                               cwd=ROOT, stdout=subprocess.PIPE, text=True)
     try:
@@ -225,7 +227,7 @@ def test_pretrain_refuses_a_users_folder(tmp_path):
 
 def test_a_pretraining_rebuilt_writes_the_same_skills_file(tmp_path):
     """No timing in skills.pt: the h-MADDPG runs that fly it match it by SHA-256 (resume)."""
-    from pipeline.io import sha256_file
+    from pipeline.core.io import sha256_file
 
     cfg = PretrainConfig(steps=1500, num_envs=8, learning_starts=500, hidden=(16,), quality_episodes=1)
     a, _ = pretrain(cfg, tmp_path / "a", progress=False, quality=False)

@@ -170,7 +170,7 @@ def test_a_run_folder_held_by_another_process_is_not_touched(tmp_path, toy_repro
     rdir = run_dir(results, key)
     holder_code = (
         "import sys, pathlib\n"
-        "from pipeline.io import folder_lock\n"
+        "from pipeline.core.io import folder_lock\n"
         "rdir = pathlib.Path(sys.argv[1])\n"
         "rdir.mkdir(parents=True)\n"
         "with folder_lock(rdir):\n"

@@ -69,8 +69,9 @@ def test_sigkill_mid_stage_resumes_to_the_same_results(tmp_path, toy_reproduce, 
 
 
 def test_workers_run_one_thread(tmp_path):
-    from pipeline.engine import RunSpec, Stage, execute
     import io
+
+    from pipeline.engine import RunSpec, Stage, execute
 
     stage = Stage("threads", "1", lambda p: [RunSpec("threads", "t", "pipeline.engine.toy:threads_run", {})])
     plan = build_plan([stage], get_profile("smoke"))

@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
+from pipeline.core.errors import ConfigError
+from pipeline.core.fields import bounds_of
 from pipeline.env import SwarmBatch, SwarmConfig, get_enemy, register_enemy
 from pipeline.env.config import FIRE, LEFT, NOOP
 from pipeline.env.dynamics import initial_state
 from pipeline.env.observe import red_view
-from pipeline.errors import ConfigError
-from pipeline.fields import bounds_of
 
 VIEW_FIELDS = ("obs", "state", "action_mask", "alive")
 STATE_FIELDS = ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode")

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-
 from pipeline.env import SwarmConfig
 from pipeline.env.config import FIRE, LEFT, NOOP, RIGHT
 from pipeline.env.policies import get_enemy, heuristic, pursuit

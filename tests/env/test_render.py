@@ -1,7 +1,6 @@
 """The arena renderer: a real picture, both teams visible, obstacles, labels, reusable axes."""
 
 import time
-
 import warnings
 
 import numpy as np

@@ -7,13 +7,12 @@ import warnings
 
 import numpy as np
 import pytest
-from pettingzoo.test import (api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test,
-                             seed_test)
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test, render_test, seed_test
 from pettingzoo.test.state_test import state_test
 
+from pipeline.core.errors import ConfigError
 from pipeline.env import SwarmConfig, obs_dim, uav_swarm_v0
 from pipeline.env.config import FIRE, NOOP
-from pipeline.errors import ConfigError
 
 FAST = dict(x_min=-700.0, x_max=700.0, p_kill=1.0)     # deaths within a few steps
 

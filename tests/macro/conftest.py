@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import pytest
-
 from macro_helpers import build_state, run_transition
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from pipeline.env import SwarmConfig
-from pipeline.macro import NUM_MACROS
+from pipeline.hierarchy import NUM_MACROS
 
 _spec = importlib.util.spec_from_file_location(
     "_env_test_helpers", Path(__file__).resolve().parent.parent / "env" / "conftest.py")

@@ -7,17 +7,29 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from macro_helpers import random_state
 
 from pipeline.env import SwarmConfig
-from pipeline.env.config import ACCEL, FIRE as FIRE_ACTION, LEFT, NOOP, RIGHT
+from pipeline.env.config import ACCEL, LEFT, NOOP, RIGHT
+from pipeline.env.config import FIRE as FIRE_ACTION
 from pipeline.env.dynamics import initial_state
 from pipeline.env.observe import action_mask
-from pipeline.macro import (CHASE, CRUISE, ESCAPE, FIRE, INTRINSIC_DIM, INTRINSIC_FEATURES, NUM_MACROS,
-                            SUBSETS, SUPPORT, intrinsic_observation, macro_targets, scripted_low_level)
-from pipeline.macro.intrinsic import F, wall_distance
-from pipeline.macro.scripted import obstacle_swerve
-
-from macro_helpers import random_state
+from pipeline.hierarchy import (
+    CHASE,
+    CRUISE,
+    ESCAPE,
+    FIRE,
+    INTRINSIC_DIM,
+    INTRINSIC_FEATURES,
+    NUM_MACROS,
+    SUBSETS,
+    SUPPORT,
+    intrinsic_observation,
+    macro_targets,
+    scripted_low_level,
+)
+from pipeline.hierarchy.intrinsic import F, wall_distance
+from pipeline.hierarchy.scripted import obstacle_swerve
 
 
 @settings(max_examples=60, deadline=None)
@@ -142,7 +154,7 @@ def test_rules(make_state):
 
 
 def test_obstacle_guard_turns_a_low_level_away_only_where_the_swerve_applies(make_state):
-    from pipeline.macro import with_obstacle_guard
+    from pipeline.hierarchy import with_obstacle_guard
 
     cfg = SwarmConfig(n_per_team=2, obstacles=True, obstacle_x_margin=0.0)
     # red 0 flies at an obstacle 60 m ahead, a little to its left; red 1 is far from both

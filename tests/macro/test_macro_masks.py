@@ -11,8 +11,8 @@ import pytest
 
 from pipeline.env import SwarmConfig
 from pipeline.env.config import FIRE as FIRE_ACTION
-from pipeline.macro import CHASE, CRUISE, ESCAPE, FIRE, SUBSETS, SUPPORT, macro_mask, macro_targets
-from pipeline.macro.macros import in_danger, low_level_mask
+from pipeline.hierarchy import CHASE, CRUISE, ESCAPE, FIRE, SUBSETS, SUPPORT, macro_mask, macro_targets
+from pipeline.hierarchy.macros import in_danger, low_level_mask
 
 CFG = SwarmConfig(n_per_team=2)
 FAR = [3500.0, 3500.0]  # a blue far from everything

@@ -6,13 +6,25 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from macro_helpers import random_state
 
 from pipeline.env import SwarmConfig
-from pipeline.macro import (CHASE, CRUISE, ESCAPE, FIRE, REFERENCES, SUPPORT, MacroBatch, chase_fire,
-                            escape_then_chase, expert, macro_mask, random_policy, scripted_low_level)
-from pipeline.macro.references import assess
-
-from macro_helpers import random_state
+from pipeline.hierarchy import (
+    CHASE,
+    CRUISE,
+    ESCAPE,
+    FIRE,
+    REFERENCES,
+    SUPPORT,
+    MacroBatch,
+    chase_fire,
+    escape_then_chase,
+    expert,
+    macro_mask,
+    random_policy,
+    scripted_low_level,
+)
+from pipeline.hierarchy.references import assess
 
 
 @settings(max_examples=40, deadline=None)
@@ -106,7 +118,7 @@ def test_random_policy_is_uniform_over_available_and_reproducible(make_state):
 
 
 def test_play_macro_reports_rates_of_one_episode_per_arena():
-    from pipeline.macro.calibrate import play_macro
+    from pipeline.hierarchy.calibrate import play_macro
 
     cfg = SwarmConfig(n_per_team=2, x_min=-600.0, x_max=600.0, max_steps=40)
     row = play_macro(cfg, chase_fire, episodes=12, seed=4, interval=3)

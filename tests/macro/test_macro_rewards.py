@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 
 from pipeline.env import SwarmConfig
-from pipeline.env.config import FIRE as FIRE_ACTION, NOOP
-from pipeline.macro import CHASE, CRUISE, ESCAPE, FIRE, SUPPORT, intrinsic_reward, macro_targets
+from pipeline.env.config import FIRE as FIRE_ACTION
+from pipeline.env.config import NOOP
+from pipeline.hierarchy import CHASE, CRUISE, ESCAPE, FIRE, SUPPORT, intrinsic_reward, macro_targets
 
 CFG = SwarmConfig(n_per_team=2, p_kill=1.0)
 D = CFG.detect_range

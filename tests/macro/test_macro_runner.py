@@ -1,5 +1,6 @@
 """MacroBatch: the decision clock, reward sums against a hand-stepped SwarmBatch, episode ends
-mid-interval, fallbacks, validation, the per-step callback and the fire interrupt."""
+mid-interval, fallbacks, validation, the per-step callback and the fire interrupt; MacroTeam
+(the same timing as a team policy) against MacroBatch; MacroTiming by hand."""
 
 from __future__ import annotations
 
@@ -10,8 +11,22 @@ import pytest
 
 from pipeline.env import SwarmBatch, SwarmConfig
 from pipeline.env.config import FIRE as FIRE_ACTION
-from pipeline.macro import (CHASE, CRUISE, FIRE, MacroBatch, macro_targets, random_policy,
-                            scripted_low_level)
+from pipeline.hierarchy import (
+    CHASE,
+    CRUISE,
+    ESCAPE,
+    FIRE,
+    MACRO_NAMES,
+    NUM_MACROS,
+    MacroBatch,
+    MacroTeam,
+    MacroTiming,
+    expert,
+    macro_mask,
+    macro_targets,
+    random_policy,
+    scripted_low_level,
+)
 
 # Start lines close together: fights, kills and ends within a few intervals.
 CLOSE = SwarmConfig(n_per_team=3, x_min=-500.0, x_max=500.0, max_steps=60)
@@ -179,23 +194,66 @@ def test_fire_interrupt(make_state):
 
 
 @pytest.mark.parametrize("interrupt", [False, True])
-def test_controller_plays_the_episodes_macro_batch_plays(interrupt):
-    from pipeline.macro import MacroController, expert
-
+@pytest.mark.parametrize("policy", [expert, POLICY])
+def test_team_plays_the_episodes_macro_batch_plays(interrupt, policy):
     e, interval = 6, 3
     mb = MacroBatch(CLOSE, num_envs=e, seed=9, interval=interval, autoreset=False, fire_interrupt=interrupt)
     view = mb.reset()
     sim = SwarmBatch(CLOSE, num_envs=e, seed=9, autoreset=False)
     red = sim.reset()
-    ctl = MacroController(CLOSE, expert, scripted_low_level, interval=interval, fire_interrupt=interrupt)
+    team = MacroTeam(CLOSE, policy, scripted_low_level, interval=interval, fire_interrupt=interrupt)
     while not (mb.state.t >= CLOSE.max_steps).all() and not view.swarm.t.max() >= 40:
         seen = []
-        out = mb.step(expert(CLOSE, view.swarm, view.macro_mask), scripted_low_level, on_step=seen.append)
+        out = mb.step(policy(CLOSE, view.swarm, view.macro_mask), scripted_low_level, on_step=seen.append)
         for s in seen:
-            labels = ctl.labels(red, sim.state)
+            labels = team.labels(red, sim.state)
             if s.active[0]:                    # a finished arena is frozen: its macros do not matter
-                assert labels == [["cruise", "chase", "escape", "fire", "support"][m] for m in s.macro[0]]
-            red = sim.step(ctl(red, sim.state)).view
+                assert labels == [MACRO_NAMES[m] for m in s.macro[0]]
+            red = sim.step(team(CLOSE, sim.state, 0)).view
             assert np.array_equal(sim.state.pos, s.out.transition.state.pos)
         view = out.view
     assert (mb.state.t > 0).all()
+
+
+class CountingPolicy:
+    def __init__(self, choice):
+        self.choice, self.calls = choice, 0
+
+    def __call__(self, cfg, state, mask):
+        self.calls += 1
+        return np.full(mask.shape[:2], self.choice, np.int64)
+
+
+def test_team_decides_once_per_arena_time_and_holds_between_decisions():
+    sim = SwarmBatch(CLOSE, num_envs=2, seed=4)
+    sim.reset()
+    chase = CountingPolicy(CHASE)
+    team = MacroTeam(CLOSE, chase, scripted_low_level, interval=2)
+    first = team.running(sim.state)
+    team(CLOSE, sim.state, 0)
+    team.running(dataclasses.replace(sim.state))       # another object, the same arena times
+    assert chase.calls == 1
+    ok = macro_mask(CLOSE, sim.state)[..., CHASE] > 0
+    assert np.array_equal(first, np.where(ok, CHASE, CRUISE))     # unavailable -> Cruise
+    sim.step(team(CLOSE, sim.state, 0))                           # t = 1: hold
+    chase.choice = ESCAPE
+    assert np.array_equal(team.running(sim.state), first) and chase.calls == 1
+    sim.step(team(CLOSE, sim.state, 0))                           # t = 2: decide again
+    team.running(sim.state)
+    assert chase.calls == 2
+    with pytest.raises(ValueError, match="side 0"):
+        team(CLOSE, sim.state, 1)
+    assert team.red_policy().__name__ == team.__name__ == "macro:CountingPolicy"
+
+
+def test_timing_decides_only_the_due_arenas_with_the_cruise_fallback():
+    timing = MacroTiming(CLOSE, interval=3)
+    mask = np.ones((2, 3, NUM_MACROS), np.int8)
+    mask[0, 1, FIRE] = 0
+    chosen = np.full((2, 3), FIRE)
+    held = np.full((2, 3), ESCAPE)
+    macro, fallback = timing.decide(chosen, mask, held=held, due=np.array([True, False]))
+    assert macro.tolist() == [[FIRE, CRUISE, FIRE], [ESCAPE] * 3]
+    assert fallback.tolist() == [[False, True, False], [False] * 3]
+    with pytest.raises(ValueError, match="interval must be a positive integer"):
+        MacroTiming(CLOSE, interval=0)

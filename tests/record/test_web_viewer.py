@@ -9,7 +9,6 @@ from __future__ import annotations
 import os
 
 import pytest
-
 from web_viewer import RERUN, capture, chromium, example_recording
 
 REQUIRED = os.environ.get("WEB_VIEWER_TEST") == "required"

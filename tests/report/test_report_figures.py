@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import re
-
 import shutil
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from report_synth import synthetic_references, synthetic_runs, write_results
 
 from pipeline.cli import main
 from pipeline.env import SwarmConfig
@@ -17,7 +17,6 @@ from pipeline.record import play_episode, scripted_policy, write_recording
 from pipeline.report.figures import FIG4_TIMES
 from pipeline.report.recording import find_fig4_recording, read_episode
 from pipeline.report.table import RUNS_FILE
-from report_synth import synthetic_references, synthetic_runs, write_results
 
 FIGURES = [f"fig{k}" for k in range(3, 10)]
 TABLES = ["table1.csv", "table1.md", "aggregate.csv", "aggregate.md"]

@@ -8,12 +8,23 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from report_synth import synthetic_references, synthetic_runs
 
 from pipeline.env import SwarmConfig
 from pipeline.report import table
-from pipeline.report.table import (REFERENCES_FILE, RUN_COLUMNS, RUNS_FILE, ReportError, RunLabels, SchemaError,
-                                   collect, labels_from_spec, load_references, load_runs, validate)
-from report_synth import synthetic_references, synthetic_runs
+from pipeline.report.table import (
+    REFERENCES_FILE,
+    RUN_COLUMNS,
+    RUNS_FILE,
+    ReportError,
+    RunLabels,
+    SchemaError,
+    collect,
+    labels_from_spec,
+    load_references,
+    load_runs,
+    validate,
+)
 
 DTYPES = {"str": object, "bool": bool, "int64": np.int64, "float64": np.float64}
 

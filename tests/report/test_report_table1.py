@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from report_synth import synthetic_references, synthetic_runs
 
 from pipeline.report import stats
-from pipeline.report.table1 import (AGGREGATE_COLUMNS, TABLE1_COLUMNS, aggregate, build_tables, table1,
-                                    table1_markdown)
-from report_synth import synthetic_references, synthetic_runs
+from pipeline.report.table1 import AGGREGATE_COLUMNS, TABLE1_COLUMNS, aggregate, build_tables, table1, table1_markdown
 
 PAPER = {(3, "hmaddpg"): 0.87, (3, "iddpg"): 0.82, (3, "maddpg"): 0.66,
          (5, "hmaddpg"): 0.88, (5, "iddpg"): 0.70, (5, "maddpg"): 0.50,

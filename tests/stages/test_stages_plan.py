@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 
 import stages
-from pipeline.engine import build_plan, check_configs, get_profile
-from pipeline.engine.cli import load_stages
+from pipeline.engine import build_plan, check_configs, get_profile, load_stages
 from pipeline.report.table import labels_from_spec
 from stages import interval_sweep, pretrain_skills, train_high
 

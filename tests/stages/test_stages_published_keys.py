@@ -9,7 +9,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pipeline.report.finals import profile_keys
+from pipeline.analysis.finals import profile_keys
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 

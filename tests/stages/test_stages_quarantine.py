@@ -20,10 +20,10 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from pipeline.engine import Stage, build_plan, check_configs, execute, get_profile, plan_status
+from pipeline.engine import Stage, build_plan, check_configs, execute, get_profile, load_stages, plan_status
 from pipeline.engine.cache import DONE, QUARANTINE_DIR, inspect, run_dir
-from pipeline.engine.cli import load_stages
-from stages import baselines, obstacles, pretrain_skills, runs as run_fns, train_high
+from stages import baselines, obstacles, pretrain_skills, train_high
+from stages import runs as run_fns
 from stages._common import COLLECT
 
 REPO = Path(__file__).resolve().parents[2]

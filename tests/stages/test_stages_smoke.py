@@ -12,6 +12,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
+from pipeline.analysis import crashes
+from pipeline.training import collectors
+
 REPO = Path(__file__).resolve().parents[2]
 FIGURES = [f"fig{k}" for k in range(3, 10)]
 TRAINING_STAGES = ["pretrain_skills", "train_high", "baselines", "obstacles", "ablations", "interval_sweep"]
@@ -67,7 +70,7 @@ def test_smoke_writes_every_figure_table_and_recording(smoke):
 
 
 def test_the_recordings_carry_the_macro_labels(smoke):
-    from pipeline.macro import MACRO_NAMES
+    from pipeline.hierarchy import MACRO_NAMES
     from pipeline.record import read
 
     results, _ = smoke
@@ -214,11 +217,9 @@ def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkey
     pd.testing.assert_frame_equal(merged[merged["run_key"] != "0123456789abcdef"].reset_index(drop=True), table)
 
     # a replay that does not reproduce the last evaluation is refused, naming the run
-    from pipeline.agents import crashes, replay
-
     run_dir = results / "cache" / df.loc[df["algorithm"] == "maddpg", "run_key"].iloc[0]
-    real = replay.evaluate
-    monkeypatch.setattr(replay, "evaluate", lambda *a, **k: {**real(*a, **k), "win_rate": -1.0})
+    real = collectors.play
+    monkeypatch.setattr(collectors, "play", lambda *a, **k: {**real(*a, **k), "win_rate": -1.0})
     with pytest.raises(ValueError, match=f"{run_dir.name}.*last evaluation"):
         crashes.replay(run_dir)
 

@@ -1,0 +1,89 @@
+"""`python -m pipeline train`: one learner run, resumable.
+
+    python -m pipeline train --algo {iddpg,maddpg} --scale {3,5,10} [--obstacles] --seed S --steps N --out DIR
+    python -m pipeline train --algo hmaddpg --scale {3,5,10} [--obstacles] --seed S --steps N \
+        --skills PATH/skills.pt [--interval 5] --out DIR
+
+Every flag sets a `TrainConfig` field (`pipeline/cli/flags.py`); `--set KEY=VALUE` sets any
+field by its dotted key (`--set env.dt=0.5`, `--set hierarchy.interval=3`), a learner field
+also by its bare name (`--set lr_actor=1e-4` is `--set learner.lr_actor=1e-4`).
+Running the same command again with the same --out resumes from the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from pathlib import Path
+
+from pipeline.agents import HIERARCHICAL
+from pipeline.agents.base import DDPGConfig
+from pipeline.cli.flags import Flag, add_flags, add_set, changes, given
+from pipeline.core.errors import ConfigError, UserError
+from pipeline.core.fields import split_set
+from pipeline.training.config import TrainConfig, train_config
+from pipeline.training.train import train
+
+DEFAULTS = TrainConfig()
+FLAGS = (
+    Flag("algo", required=True),
+    Flag("env.n_per_team", "--scale", "UAVs per team", choices=(3, 5, 10), required=True),
+    Flag("env.obstacles"), Flag("seed"), Flag("steps"), Flag("num_envs"), Flag("eval_every"),
+    Flag("eval_episodes"), Flag("ckpt_every"), Flag("threads"),
+    Flag("env.state_mode", "--state"), Flag("env.enemy"),
+    Flag("learner.action_mask"), Flag("learner.death_mask"), Flag("record"), Flag("keep_checkpoint"),
+)
+HIERARCHY_FLAGS = (
+    Flag("hierarchy.skills", help="pretrained skills.pt (`python -m pipeline pretrain`); "
+                                  "without it the scripted low level flies the macros"),
+    Flag("hierarchy.interval"), Flag("hierarchy.fire_interrupt"), Flag("hierarchy.smdp_discount"),
+    Flag("hierarchy.reward"), Flag("hierarchy.obstacle_guard"),
+)
+TOP = tuple(f.name for f in dataclasses.fields(TrainConfig))
+LEARNER = tuple(f.name for f in dataclasses.fields(DDPGConfig))
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    add_flags(p, DEFAULTS, FLAGS)
+    p.add_argument("--out", required=True, help="run folder (resumed when it holds a checkpoint)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_set(p, "learner.update_every=20 (a learner field also bare: update_every=20)")
+    add_flags(p.add_argument_group("hierarchy (--algo hmaddpg)"), DEFAULTS, HIERARCHY_FLAGS)
+
+
+def _learner_alias(key: str) -> str:
+    """A bare learner field of --set names it under `learner.`."""
+    return f"learner.{key}" if key not in TOP and key in LEARNER else key
+
+
+def _check_bare_keys(items: list[str]) -> None:
+    for key, text in split_set(items).items():
+        if "." not in key and key not in TOP + LEARNER:
+            raise ConfigError(f"--set {key}={text}: unknown key {key!r}: not a TrainConfig field ({', '.join(TOP)}) "
+                              f"nor a DDPGConfig one ({', '.join(LEARNER)}), which --set takes bare too; "
+                              f"nested keys are dotted, e.g. env.dt, hierarchy.interval")
+
+
+def config_from(args: argparse.Namespace) -> TrainConfig:
+    """The run's config: the flags given, then --set; a refused value is a UserError naming
+    its flag or --set item, raised before anything is written."""
+    _check_bare_keys(args.set)
+    values, labels = changes(args, DEFAULTS, FLAGS + HIERARCHY_FLAGS, alias=_learner_alias)
+    algo = values["algo"]
+    extra = given(args, DEFAULTS, HIERARCHY_FLAGS)
+    if extra and algo not in HIERARCHICAL:
+        raise UserError(f"{'/'.join(extra)} is for --algo {'/'.join(HIERARCHICAL)}, not {algo}")
+    skills = values.get("hierarchy.skills")
+    if isinstance(skills, str) and labels["hierarchy.skills"].startswith("--skills") and not Path(skills).is_file():
+        raise UserError(f"--skills {skills}: "
+                        f"{'is a directory, not a skills.pt' if Path(skills).is_dir() else 'no such file'}")
+    return train_config(algo, values, labels)
+
+
+def run(args: argparse.Namespace) -> int:
+    cfg = config_from(args)
+    table = train(cfg, args.out, progress=not args.no_progress)
+    last, n = table.iloc[-1], cfg.env.n_per_team
+    print(f"{cfg.algo} {n}v{n} seed {cfg.seed}: {int(last.env_steps)} env steps, "
+          f"win rate {last.win_rate:.2f} (best {table.win_rate.max():.2f}); table {args.out}/eval.parquet")
+    return 0

@@ -1,0 +1,218 @@
+"""How a run gathers its learner's experience: the one part of a `train.Run` that a
+primitive learner and the hierarchy do differently (docs/algorithm1.md).
+
+- `PrimitiveCollector` (i-DDPG, MADDPG): a `SwarmBatch`; one call is one primitive step of
+  every arena, one transition per arena.
+- `MacroCollector` (h-MADDPG, Algorithm 1): a `MacroBatch` over the frozen low level (the
+  pretrained skills of `HierarchyConfig.skills`, or the scripted one when that is None); one
+  call is one macro interval of every arena. The high level samples a macro for every red UAV
+  from the view (masked to the available macros), the low level flies the interval, and one
+  transition per arena goes to the replay buffer: the decision's view, the macros, R_t
+  (`hmaddpg.interval_reward`), the episode end and the primitive steps taken; the next
+  decision's view is the buffer's next row. Finished arenas stand still for the rest of their
+  interval and restart after it.
+
+Either way a call returns the environment steps it took as primitive arena-steps (an arena
+standing still after its episode ended takes none), so `steps`, `eval_every`, `ckpt_every`,
+`learning_starts` and `update_every` mean the same for every learner: with the paper's one
+update per 100 environment steps and interval 5, the high level takes one update per 20
+transitions.
+
+A collector also owns its simulator's checkpoint state, the greedy evaluation on the fixed
+episodes (`evaluate.py`; the macro one plays the same episodes through a MacroBatch) and the
+policy the final recording flies (the hierarchy's labels each red UAV with its running macro,
+`pipeline.hierarchy.MacroTeam`). The learner class picks its collector by name
+(`DDPGLearner.collector`, mapped by `COLLECTORS`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, fields
+from typing import Callable
+
+import numpy as np
+import torch
+
+from pipeline.agents import LEARNERS
+from pipeline.agents.base import DDPGLearner
+from pipeline.agents.buffer import ReplayBuffer
+from pipeline.agents.hmaddpg import high_view, interval_reward
+from pipeline.env import RedView, SwarmBatch
+from pipeline.env.observe import red_view
+from pipeline.env.rollout import play
+from pipeline.hierarchy import MacroBatch, MacroTeam, scripted_low_level, with_obstacle_guard
+from pipeline.hierarchy.skills import load_skills
+from pipeline.training.config import TrainConfig
+from pipeline.training.evaluate import evaluate, evaluate_macro, evaluation_batch, macro_evaluation_batch
+
+
+@dataclass(frozen=True)
+class Collected:
+    """What one collector call took, for the run's counters."""
+
+    steps: int              # environment steps (primitive arena-steps) taken
+    done: np.ndarray        # [E] bool an episode ended
+    outcome: np.ndarray     # [E] i8 +1 red win, 0 draw, -1 loss (meaningful where done)
+
+
+class PrimitiveCollector:
+    """A SwarmBatch flown with primitive actions (i-DDPG, MADDPG)."""
+
+    keeps_steps = False
+    """Whether replay rows keep the primitive steps each transition took."""
+
+    def __init__(self, cfg: TrainConfig, sim_seed: int):
+        self.cfg = cfg
+        self.sim = SwarmBatch(cfg.env, num_envs=cfg.num_envs, seed=sim_seed)
+        self.view: RedView = self.sim.reset()
+
+    @staticmethod
+    def learner_options(cfg: TrainConfig) -> dict:
+        """Keyword arguments of the learner's constructor that this kind of run sets."""
+        return {}
+
+    def collect(self, learner: DDPGLearner, buffer: ReplayBuffer) -> Collected:
+        """One primitive step of every arena, its transitions stored."""
+        actions = learner.act(self.view, explore=True)
+        out = self.sim.step(actions)
+        buffer.add(self.view, actions, out.reward, out.done)
+        self.view = out.view
+        return Collected(self.cfg.num_envs, out.done, out.outcome)
+
+    @staticmethod
+    def greedy(learner: DDPGLearner) -> Callable[[RedView], np.ndarray]:
+        """The learner's greedy policy on this collector's views (its final-weights replay)."""
+        return lambda view: learner.act(view, explore=False)
+
+    @staticmethod
+    def replay(cfg: TrainConfig, policy: Callable, on_step: Callable | None = None,
+               on_decision: Callable | None = None) -> dict:
+        """`policy` on the run's evaluation episodes: the rollout's statistics (`rollout.play`)."""
+        return play(evaluation_batch(cfg.env, cfg.eval_episodes), policy, on_step, on_decision=on_decision)
+
+    def greedy_evaluation(self, learner: DDPGLearner) -> dict:
+        """The greedy policy on the fixed evaluation episodes (`evaluate.py`)."""
+        return evaluate(self.cfg.env, lambda v: learner.act(v, explore=False), self.cfg.eval_episodes)
+
+    def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable | None]:
+        """(policy, labels_fn) for `pipeline.record.play_episode`: the greedy policy, and
+        None (the recorder labels primitive actions)."""
+        def policy(view: RedView, state) -> np.ndarray:
+            return learner.act(view, explore=False)
+        policy.__name__ = self.cfg.algo
+        return policy, None
+
+    def state_dict(self) -> dict:
+        return {"sim": _dump(self.sim.state), "view": _dump(self.view)}
+
+    def load_state_dict(self, d: dict) -> None:
+        """Put a checkpoint's simulator state and view back."""
+        self.sim.state = _restore(self.sim.state, d["sim"])
+        self.view = _restore(self.view, d["view"])
+
+
+class MacroCollector:
+    """A MacroBatch over the frozen low level, flown with the high level's macros (h-MADDPG)."""
+
+    keeps_steps = True
+
+    def __init__(self, cfg: TrainConfig, sim_seed: int):
+        self.cfg, self.hcfg = cfg, cfg.hierarchy
+        h = self.hcfg
+        self.low_level = low_level_of(h.skills, h.obstacle_guard)
+        self.sim = MacroBatch(cfg.env, num_envs=cfg.num_envs, seed=sim_seed, interval=h.interval,
+                              gamma=cfg.learner.gamma, fire_interrupt=h.fire_interrupt)
+        self.view = self.sim.reset()
+
+    @staticmethod
+    def learner_options(cfg: TrainConfig) -> dict:
+        return {"smdp_discount": cfg.hierarchy.smdp_discount}
+
+    def collect(self, learner: DDPGLearner, buffer: ReplayBuffer) -> Collected:
+        """One macro interval of every arena (Algorithm 1 lines 6-14), one transition per arena."""
+        hv = high_view(self.view)
+        macros = learner.act(hv, explore=True)
+        out = self.sim.step(macros, self.low_level)
+        buffer.add(hv, out.macro, interval_reward(out, self.hcfg), out.done, steps=out.steps)
+        self.view = out.view
+        return Collected(int(out.steps.sum()), out.done, out.outcome)
+
+    @staticmethod
+    def greedy(learner: DDPGLearner) -> Callable:
+        """The high level's greedy macros for a MacroView."""
+        return lambda view: learner.act(high_view(view), explore=False)
+
+    @staticmethod
+    def replay(cfg: TrainConfig, policy: Callable, on_step: Callable | None = None,
+               on_decision: Callable | None = None) -> dict:
+        """`policy` (macros) over the run's low level on its evaluation episodes, as
+        `evaluate_macro` plays them."""
+        h = cfg.hierarchy
+        assert h is not None  # a macro learner's config always has one (TrainConfig)
+        sim = macro_evaluation_batch(cfg.env, cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt)
+        return play(sim, policy, on_step, on_decision=on_decision, low_level=low_level_of(h.skills, h.obstacle_guard))
+
+    def greedy_evaluation(self, learner: DDPGLearner) -> dict:
+        h = self.hcfg
+        return evaluate_macro(self.cfg.env, lambda v: learner.act_macro(v, explore=False), self.low_level,
+                              self.cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt)
+
+    def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable]:
+        """The greedy hierarchy as a primitive policy, labelled with each UAV's running macro."""
+        h = self.hcfg
+
+        def macro_policy(cfg, state, mask) -> np.ndarray:
+            red = red_view(cfg, state)
+            return learner.act(RedView(obs=red.obs, state=red.state, action_mask=mask, alive=red.alive),
+                               explore=False)
+
+        macro_policy.__name__ = self.cfg.algo
+        team = MacroTeam(self.cfg.env, macro_policy, self.low_level, interval=h.interval,
+                         fire_interrupt=h.fire_interrupt)
+        return team.red_policy(), team.labels
+
+    def state_dict(self) -> dict:
+        return {"sim": _dump(self.sim.state), "view": _dump(self.view)}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.sim.sim.state = _restore(self.sim.state, d["sim"])
+        self.view = self.sim.view = _restore(self.view, d["view"])
+
+
+Collector = PrimitiveCollector | MacroCollector
+
+COLLECTORS: dict[str, type[Collector]] = {"primitive": PrimitiveCollector, "macro": MacroCollector}
+"""`DDPGLearner.collector` -> the class that gathers that learner's experience."""
+
+
+def collector_for(algo: str) -> type[Collector]:
+    """The collector class of learner `algo` (a key of `pipeline.agents.LEARNERS`)."""
+    return COLLECTORS[LEARNERS[algo].collector]
+
+
+def low_level_of(skills: str | None, obstacle_guard: bool = False):
+    """The frozen low level: the skills file's networks, or the scripted controller for None;
+    with `obstacle_guard`, under the scripted obstacle swerve (`HierarchyConfig.obstacle_guard`)."""
+    low = scripted_low_level if skills is None else load_skills(skills)
+    return with_obstacle_guard(low) if obstacle_guard else low
+
+
+def _dump(obj):
+    """A (nested) dataclass of numpy arrays and plain scalars -> nested dict of tensors/scalars."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: _dump(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, (bool, int, float, str, np.generic)):
+        return obj.item() if isinstance(obj, np.generic) else obj
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.array(obj))
+    raise TypeError(f"cannot checkpoint a {type(obj).__name__} field")
+
+
+def _restore(template, d):
+    """Inverse of `_dump`, using `template`'s (nested) dataclass types."""
+    if dataclasses.is_dataclass(template):
+        return type(template)(**{f.name: _restore(getattr(template, f.name), d[f.name]) for f in fields(template)})
+    if isinstance(template, np.ndarray):
+        return d.numpy()
+    return type(template)(d)

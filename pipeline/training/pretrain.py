@@ -1,0 +1,323 @@
+"""Bottom-up pretraining of the low-level skills (paper section 4.2; DESIGN.md section 6).
+
+Data: a `MacroBatch` whose macros are drawn uniformly among the available ones for every UAV
+(`pipeline.hierarchy.random_policy`) and held for `interval` steps, as the high level would hold
+them; its `on_step` callback hands over every primitive step, and each live UAV's
+(x, macro, action, r, x', low_mask', terminal) goes to that macro's replay ring. The skill
+bootstraps from x' under the same macro (a skill is trained to keep flying its macro); its
+return ends only where the UAV dies or, for Chase, where the target enters the attack sector:
+the episode's other endings (time limit, the enemy gone) are truncations, since the intrinsic
+observation carries no clock.
+
+Learner [ours]: double DQN with a masked argmax over the low-level mask, one Q-network per
+macro (`skills.SkillNet`), each update a minibatch of `batch_per_macro` transitions of every
+macro (stratified, so rare macros such as Support and Fire train as often as Cruise). DQN
+rather than a discrete DDPG: the low level is a single-agent problem per UAV with six actions
+and a dense reward, where Q-learning needs no actor, no Gumbel noise and no critic-actor
+interplay; the default budget (300k arena-steps, 18k updates) takes about 100 s on one core.
+The behaviour policy is epsilon-greedy inside the mask, epsilon decaying linearly to `eps_end`.
+
+Reward (`shaped_reward`) [ours]: the intrinsic reward in `reward_form="delta"` (the per-step
+change of the paper's distance term; see `pipeline.hierarchy.intrinsic_reward`), scaled by
+D / (v_max dt) for the distance macros so that one step of flight at top speed straight at the
+target is +1. Measured against the expert's win rate over each low level, the paper's terms
+alone left two skills far below the scripted ones, and three additions fixed most of it:
+Chase also gets `chase_bearing` x the decrease of |bearing to the target| / pi and
+`chase_bonus` when the target enters the attack sector (which ends its return); Fire counts
+p_kill per shot at a target (the expected hit) and discounts by `gamma_fire`.
+
+The quality report is `skill_quality.py`.
+"""
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from pipeline.agents.base import polyak
+from pipeline.core import runfolder
+from pipeline.core.fields import Config, bounded, strict_init
+from pipeline.core.finite import check_finite_metrics, check_finite_weights
+from pipeline.env import NUM_ACTIONS, SwarmConfig
+from pipeline.env.config import FIRE as FIRE_ACTION
+from pipeline.env.observe import action_mask
+from pipeline.env.rng import pretrain_sim_seed
+from pipeline.hierarchy import (
+    CHASE,
+    FIRE,
+    INTRINSIC_DIM,
+    MACRO_NAMES,
+    NUM_MACROS,
+    SUBSETS,
+    MacroBatch,
+    random_policy,
+    scripted_low_level,
+)
+from pipeline.hierarchy.skill_quality import skill_quality, target_in_sector
+from pipeline.hierarchy.skills import SkillNet, Skills, load_skills, random_low_level, save_skills
+from pipeline.training.credit import updates_due
+
+
+@strict_init
+@dataclass(frozen=True)
+class PretrainConfig(Config):
+    """One pretraining run of the five skills."""
+
+    seed: int = bounded(0, ge=0)
+    """Seeds the networks, exploration and replay sampling; the simulator gets `rng.pretrain_sim_seed(seed)`."""
+    steps: int = bounded(300_000, ge=1)
+    """Primitive environment steps (arena-steps) of data collection [ours]."""
+    env: SwarmConfig = field(default_factory=lambda: SwarmConfig(n_per_team=3, obstacles=True))
+    """The scenario the skills fly in [ours: 3v3 with obstacles, so the obstacle features vary]."""
+    num_envs: int = bounded(64, ge=1, le=1_000_000)
+    """Arenas stepped at once."""
+    interval: int = bounded(5, ge=1, le=10_000)
+    """Primitive steps a random macro is held (the hierarchy's interval)."""
+    fire_interrupt: bool = True
+    """Fire preempts the held macro where available, as in the hierarchy [ours]."""
+    reward_form: str = bounded("delta", choices=("delta", "distance"))
+    """Intrinsic reward form [ours]: "delta" trains Escape, "distance" makes an early death attractive."""
+    death_penalty: float = bounded(0.0, ge=-1e6, le=1e6)
+    """Added to the intrinsic reward of the step in which a UAV dies (paper: none)."""
+    hidden: tuple[int, ...] = bounded((128, 128), ge=1, le=65_536)
+    """Hidden widths of each macro's network (DESIGN.md: 2 x 128)."""
+    lr: float = bounded(1e-3, gt=0, le=1.0)
+    """Adam learning rate."""
+    gamma: float = bounded(0.9, ge=0, le=1.0)
+    """Discount of the intrinsic return [ours]: about ten steps, enough to turn around."""
+    gamma_fire: float = bounded(0.5, ge=0, le=1.0)
+    """Discount of the Fire skill [ours]: with 0.9, a shot now is worth hardly more than the
+    same shot a step later (the target stays in the sector), and the learned Fire skill fired
+    at only 58% of its chances."""
+    chase_bonus: float = bounded(5.0, ge=-1e6, le=1e6)
+    """Chase's reward when its target enters my attack sector, which ends the skill's return
+    [ours; in units of one step of top-speed approach]: the paper's Chase lasts "until the
+    enemy target enters the attack range, and then execute the Fire action". On distance alone
+    the learned Chase closed in as fast as the scripted one but along intercept courses that
+    kept the target outside the 60 deg sector."""
+    chase_bearing: float = bounded(3.0, ge=-1e6, le=1e6)
+    """Chase's reward also counts the decrease of |bearing of the target off my nose| / pi,
+    times this [ours; a potential-based term, so it favours pointing at the target without
+    changing what is worth reaching]."""
+    fire_expected: bool = True
+    """Fire's reward is p_kill per shot at a target in the sector, the expected hit, rather than
+    the sampled hit [ours: the same optimum, without the coin's variance]."""
+    batch_per_macro: int = bounded(128, ge=1, le=1_000_000)
+    """Transitions of each macro per update."""
+    buffer_per_macro: int = bounded(200_000, ge=1, le=1_000_000_000)
+    """Replay capacity of each macro, in UAV transitions."""
+    update_every: int = bounded(16, ge=1, le=1_000_000)
+    """Arena-steps per gradient update [ours]."""
+    learning_starts: int = bounded(5_000, ge=0)
+    """Arena-steps collected before the first update."""
+    tau: float = bounded(0.01, gt=0, le=1.0)
+    """Soft target-network update rate."""
+    eps_start: float = bounded(1.0, ge=0, le=1.0)
+    eps_end: float = bounded(0.05, ge=0, le=1.0)
+    eps_decay: float = bounded(0.5, ge=0, le=1.0)
+    """Fraction of `steps` over which epsilon decays linearly from eps_start to eps_end."""
+    grad_clip: float = bounded(10.0, gt=0, le=1e9)
+    quality_episodes: int = bounded(100, ge=1, le=1_000_000)
+    """Evaluation episodes of the quality report (stream 30_000 + n)."""
+    threads: int = bounded(1, ge=1, le=1024)
+    """torch intra-op threads."""
+
+
+def reward_scale(cfg: SwarmConfig) -> np.ndarray:
+    """[5] factor on each macro's intrinsic reward: D / (v_max dt) for distances, 1 for Fire."""
+    scale = np.full(NUM_MACROS, cfg.detect_range / (cfg.speed_max * cfg.dt), np.float32)
+    scale[FIRE] = 1.0
+    return scale
+
+
+class SkillReplay:
+    """One ring of UAV transitions per macro."""
+
+    def __init__(self, capacity: int):
+        self.capacity = capacity
+        self.size = np.zeros(NUM_MACROS, np.int64)
+        self.written = np.zeros(NUM_MACROS, np.int64)
+        shape = (NUM_MACROS, capacity)
+        self.x = np.zeros(shape + (INTRINSIC_DIM,), np.float32)
+        self.x2 = np.zeros(shape + (INTRINSIC_DIM,), np.float32)
+        self.mask2 = np.zeros(shape + (NUM_ACTIONS,), np.bool_)
+        self.action = np.zeros(shape, np.int64)
+        self.reward = np.zeros(shape, np.float32)
+        self.terminal = np.zeros(shape, np.float32)
+
+    def add(self, macro, x, action, reward, x2, mask2, terminal) -> None:
+        for m in np.unique(macro):
+            rows = np.flatnonzero(macro == m)
+            j = (self.written[m] + np.arange(len(rows))) % self.capacity
+            self.x[m, j], self.x2[m, j], self.mask2[m, j] = x[rows], x2[rows], mask2[rows]
+            self.action[m, j], self.reward[m, j], self.terminal[m, j] = action[rows], reward[rows], terminal[rows]
+            self.written[m] += len(rows)
+            self.size[m] = min(self.written[m], self.capacity)
+
+    def sample(self, batch: int, g: np.random.Generator) -> dict[str, torch.Tensor]:
+        """[M, B] of each field; a macro without data yields weight-0 rows."""
+        idx = (g.random((NUM_MACROS, batch)) * np.maximum(self.size, 1)[:, None]).astype(np.int64)
+        m = np.arange(NUM_MACROS)[:, None]
+        t = lambda a: torch.from_numpy(np.ascontiguousarray(a[m, idx]))   # noqa: E731
+        return {"x": t(self.x), "x2": t(self.x2), "mask2": t(self.mask2), "action": t(self.action),
+                "reward": t(self.reward), "terminal": t(self.terminal),
+                "weight": torch.from_numpy((self.size > 0).astype(np.float32))[:, None].expand(-1, batch)}
+
+
+class SkillLearner:
+    """Double DQN over the five skill networks at once."""
+
+    def __init__(self, cfg: PretrainConfig):
+        self.cfg = cfg
+        self.net = SkillNet(cfg.hidden, seed=cfg.seed)
+        self.target = SkillNet(cfg.hidden, seed=cfg.seed).requires_grad_(False)
+        self.target.load_state_dict(self.net.state_dict())
+        self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
+        gamma = torch.full((NUM_MACROS, 1), cfg.gamma)
+        gamma[FIRE] = cfg.gamma_fire
+        self.gamma = gamma                                         # [M, 1] per-macro discount
+
+    def update(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
+        with torch.no_grad():
+            mask2 = b["mask2"]
+            best = torch.where(mask2, self.net(b["x2"]), torch.full_like(mask2, -torch.inf, dtype=torch.float32))
+            a2 = best.argmax(-1, keepdim=True)
+            q2 = self.target(b["x2"]).gather(-1, a2)[..., 0]
+            y = b["reward"] + self.gamma * (1.0 - b["terminal"]) * q2
+        q = self.net(b["x"]).gather(-1, b["action"][..., None])[..., 0]
+        w = b["weight"]
+        loss = (w * torch.nn.functional.smooth_l1_loss(q, y, reduction="none")).sum() / w.sum().clamp(min=1.0)
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.net.parameters(), self.cfg.grad_clip)
+        self.opt.step()
+        polyak(self.net, self.target, self.cfg.tau)
+        return {"loss": loss.item(), "q": q.mean().item()}
+
+
+def pretrain(cfg: PretrainConfig, out: str | os.PathLike, progress: bool = True,
+             quality: bool = True, on_progress: Callable[[int], None] | None = None
+             ) -> tuple[Path, pd.DataFrame | None]:
+    """Collect, learn, freeze: writes out/skills.pt, out/pretrain.parquet (the learning log) and,
+    with `quality`, out/skill_quality.parquet. A finished folder of the same config is reused.
+    `on_progress(env_steps)` is called after every macro interval. There is no checkpoint: a
+    killed pretraining (minutes) starts over."""
+    out = Path(out)
+    same = lambda saved: saved == cfg.to_dict()          # noqa: E731 - the engine's spec config has the seed too
+    with runfolder.claim(out, same, "pretrain_skills"):
+        return _pretrain_claimed(cfg, out, progress, quality, on_progress)
+
+
+def _pretrain_claimed(cfg: PretrainConfig, out: Path, progress: bool, quality: bool,
+                      on_progress: Callable[[int], None] | None) -> tuple[Path, pd.DataFrame | None]:
+    path, qpath = out / "skills.pt", out / "skill_quality.parquet"
+    if path.exists() and (not quality or qpath.exists()):
+        if load_skills(path).header.get("config") == cfg.to_dict():
+            return path, (pd.read_parquet(qpath) if quality else None)
+    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    torch.set_num_threads(cfg.threads)
+    t0 = time.perf_counter()
+    learner = SkillLearner(cfg)
+    skills = Skills(learner.net)
+    replay = SkillReplay(cfg.buffer_per_macro)
+    g = np.random.default_rng([cfg.seed, 3])
+    env = cfg.env
+    sim = MacroBatch(env, num_envs=cfg.num_envs, seed=pretrain_sim_seed(cfg.seed), interval=cfg.interval,
+                     reward_form=cfg.reward_form, death_penalty=cfg.death_penalty, fire_interrupt=cfg.fire_interrupt)
+    view = sim.reset()
+    draw = random_policy(salt=7)
+    n = env.n_per_team
+    counters = {"env_steps": 0, "credit": 0, "updates": 0}
+    log, window = [], {"loss": 0.0, "q": 0.0, "updates": 0, "r": np.zeros(NUM_MACROS), "count": np.zeros(NUM_MACROS)}
+
+    def epsilon() -> float:
+        frac = min(counters["env_steps"] / max(cfg.eps_decay * cfg.steps, 1), 1.0)
+        return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
+
+    def low_level(*args):
+        return skills(*args, epsilon=epsilon(), explore_rng=g)
+
+    def on_step(p) -> None:
+        live = p.before.alive[:, :n] & p.active[:, None]
+        after = p.out.transition.state
+        reached = (p.macro == CHASE) & target_in_sector(env, after, p.targets.chase)
+        terminal = (live & ~after.alive[:, :n]) | reached
+        mask2 = SUBSETS[p.macro] & action_mask(env, after)
+        m = p.macro[live]
+        r = p.intrinsic_reward[live]
+        replay.add(m, p.intrinsic_obs[live], p.actions[live], shaped_reward(cfg, p, reached)[live],
+                   p.next_intrinsic_obs[live], mask2[live] > 0, terminal[live].astype(np.float32))
+        np.add.at(window["r"], m, r)
+        np.add.at(window["count"], m, 1)
+        counters["env_steps"] += int(p.active.sum())
+
+    bar = tqdm(total=cfg.steps, unit="step", unit_scale=True, disable=not progress, dynamic_ncols=True,
+               desc=f"pretrain skills {n}v{n}")
+    next_log = 25_000
+    while counters["env_steps"] < cfg.steps:
+        before = counters["env_steps"]
+        view = sim.step(draw(env, view.swarm, view.macro_mask), low_level, on_step=on_step).view
+        due, counters["credit"] = updates_due(counters["credit"], counters["env_steps"] - before,
+                                              cfg.update_every, started=counters["env_steps"] > cfg.learning_starts)
+        for _ in range(due):
+            metrics = learner.update(replay.sample(cfg.batch_per_macro, g))
+            counters["updates"] += 1
+            check_finite_metrics(metrics, counters["env_steps"], counters["updates"])
+            window["loss"] += metrics["loss"]
+            window["q"] += metrics["q"]
+            window["updates"] += 1
+        skills.refresh()
+        bar.update(min(counters["env_steps"], cfg.steps) - bar.n)
+        if on_progress is not None:
+            on_progress(counters["env_steps"])
+        if counters["env_steps"] >= next_log or counters["env_steps"] >= cfg.steps:
+            next_log += 25_000
+            u = max(window["updates"], 1)
+            row = {"env_steps": counters["env_steps"], "updates": counters["updates"], "epsilon": epsilon(),
+                   "loss": window["loss"] / u, "q": window["q"] / u, "wall_time_s": time.perf_counter() - t0}
+            row.update({f"r_int/{name}": window["r"][k] / max(window["count"][k], 1)
+                        for k, name in enumerate(MACRO_NAMES)})
+            log.append(row)
+            bar.set_postfix(loss=f"{row['loss']:.3f}", eps=f"{row['epsilon']:.2f}")
+            window = {"loss": 0.0, "q": 0.0, "updates": 0, "r": np.zeros(NUM_MACROS), "count": np.zeros(NUM_MACROS)}
+    bar.close()
+    pd.DataFrame(log).to_parquet(out / "pretrain.parquet", index=False)
+    check_finite_weights(learner.net.state_dict(), counters["env_steps"])
+    learner.net.requires_grad_(False)
+    # no timing in the skills file: a rebuild of the same config gives the same bytes, so the
+    # runs that fly it (matched by its SHA-256) resume; the wall time is in pretrain.parquet
+    header = {"config": cfg.to_dict(), "env_steps": counters["env_steps"], "updates": counters["updates"],
+              "transitions": replay.written.tolist()}
+    save_skills(learner.net, header, path)
+    table = None
+    if quality:
+        levels = {"pretrained": load_skills(path), "scripted": scripted_low_level, "random": random_low_level()}
+        table = pd.concat([skill_quality(env.replace(obstacles=obstacles), levels, episodes=cfg.quality_episodes,
+                                         interval=cfg.interval) for obstacles in (False, True)], ignore_index=True)
+        table.to_parquet(qpath, index=False)
+    return path, table
+
+
+def shaped_reward(cfg: PretrainConfig, p, reached: np.ndarray) -> np.ndarray:
+    """[E, n] the skill's training reward of one PrimitiveStep (PretrainConfig fields)."""
+    env = cfg.env
+    n = env.n_per_team
+    r = p.intrinsic_reward * reward_scale(env)[p.macro]
+    chase = p.macro == CHASE
+    if cfg.chase_bearing:
+        k = np.maximum(p.targets.chase, 0)[..., None]
+        b0 = np.abs(np.take_along_axis(p.before.geometry.bearing[:, :n], k, 2)[..., 0])
+        b1 = np.abs(np.take_along_axis(p.out.transition.state.geometry.bearing[:, :n], k, 2)[..., 0])
+        r = r + np.where(chase & (p.targets.chase >= 0), cfg.chase_bearing * (b0 - b1) / np.pi, 0.0)
+    if cfg.fire_expected:
+        shot = (p.actions == FIRE_ACTION) & (p.low_mask[..., FIRE_ACTION] > 0)
+        r = np.where(p.macro == FIRE, env.p_kill * shot, r)
+    return (r + cfg.chase_bonus * reached).astype(np.float32)

@@ -1,0 +1,334 @@
+"""One learner run: collect from E arenas at once, update, evaluate, checkpoint, resume.
+
+Order of one iteration: the actors act on the view of every arena (a softmax-policy
+sample), the batched simulator steps, the transitions go to the replay buffer, and then the
+learner takes its gradient steps: one per `update_every` environment steps, where an
+environment step is one arena-step, so E / update_every updates per batched step with the
+fractional remainder carried over. Every `eval_every` environment steps the greedy policy
+plays the fixed evaluation episodes (`evaluate.py`) and a row is added to the run's table;
+every `ckpt_every` environment steps (and at the end with `keep_checkpoint`) a checkpoint
+is written.
+
+Run folder:
+  config.json      the resolved configuration
+  eval.parquet     one row per evaluation (written atomically after each one)
+  ckpt/            checkpoint.pt (weights, optimisers, every generator's state, the
+                   simulator's arenas, counters, the table) and the replay rows in chunks;
+                   removed when the run ends unless `keep_checkpoint`
+  eval_episode.rrd, curves.rrd   Rerun recordings written after the final evaluation
+  final.pt         the final learner state and table (verified format), written last: its
+                   presence marks the run complete, and running it again returns the table
+
+A killed run started again with the same folder resumes from `ckpt/checkpoint.pt`; on CPU
+with the same seed it ends with the same weights as an uninterrupted run.
+
+What a batched step is comes from the learner's collector (`collectors.py`): one primitive
+step of every arena (i-DDPG, MADDPG), or one macro interval of a `MacroBatch` (h-MADDPG,
+Algorithm 1; docs/algorithm1.md). Either way environment steps are primitive arena-steps, so
+the budgets, the update rate and the x axes of every kind of run compare.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import pandas as pd
+import torch
+from tqdm import tqdm
+
+from pipeline.agents import make_learner
+from pipeline.agents.base import DDPGLearner
+from pipeline.agents.buffer import ReplayBuffer
+from pipeline.core import checkpoint as ckpt
+from pipeline.core import runfolder
+from pipeline.core.finite import check_finite_metrics, check_finite_weights
+from pipeline.core.io import sha256_file
+from pipeline.env.rng import train_sim_seed  # the seed table (pipeline.env.rng)
+from pipeline.hierarchy.skills import load_skills
+from pipeline.record import play_episode, write_curves, write_recording
+from pipeline.training.collectors import Collector, collector_for
+from pipeline.training.config import TrainConfig
+from pipeline.training.credit import updates_due
+from pipeline.training.evaluate import eval_seed
+
+
+def _identity(cfg_dict: dict, skills_sha256: str | None = None) -> dict:
+    """The part of a config a checkpoint must match to be resumed (the budget may grow). With
+    `skills_sha256`, the skills file is matched by its contents instead of its path, so a
+    results folder that was moved (or a copy of it) still resumes."""
+    d = {k: v for k, v in cfg_dict.items() if k not in ("steps", "record", "keep_checkpoint")}
+    if skills_sha256 is not None and d.get("hierarchy"):
+        d["hierarchy"] = {**d["hierarchy"], "skills": skills_sha256}
+    return d
+
+
+def skills_sha256(cfg: TrainConfig) -> str | None:
+    """SHA-256 of the run's skills file (h-MADDPG flying pretrained skills), else None."""
+    skills = cfg.hierarchy.skills if cfg.hierarchy is not None else None
+    return sha256_file(skills) if skills else None
+
+
+def _same_run(saved: dict, cfg: TrainConfig) -> bool:
+    """Whether a checkpoint or final.pt (`saved`) belongs to `cfg`; files written before the
+    skills hash was stored are matched by the skills path."""
+    stored = saved.get("skills_sha256")
+    current = skills_sha256(cfg) if stored is not None else None
+    return _identity(saved["config"], stored) == _identity(cfg.to_dict(), current)
+
+
+class Run:
+    """The live objects of a run and their checkpointing: the learner, its replay buffer and
+    the collector that feeds it (chosen by the learner, `collectors.collector_for`)."""
+
+    def __init__(self, cfg: TrainConfig, out: Path):
+        self.cfg, self.out, self.ckpt_dir = cfg, out, out / "ckpt"
+        kind = collector_for(cfg.algo)
+        self.collector: Collector = kind(cfg, train_sim_seed(cfg.seed))
+        self.learner: DDPGLearner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed,
+                                                 **kind.learner_options(cfg))
+        state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if self.learner.uses_state else "none"
+        self.buffer = ReplayBuffer(cfg.learner.buffer_size, cfg.num_envs, self.learner.n, self.learner.obs_dim,
+                                   self.learner.state_dim, self.learner.n_actions, state=state,
+                                   steps=kind.keeps_steps, zero_dead_state=cfg.learner.death_mask)
+        self.sample_rng = np.random.default_rng([cfg.seed, 2])
+        self.env_steps = self.credit = self.updates = 0
+        self.update_time = 0.0
+        self.window = _fresh_window()
+        self.table: list[dict] = []
+        self.chunks: list[dict] = []
+
+    # ---- checkpoints -----------------------------------------------------------------
+    def save(self) -> None:
+        b = self.buffer
+        oldest = max(0, b.written - b.rows)
+        start = max(self.chunks[-1]["stop"] if self.chunks else 0, oldest)
+        if b.written > start:
+            entry = ckpt.save_arrays(b.export_rows(start, b.written),
+                                     self.ckpt_dir / f"buffer_{start:010d}_{b.written:010d}.npz")
+            self.chunks.append({**entry, "start": start, "stop": b.written})
+        self.chunks = [c for c in self.chunks if c["stop"] > oldest]
+        ckpt.save({
+            "config": self.cfg.to_dict(), "skills_sha256": skills_sha256(self.cfg),
+            "env_steps": self.env_steps, "credit": self.credit,
+            "updates": self.updates, "update_time": self.update_time, "window": self.window,
+            "table": self.table, "learner": self.learner.state_dict(),
+            "sample_rng": self.sample_rng.bit_generator.state, **self.collector.state_dict(),
+            "buffer": {"written": b.written, "chunks": self.chunks},
+        }, self.ckpt_dir / "checkpoint.pt")
+        keep = {c["file"] for c in self.chunks}
+        for stale in self.ckpt_dir.glob("buffer_*.npz"):
+            if stale.name not in keep:
+                stale.unlink()
+
+    def load(self) -> bool:
+        path = self.ckpt_dir / "checkpoint.pt"
+        if not path.exists():
+            return False
+        d = ckpt.load(path)
+        if not _same_run(d, self.cfg):
+            raise ValueError(f"checkpoint {path} belongs to a different configuration; "
+                             f"use another --out or delete {self.ckpt_dir}")
+        self.env_steps, self.credit, self.updates = d["env_steps"], d["credit"], d["updates"]
+        self.update_time, self.window, self.table = d["update_time"], d["window"], d["table"]
+        self.learner.load_state_dict(d["learner"])
+        self.sample_rng.bit_generator.state = d["sample_rng"]
+        try:
+            self.collector.load_state_dict(d)
+        except (KeyError, TypeError) as exc:
+            raise ckpt.CheckpointError(f"checkpoint {path} holds a simulator state this version of "
+                                       f"pipeline.env cannot restore ({exc!r}); delete {self.ckpt_dir}") from exc
+        oldest = max(0, d["buffer"]["written"] - self.buffer.rows)
+        for entry in d["buffer"]["chunks"]:
+            rows = ckpt.load_arrays(self.ckpt_dir, entry)
+            skip = max(0, oldest - entry["start"])
+            self.buffer.import_rows(entry["start"] + skip, {k: v[skip:] for k, v in rows.items()})
+        if self.buffer.written != d["buffer"]["written"]:
+            raise ckpt.CheckpointError(f"checkpoint {path}: replay chunks end at row {self.buffer.written}, "
+                                       f"expected {d['buffer']['written']}")
+        self.chunks = d["buffer"]["chunks"]
+        return True
+
+    # ---- the loop --------------------------------------------------------------------
+    def collect_and_learn(self) -> int:
+        """One batched step of every arena (one primitive step, or one macro interval) and the
+        updates it pays for; returns the environment steps (arena-steps) it took."""
+        got = self.collector.collect(self.learner, self.buffer)
+        self.window["episodes"] += int(got.done.sum())
+        self.window["wins"] += int((got.done & (got.outcome > 0)).sum())
+        return self.learn(got.steps)
+
+    def learn(self, steps: int) -> int:
+        """Count `steps` new environment steps and take the gradient steps they pay for
+        (`credit.updates_due`); returns `steps`."""
+        lcfg = self.cfg.learner
+        self.env_steps += steps
+        started = self.env_steps > lcfg.learning_starts and len(self.buffer) >= lcfg.batch_size
+        due, self.credit = updates_due(self.credit, steps, lcfg.update_every, started)
+        for _ in range(due):
+            self.update()
+        return steps
+
+    def update(self) -> None:
+        """One gradient step on a replayed batch, timed and added to the window's metrics."""
+        t0 = time.perf_counter()
+        metrics = self.learner.update(self.buffer.sample(self.cfg.learner.batch_size, self.sample_rng))
+        seconds = time.perf_counter() - t0
+        self.updates += 1
+        self.update_time += seconds
+        check_finite_metrics(metrics, self.env_steps, self.updates)
+        w = self.window
+        w["updates"], w["update_time"] = w["updates"] + 1, w["update_time"] + seconds
+        for k, v in metrics.items():
+            w["sums"][k] = w["sums"].get(k, 0.0) + v
+
+    def evaluate(self, wall: float) -> dict:
+        check_finite_weights(self.learner.state_dict(), self.env_steps)
+        cfg, w = self.cfg, self.window
+        row = {"env_steps": self.env_steps, **self.collector.greedy_evaluation(self.learner)}
+        row.update({
+            "train_episodes": w["episodes"], "train_win_rate": w["wins"] / w["episodes"] if w["episodes"] else float("nan"),
+            "updates": self.updates, **{k: s / w["updates"] for k, s in w["sums"].items()},
+            "update_time_s": w["update_time"], "wall_time_s": wall,
+            "algo": cfg.algo, "n_per_team": cfg.env.n_per_team, "obstacles": cfg.env.obstacles, "seed": cfg.seed,
+        })
+        self.table.append(row)
+        self.window = _fresh_window()
+        _write_table(self.table, self.out / "eval.parquet")
+        return row
+
+
+def _fresh_window() -> dict:
+    return {"episodes": 0, "wins": 0, "updates": 0, "update_time": 0.0, "sums": {}}
+
+
+def make_run(cfg: TrainConfig, out: Path) -> Run:
+    """The live run of `cfg` (fresh: `Run.load` resumes it from its checkpoint)."""
+    return Run(cfg, out)
+
+
+def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
+          on_checkpoint: Callable[[int], None] | None = None,
+          on_progress: Callable[[int], None] | None = None) -> pd.DataFrame:
+    """Run (or resume) `cfg` in folder `out`; returns the evaluation table.
+
+    `on_checkpoint(env_steps)` is called after each checkpoint is committed,
+    `on_progress(env_steps)` after every batched step (the pipeline's progress display).
+    """
+    # Every CPU kernel used here is deterministic; torch.use_deterministic_algorithms would
+    # add nothing but a 2 s import of torch._inductor. The resume tests check bit equality.
+    out = Path(out)
+    check_skills(cfg)                          # a bad --skills is refused before anything is written
+    with runfolder.claim(out, lambda saved: _same_config_dict(saved, cfg), "train_learner"):
+        torch.set_num_threads(cfg.threads)
+        return _train_claimed(cfg, out, progress, on_checkpoint, on_progress)
+
+
+def _train_claimed(cfg: TrainConfig, out: Path, progress: bool, on_checkpoint, on_progress) -> pd.DataFrame:
+    finished = _finished_table(cfg, out)
+    if finished is not None:
+        return finished
+    run = make_run(cfg, out)
+    run.load()
+    (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    start_wall = time.perf_counter() - (run.table[-1]["wall_time_s"] if run.table else 0.0)
+    if not run.table:
+        run.evaluate(0.0)
+    bar = tqdm(total=cfg.steps, initial=min(run.env_steps, cfg.steps), unit="step", unit_scale=True,
+               disable=not progress, dynamic_ncols=True, desc=f"{cfg.algo} {cfg.env.n_per_team}v{cfg.env.n_per_team}")
+    bar.set_postfix(win=f"{run.table[-1]['win_rate']:.2f}")
+
+    def checkpoint() -> None:
+        run.save()
+        if on_checkpoint is not None:
+            on_checkpoint(run.env_steps)
+
+    while run.env_steps < cfg.steps:
+        before = run.env_steps
+        run.collect_and_learn()
+        bar.update(min(run.env_steps, cfg.steps) - bar.n)
+        if on_progress is not None:
+            on_progress(run.env_steps)
+        if run.env_steps // cfg.eval_every > before // cfg.eval_every and run.env_steps < cfg.steps:
+            row = run.evaluate(time.perf_counter() - start_wall)
+            bar.set_postfix(win=f"{row['win_rate']:.2f}", updates=run.updates)
+        if run.env_steps // cfg.ckpt_every > before // cfg.ckpt_every and run.env_steps < cfg.steps:
+            checkpoint()
+    if run.table[-1]["env_steps"] != run.env_steps:
+        row = run.evaluate(time.perf_counter() - start_wall)
+        bar.set_postfix(win=f"{row['win_rate']:.2f}", updates=run.updates)
+    if cfg.keep_checkpoint:
+        checkpoint()
+    bar.close()
+    table = pd.DataFrame(run.table)
+    if cfg.record:
+        write_recordings(run, table)
+    check_finite_weights(run.learner.state_dict(), run.env_steps)
+    ckpt.save({"config": cfg.to_dict(), "skills_sha256": skills_sha256(cfg), "env_steps": run.env_steps,
+               "learner": run.learner.state_dict(), "table": run.table},
+              out / "final.pt")                                 # written last: the run is complete
+    if not cfg.keep_checkpoint:
+        runfolder.remove_own(run.ckpt_dir, _is_checkpoint_file)
+    return table
+
+
+def _is_checkpoint_file(path: Path) -> bool:
+    """What `Run.save` writes into ckpt/ (and the temporary files of its atomic writes)."""
+    name = path.name
+    return (name == "checkpoint.pt" or (name.startswith("buffer_") and name.endswith(".npz"))
+            or (name.startswith(".") and name.endswith(".tmp")))
+
+
+def _same_config_dict(saved: dict, cfg: TrainConfig) -> bool:
+    """Whether a folder's config.json (or the engine's spec config with its seed) is `cfg`'s
+    run, up to the budget and the skills file's path (checkpoints match the skills by hash)."""
+    def strip(d: dict) -> dict:
+        d = _identity(d)
+        if isinstance(d.get("hierarchy"), dict):
+            d["hierarchy"] = {k: v for k, v in d["hierarchy"].items() if k != "skills"}
+        return d
+    return strip(saved) == strip(cfg.to_dict())
+
+
+def check_skills(cfg: TrainConfig) -> None:
+    """Refuse a skills file that is missing or not a skills file, naming it (UserError)."""
+    skills = cfg.hierarchy.skills if cfg.hierarchy is not None else None
+    if skills is not None:
+        load_skills(skills)
+
+
+def _finished_table(cfg: TrainConfig, out: Path) -> pd.DataFrame | None:
+    """The table of a completed run of `cfg` in `out`, or None when there is work to do."""
+    path = out / "final.pt"
+    if not path.exists():
+        return None
+    final = ckpt.load(path)
+    if not _same_run(final, cfg):
+        raise ValueError(f"{path} belongs to a different configuration; use another --out")
+    if final["env_steps"] >= cfg.steps:
+        return pd.DataFrame(final["table"])
+    if not (out / "ckpt" / "checkpoint.pt").exists():
+        raise ValueError(f"{out} holds a finished run of {final['env_steps']} env steps whose checkpoint "
+                         f"was not kept (TrainConfig.keep_checkpoint); it cannot be extended to {cfg.steps}")
+    return None
+
+
+def write_recordings(run: Run, table: pd.DataFrame) -> None:
+    """Evaluation episode 0 (arena 0 of the evaluation seed) under the greedy policy, and
+    the curves of the table, as Rerun recordings beside the table."""
+
+    env = run.cfg.env
+    policy, labels_fn = run.collector.episode_policy(run.learner)
+    trace = play_episode(env, policy, seed=eval_seed(env), arena=0, labels_fn=labels_fn)
+    write_recording(trace, env, run.out / "eval_episode.rrd")
+    write_curves(table.drop(columns=["n_per_team", "seed"]), run.out / "curves.rrd")
+
+
+def _write_table(rows: list[dict], path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    pd.DataFrame(rows).to_parquet(tmp, index=False)
+    os.replace(tmp, path)

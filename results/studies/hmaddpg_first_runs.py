@@ -1,0 +1,75 @@
+"""The first h-MADDPG runs (Dec 14, one seed, before the paper profile): 3v3 with the paper's
+per-agent reward, 3v3 with an update every 25 env steps instead of 100, and 5v5.
+
+Seed 0, no obstacles, over the skills pretrained with seed 0, the high level's logit penalty at
+1e-3 (the value then; HIGH_LEVEL_LEARNER is 1e-2 since Dec 15), evaluated every 100k env steps
+on the 100 fixed evaluation episodes:
+
+    A_agent   3v3, 1.5M env steps
+    B_upd25   3v3, 700k env steps, learner.update_every = 25
+    C_5v5     5v5, 1.1M env steps
+
+REPORT.md Table R19. Writes results/studies/hmaddpg_first_runs.csv: run, algo, n_per_team,
+seed, env_steps and the evaluation's win_rate, draw_rate, loss_rate, mean_return, kills, losses.
+
+    .venv/bin/python results/studies/hmaddpg_first_runs.py [--jobs 2] [--budget tiny]
+"""
+
+from __future__ import annotations
+
+import _common as c
+import pandas as pd
+
+SEED, EVAL_EVERY = 0, 100_000
+RUNS = {
+    "A_agent": (3, 1_500_000, ()),
+    "B_upd25": (3, 700_000, ("--set", "update_every=25")),
+    "C_5v5": (5, 1_100_000, ()),
+}
+COLUMNS = [
+    "run",
+    "algo",
+    "n_per_team",
+    "seed",
+    "env_steps",
+    "win_rate",
+    "draw_rate",
+    "loss_rate",
+    "mean_return",
+    "kills",
+    "losses",
+]
+
+
+def main() -> None:
+    args = c.arguments("hmaddpg_first_runs", __doc__)
+    skills = c.skills(args, SEED)
+    dirs = c.in_parallel(
+        args.jobs,
+        [
+            lambda run=run, scale=scale, steps=steps, extra=extra: c.train(
+                args,
+                run,
+                steps,
+                EVAL_EVERY,
+                "--algo",
+                "hmaddpg",
+                "--scale",
+                scale,
+                "--seed",
+                SEED,
+                "--skills",
+                skills,
+                "--set",
+                "logit_reg=0.001",
+                *extra,
+            )
+            for run, (scale, steps, extra) in RUNS.items()
+        ],
+    )
+    parts = [c.evaluations(d).assign(run=run) for run, d in zip(RUNS, dirs)]
+    c.write_table(args, pd.concat(parts, ignore_index=True)[COLUMNS])
+
+
+if __name__ == "__main__":
+    main()
