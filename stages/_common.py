@@ -16,11 +16,10 @@ from pipeline.core.fields import dotted
 from pipeline.core.io import copy_atomic
 from pipeline.engine import Profile, Stage, StageContext
 from pipeline.engine.spec import RunSpec
-from pipeline.env import SwarmConfig
+from pipeline.env import SCALES, SwarmConfig
+from pipeline.report.table import ALGORITHMS
 from pipeline.training.config import train_config
 
-SCALES = (3, 5, 10)                       # UAVs per team: the paper's three scenarios
-ALGORITHMS = ("hmaddpg", "maddpg", "iddpg")
 REFERENCES = ("expert", "random")
 
 TRAIN = "stages.runs:train_learner"
@@ -29,24 +28,39 @@ REFERENCE = "stages.runs:evaluate_reference"
 COLLECT = "stages.runs:collect_results"
 
 
-def learner_config(profile: Profile, algo: str, scale: int, obstacles: bool = False,
-                   steps_budget: str = "env_steps", learner: dict | None = None, env: dict | None = None,
-                   hierarchy: dict | None = None) -> dict:
+def learner_config(
+    profile: Profile,
+    algo: str,
+    scale: int,
+    obstacles: bool = False,
+    steps_budget: str = "env_steps",
+    learner: dict | None = None,
+    env: dict | None = None,
+    hierarchy: dict | None = None,
+) -> dict:
     """The resolved config of one learner run: `pipeline.training.config.train_config` (the
     command line's builder) with the changes given, then the profile."""
 
-    changes = {"env": {"n_per_team": scale, "obstacles": obstacles, **(env or {})},
-               "learner": learner or {}, "hierarchy": hierarchy or {}}
+    changes = {
+        "env": {"n_per_team": scale, "obstacles": obstacles, **(env or {})},
+        "learner": learner or {},
+        "hierarchy": hierarchy or {},
+    }
     base = train_config(algo, dotted(changes)).to_dict()
-    del base["seed"]                      # the spec's seed
+    del base["seed"]  # the spec's seed
     return profile.apply(base, steps=steps_budget, **{"learner.learning_starts": "learning_starts"})
 
 
 def reference_config(profile: Profile, policy: str, scale: int, obstacles: bool) -> dict:
 
     h = HierarchyConfig()
-    base = {"policy": policy, "env": SwarmConfig(n_per_team=scale, obstacles=obstacles).to_dict(),
-            "interval": h.interval, "fire_interrupt": h.fire_interrupt, "eval_episodes": 0}
+    base = {
+        "policy": policy,
+        "env": SwarmConfig(n_per_team=scale, obstacles=obstacles).to_dict(),
+        "interval": h.interval,
+        "fire_interrupt": h.fire_interrupt,
+        "eval_episodes": 0,
+    }
     return profile.apply(base)
 
 
@@ -69,5 +83,20 @@ def publish_recordings(ctx: StageContext) -> None:
         copy_atomic(src, dst)
 
 
-__all__ = ["SCALES", "ALGORITHMS", "REFERENCES", "TRAIN", "PRETRAIN", "REFERENCE", "COLLECT", "learner_config",
-           "reference_config", "run_name", "publish_recordings", "Profile", "Stage", "StageContext", "RunSpec"]
+__all__ = [
+    "SCALES",
+    "ALGORITHMS",
+    "REFERENCES",
+    "TRAIN",
+    "PRETRAIN",
+    "REFERENCE",
+    "COLLECT",
+    "learner_config",
+    "reference_config",
+    "run_name",
+    "publish_recordings",
+    "Profile",
+    "Stage",
+    "StageContext",
+    "RunSpec",
+]

@@ -20,13 +20,22 @@ VARIANTS: dict[str, dict] = {
 
 def ablation_run(profile: Profile, variant: str, scale: int, seed: int) -> RunSpec:
     config = learner_config(profile, "hmaddpg", scale, steps_budget="sweep_env_steps", **VARIANTS[variant])
-    return STAGE.run(run_name("hmaddpg", scale, seed, variant), TRAIN, config, seed,
-                     inputs={"skills": pretrain_skills.skills_run(profile, seed)})
+    return STAGE.run(
+        run_name("hmaddpg", scale, seed, variant),
+        TRAIN,
+        config,
+        seed,
+        inputs={"skills": pretrain_skills.skills_run(profile, seed)},
+    )
 
 
 def runs(profile: Profile) -> list[RunSpec]:
-    return [ablation_run(profile, variant, scale, seed)
-            for variant in VARIANTS for scale in SCALES for seed in profile.seeds]
+    return [
+        ablation_run(profile, variant, scale, seed)
+        for variant in VARIANTS
+        for scale in SCALES
+        for seed in profile.seeds
+    ]
 
 
 STAGE = Stage("ablations", "1", runs, after=publish_recordings, doc=__doc__.splitlines()[0])

@@ -16,8 +16,12 @@ def baseline_run(stage: Stage, profile: Profile, algo: str, scale: int, seed: in
 
 
 def runs(profile: Profile) -> list[RunSpec]:
-    return [baseline_run(STAGE, profile, algo, scale, seed, obstacles=False)
-            for algo in ("maddpg", "iddpg") for scale in SCALES for seed in profile.seeds]
+    return [
+        baseline_run(STAGE, profile, algo, scale, seed, obstacles=False)
+        for algo in ("maddpg", "iddpg")
+        for scale in SCALES
+        for seed in profile.seeds
+    ]
 
 
 STAGE = Stage("baselines", "1", runs, after=publish_recordings, doc=__doc__.splitlines()[0])

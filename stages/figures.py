@@ -42,21 +42,22 @@ def after(ctx: StageContext) -> None:
 
     matplotlib.use("Agg")
 
-
-    (spec, rdir), = ctx.runs
+    ((spec, rdir),) = ctx.runs
     for name in TABLES:
         copy_atomic(rdir / name, ctx.results / name)
     quality = rdir / "skill_quality.parquet"
     if quality.exists():
-        write_text(ctx.results / "tables" / "skill_quality.csv",
-                   pd.read_parquet(quality).to_csv(index=False, float_format="%.6g"))
+        write_text(
+            ctx.results / "tables" / "skill_quality.csv",
+            pd.read_parquet(quality).to_csv(index=False, float_format="%.6g"),
+        )
     runs_table, refs = load_runs(ctx.results), load_references(ctx.results)
     built = build_figures(runs_table, refs, ctx.results / "figures", results=ctx.results)
     build_tables(runs_table, refs, ctx.results / "tables")
     for warning in built.warnings:
         print(f"figures: warning: {warning}")
     episode = find_fig4_recording(ctx.results, runs_table)
-    if episode is not None:               # the figures stage's own recording: Fig. 4's episode
+    if episode is not None:  # the figures stage's own recording: Fig. 4's episode
         copy_atomic(episode, ctx.results / "recordings" / "figures" / "fig4_episode.rrd")
 
 

@@ -17,8 +17,13 @@ def interval_run(profile: Profile, n: int, scale: int, seed: int) -> RunSpec:
     if n == 5:
         return train_high.hmaddpg_run(profile, scale, seed)
     config = learner_config(profile, "hmaddpg", scale, steps_budget="sweep_env_steps", hierarchy={"interval": n})
-    return STAGE.run(run_name("hmaddpg", scale, seed, f"n{n}"), TRAIN, config, seed,
-                     inputs={"skills": pretrain_skills.skills_run(profile, seed)})
+    return STAGE.run(
+        run_name("hmaddpg", scale, seed, f"n{n}"),
+        TRAIN,
+        config,
+        seed,
+        inputs={"skills": pretrain_skills.skills_run(profile, seed)},
+    )
 
 
 def runs(profile: Profile) -> list[RunSpec]:

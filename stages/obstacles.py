@@ -14,17 +14,32 @@ from .train_high import reference_run
 
 def hmaddpg_obstacles_run(profile: Profile, scale: int, seed: int) -> RunSpec:
     config = learner_config(profile, "hmaddpg", scale, obstacles=True)
-    return STAGE.run(run_name("hmaddpg", scale, seed, "obstacles"), TRAIN, config, seed,
-                     inputs={"skills": pretrain_skills.skills_run(profile, seed)})
+    return STAGE.run(
+        run_name("hmaddpg", scale, seed, "obstacles"),
+        TRAIN,
+        config,
+        seed,
+        inputs={"skills": pretrain_skills.skills_run(profile, seed)},
+    )
 
 
 def runs(profile: Profile) -> list[RunSpec]:
     seeds = profile.seeds
-    return ([hmaddpg_obstacles_run(profile, scale, seed) for scale in SCALES for seed in seeds]
-            + [baseline_run(STAGE, profile, algo, scale, seed, obstacles=True)
-               for algo in ("maddpg", "iddpg") for scale in SCALES for seed in seeds]
-            + [reference_run(STAGE, profile, policy, scale, seed, obstacles=True)
-               for policy in REFERENCES for scale in SCALES for seed in seeds])
+    return (
+        [hmaddpg_obstacles_run(profile, scale, seed) for scale in SCALES for seed in seeds]
+        + [
+            baseline_run(STAGE, profile, algo, scale, seed, obstacles=True)
+            for algo in ("maddpg", "iddpg")
+            for scale in SCALES
+            for seed in seeds
+        ]
+        + [
+            reference_run(STAGE, profile, policy, scale, seed, obstacles=True)
+            for policy in REFERENCES
+            for scale in SCALES
+            for seed in seeds
+        ]
+    )
 
 
 STAGE = Stage("obstacles", "1", runs, after=publish_recordings, doc=__doc__.splitlines()[0])

@@ -47,6 +47,7 @@ EPISODE_FILE = "eval_episode.rrd"
 
 # ---- digests -----------------------------------------------------------------------------
 
+
 def _feed(h: "hashlib._Hash", obj: Any) -> None:
     """Hash `obj` (nested dicts, lists, tensors, arrays, plain scalars) canonically: dict keys
     sorted, every array with its dtype and shape."""
@@ -62,7 +63,7 @@ def _feed(h: "hashlib._Hash", obj: Any) -> None:
         for v in obj:
             _feed(h, v)
         h.update(b"]")
-    elif hasattr(obj, "detach") and hasattr(obj, "numpy"):           # a torch tensor
+    elif hasattr(obj, "detach") and hasattr(obj, "numpy"):  # a torch tensor
         _feed(h, obj.detach().cpu().contiguous().numpy())
     elif isinstance(obj, np.ndarray):
         a = np.ascontiguousarray(obj)
@@ -111,16 +112,17 @@ def _skills_path(ctx: RunContext) -> str:
 
 # ---- skills ------------------------------------------------------------------------------
 
+
 def pretrain_skills(config: dict, seed: int, ctx: RunContext) -> None:
     """Pretrain the skills, then record the expert macro policy flying them (the low level's
     recording: its labels are the macros, its motion is the skills')."""
 
     cfg = PretrainConfig.from_dict({**config, "seed": seed})
     ctx.report_progress(0, total=cfg.steps)
-    path, _ = pretrain(cfg, ctx.run_dir, progress=False,
-                       on_progress=lambda steps: ctx.report_progress(steps, total=cfg.steps))
-    _record_macro_policy("expert", cfg.env, str(path), cfg.interval, cfg.fire_interrupt,
-                         ctx.run_dir / EPISODE_FILE)
+    path, _ = pretrain(
+        cfg, ctx.run_dir, progress=False, on_progress=lambda steps: ctx.report_progress(steps, total=cfg.steps)
+    )
+    _record_macro_policy("expert", cfg.env, str(path), cfg.interval, cfg.fire_interrupt, ctx.run_dir / EPISODE_FILE)
 
 
 def _check_pretrain(config: dict) -> None:
@@ -150,6 +152,7 @@ pretrain_skills.digest = _digest_skills  # type: ignore[attr-defined]
 
 # ---- learners ----------------------------------------------------------------------------
 
+
 def _train_config(config: dict, seed: int, skills: str | None):
 
     d = json.loads(json.dumps(config))
@@ -165,8 +168,7 @@ def train_learner(config: dict, seed: int, ctx: RunContext) -> None:
     hierarchical = config.get("hierarchy") is not None
     cfg = _train_config(config, seed, _skills_path(ctx) if hierarchical else None)
     ctx.report_progress(0, total=cfg.steps)
-    train(cfg, ctx.run_dir, progress=False,
-          on_progress=lambda steps: ctx.report_progress(steps, total=cfg.steps))
+    train(cfg, ctx.run_dir, progress=False, on_progress=lambda steps: ctx.report_progress(steps, total=cfg.steps))
 
 
 def _check_train(config: dict) -> None:
@@ -202,21 +204,33 @@ REFERENCE_KEYS = {"policy", "env", "interval", "fire_interrupt", "eval_episodes"
 def evaluate_reference(config: dict, seed: int, ctx: RunContext) -> None:
     """One row of metrics.parquet: the reference on the evaluation episodes of `env`."""
 
-
     _check_reference(config)
     env = SwarmConfig.from_dict(config["env"])
     skills = _skills_path(ctx)
     ctx.report_progress(0, total=1)
-    table = evaluate_references(env, skills=skills, episodes=int(config["eval_episodes"]),
-                                interval=int(config["interval"]), fire_interrupt=bool(config["fire_interrupt"]),
-                                policies=(config["policy"],))
-    write_parquet(ctx.run_dir / "metrics.parquet",
-                  pd.DataFrame(table[table["low_level"] == "pretrained"]).reset_index(drop=True))
+    table = evaluate_references(
+        env,
+        skills=skills,
+        episodes=int(config["eval_episodes"]),
+        interval=int(config["interval"]),
+        fire_interrupt=bool(config["fire_interrupt"]),
+        policies=(config["policy"],),
+    )
+    write_parquet(
+        ctx.run_dir / "metrics.parquet", pd.DataFrame(table[table["low_level"] == "pretrained"]).reset_index(drop=True)
+    )
     # the same policy over the scripted low level, for reading the skills' cost
-    write_parquet(ctx.run_dir / "scripted.parquet",
-                  pd.DataFrame(table[table["low_level"] == "scripted"]).reset_index(drop=True))
-    _record_macro_policy(config["policy"], env, skills, int(config["interval"]), bool(config["fire_interrupt"]),
-                         ctx.run_dir / EPISODE_FILE)
+    write_parquet(
+        ctx.run_dir / "scripted.parquet", pd.DataFrame(table[table["low_level"] == "scripted"]).reset_index(drop=True)
+    )
+    _record_macro_policy(
+        config["policy"],
+        env,
+        skills,
+        int(config["interval"]),
+        bool(config["fire_interrupt"]),
+        ctx.run_dir / EPISODE_FILE,
+    )
     ctx.report_progress(1, total=1)
 
 
@@ -233,8 +247,10 @@ def _check_reference(config: dict) -> None:
 
 def _digest_reference(run_dir: Path) -> str:
     """metrics.parquet and scripted.parquet (what collect_results reads), not the recording."""
-    return _digest_of("evaluate_reference/1", [lambda h: _feed_table(h, run_dir / "metrics.parquet"),
-                                               lambda h: _feed_table(h, run_dir / "scripted.parquet")])
+    return _digest_of(
+        "evaluate_reference/1",
+        [lambda h: _feed_table(h, run_dir / "metrics.parquet"), lambda h: _feed_table(h, run_dir / "scripted.parquet")],
+    )
 
 
 evaluate_reference.check_config = _check_reference  # type: ignore[attr-defined]
@@ -251,10 +267,10 @@ def _record_macro_policy(name: str, env, skills: str, interval: int, fire_interr
 
 # ---- the tables --------------------------------------------------------------------------
 
+
 def collect_results(config: dict, seed: int, ctx: RunContext) -> None:
     """runs.parquet and references.parquet of every learner and reference input (labels from
     their spec.json), and skill_quality.parquet of the skills inputs (one block per skills seed)."""
-
 
     skills = {name: d for name, d in sorted(ctx.inputs.items()) if (d / SKILLS_FILE).exists()}
     collect([d for name, d in sorted(ctx.inputs.items()) if name not in skills], results=ctx.run_dir)
@@ -262,7 +278,7 @@ def collect_results(config: dict, seed: int, ctx: RunContext) -> None:
     for name, d in skills.items():
         spec = json.loads((d / "spec.json").read_text())
         table = pd.read_parquet(d / "skill_quality.parquet")
-        table.insert(0, "skills_seed", int(spec["seed"]))   # "seed" is the episodes' stream
+        table.insert(0, "skills_seed", int(spec["seed"]))  # "seed" is the episodes' stream
         quality.append(table)
     if quality:
         write_parquet(ctx.run_dir / "skill_quality.parquet", pd.concat(quality, ignore_index=True))

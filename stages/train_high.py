@@ -27,21 +27,34 @@ from ._common import (
 def hmaddpg_run(profile: Profile, scale: int, seed: int) -> RunSpec:
     """The default h-MADDPG run: interval_sweep's n = 5 point is this run."""
     config = learner_config(profile, "hmaddpg", scale)
-    return STAGE.run(run_name("hmaddpg", scale, seed), TRAIN, config, seed,
-                     inputs={"skills": pretrain_skills.skills_run(profile, seed)})
+    return STAGE.run(
+        run_name("hmaddpg", scale, seed),
+        TRAIN,
+        config,
+        seed,
+        inputs={"skills": pretrain_skills.skills_run(profile, seed)},
+    )
 
 
 def reference_run(stage: Stage, profile: Profile, policy: str, scale: int, seed: int, obstacles: bool) -> RunSpec:
     config = reference_config(profile, policy, scale, obstacles)
     tags = ("obstacles",) if obstacles else ()
-    return stage.run(run_name(policy, scale, seed, *tags), REFERENCE, config, seed,
-                     inputs={"skills": pretrain_skills.skills_run(profile, seed)})
+    return stage.run(
+        run_name(policy, scale, seed, *tags),
+        REFERENCE,
+        config,
+        seed,
+        inputs={"skills": pretrain_skills.skills_run(profile, seed)},
+    )
 
 
 def runs(profile: Profile) -> list[RunSpec]:
-    return ([hmaddpg_run(profile, scale, seed) for scale in SCALES for seed in profile.seeds]
-            + [reference_run(STAGE, profile, policy, scale, seed, obstacles=False)
-               for policy in REFERENCES for scale in SCALES for seed in profile.seeds])
+    return [hmaddpg_run(profile, scale, seed) for scale in SCALES for seed in profile.seeds] + [
+        reference_run(STAGE, profile, policy, scale, seed, obstacles=False)
+        for policy in REFERENCES
+        for scale in SCALES
+        for seed in profile.seeds
+    ]
 
 
 STAGE = Stage("train_high", "1", runs, after=publish_recordings, doc=__doc__.splitlines()[0])

@@ -13,14 +13,31 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-TRAIN = ["train", "--algo", "maddpg", "--scale", "3", "--seed", "0", "--steps", "600", "--num-envs", "8",
-         "--eval-every", "300", "--eval-episodes", "2", "--no-progress"]
+TRAIN = [
+    "train",
+    "--algo",
+    "maddpg",
+    "--scale",
+    "3",
+    "--seed",
+    "0",
+    "--steps",
+    "600",
+    "--num-envs",
+    "8",
+    "--eval-every",
+    "300",
+    "--eval-episodes",
+    "2",
+    "--no-progress",
+]
 
 
 def pipeline(*argv: str, timeout: float = 120) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run([sys.executable, "-m", "pipeline", *argv], capture_output=True, text=True,
-                          timeout=timeout, cwd=ROOT, env=env)
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *argv], capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env
+    )
 
 
 def one_error_line(result: subprocess.CompletedProcess) -> str:
@@ -35,23 +52,27 @@ def one_error_line(result: subprocess.CompletedProcess) -> str:
 
 # ---- bad values -------------------------------------------------------------------------
 
+
 def test_bad_set_value_names_the_flag_and_the_field(tmp_path):
     line = one_error_line(pipeline(*TRAIN, "--set", "lr_actor=abc", "--out", str(tmp_path / "run")))
     assert line == "error: --set lr_actor=abc: DDPGConfig.lr_actor must be a float, got 'abc'"
-    assert not (tmp_path / "run").exists()                     # refused before anything is written
+    assert not (tmp_path / "run").exists()  # refused before anything is written
 
 
-@pytest.mark.parametrize("item, words", [
-    ("nope=1", ["--set nope=1", "unknown", "DDPGConfig", "lr_actor"]),      # lists the known fields
-    ("lr_actor", ["--set lr_actor", "KEY=VALUE"]),
-    ("action_mask=maybe", ["--set action_mask=maybe", "DDPGConfig.action_mask", "bool"]),
-    ("hidden=64,x", ["--set hidden=64,x", "DDPGConfig.hidden", "integers"]),
-    ("lr_actor=5", ["--set lr_actor=5", "DDPGConfig.lr_actor"]),           # out of range (the config's check)
-    ("learner.lr_actor=-1", ["--set learner.lr_actor=-1: DDPGConfig.lr_actor must be in (0, 1], got -1.0"]),
-    ("env.dt=abc", ["--set env.dt=abc: SwarmConfig.dt must be a float, got 'abc'"]),
-    ("env.nope=1", ["--set env.nope=1: unknown key 'env.nope'", "SwarmConfig"]),
-    ("hierarchy.interval=3", ["--set hierarchy.interval=3: TrainConfig.hierarchy is for"]),
-])
+@pytest.mark.parametrize(
+    "item, words",
+    [
+        ("nope=1", ["--set nope=1", "unknown", "DDPGConfig", "lr_actor"]),  # lists the known fields
+        ("lr_actor", ["--set lr_actor", "KEY=VALUE"]),
+        ("action_mask=maybe", ["--set action_mask=maybe", "DDPGConfig.action_mask", "bool"]),
+        ("hidden=64,x", ["--set hidden=64,x", "DDPGConfig.hidden", "integers"]),
+        ("lr_actor=5", ["--set lr_actor=5", "DDPGConfig.lr_actor"]),  # out of range (the config's check)
+        ("learner.lr_actor=-1", ["--set learner.lr_actor=-1: DDPGConfig.lr_actor must be in (0, 1], got -1.0"]),
+        ("env.dt=abc", ["--set env.dt=abc: SwarmConfig.dt must be a float, got 'abc'"]),
+        ("env.nope=1", ["--set env.nope=1: unknown key 'env.nope'", "SwarmConfig"]),
+        ("hierarchy.interval=3", ["--set hierarchy.interval=3: TrainConfig.hierarchy is for"]),
+    ],
+)
 def test_every_refused_set_item_is_one_line_naming_it(tmp_path, item, words):
     line = one_error_line(pipeline(*TRAIN, "--set", item, "--out", str(tmp_path / "run")))
     assert all(w in line for w in words), line
@@ -69,8 +90,9 @@ def test_a_hierarchy_flag_is_refused_for_a_primitive_learner(tmp_path):
 
 
 def test_pretrain_bad_set_value_names_the_field(tmp_path):
-    line = one_error_line(pipeline("pretrain", "--out", str(tmp_path / "p"), "--steps", "600", "--no-progress",
-                                   "--set", "gamma=abc"))
+    line = one_error_line(
+        pipeline("pretrain", "--out", str(tmp_path / "p"), "--steps", "600", "--no-progress", "--set", "gamma=abc")
+    )
     assert line == "error: --set gamma=abc: PretrainConfig.gamma must be a float, got 'abc'"
     line = one_error_line(pipeline("pretrain", "--out", str(tmp_path / "p"), "--set", "env.n_per_team=0"))
     assert line == "error: --set env.n_per_team=0: SwarmConfig.n_per_team must be in [1, 1000], got 0"
@@ -88,6 +110,7 @@ def test_bench_refuses_a_window_that_never_ends():
 
 # ---- paths ------------------------------------------------------------------------------
 
+
 # train() makes its run folder itself (pipeline/training/train.py, not the command's code): this
 # test passes only once train() raises pipeline.core.errors.UserError for an --out that is a file or
 # cannot be made. Until then it fails with the OSError's traceback.
@@ -104,8 +127,19 @@ def test_train_out_that_cannot_be_a_folder(tmp_path, where):
 
 def test_missing_input_files_are_named(tmp_path):
     missing = tmp_path / "missing"
-    line = one_error_line(pipeline("train", "--algo", "hmaddpg", "--scale", "3", "--skills", str(missing / "skills.pt"),
-                                   "--out", str(tmp_path / "run")))
+    line = one_error_line(
+        pipeline(
+            "train",
+            "--algo",
+            "hmaddpg",
+            "--scale",
+            "3",
+            "--skills",
+            str(missing / "skills.pt"),
+            "--out",
+            str(tmp_path / "run"),
+        )
+    )
     assert line == f"error: --skills {missing / 'skills.pt'}: no such file"
     line = one_error_line(pipeline("figures", "--results", str(missing)))
     assert f"{missing / 'runs.parquet'} does not exist" in line
@@ -121,7 +155,7 @@ def test_a_corrupt_table_is_one_error_line(tmp_path):
 
 
 def test_outputs_that_cannot_be_written_are_named_before_the_work(tmp_path):
-    line = one_error_line(pipeline("record", "--out", str(tmp_path)))          # a folder
+    line = one_error_line(pipeline("record", "--out", str(tmp_path)))  # a folder
     assert line == f"error: --out {tmp_path}: is a directory, not an .rrd file"
     blocker = tmp_path / "a_file"
     blocker.write_text("keep me\n")
@@ -129,8 +163,9 @@ def test_outputs_that_cannot_be_written_are_named_before_the_work(tmp_path):
     assert line == f"error: --out {blocker / 'x.rrd'}: {blocker} is a file, not a directory"
     line = one_error_line(pipeline("calibrate", "--episodes", "1", "--out", str(tmp_path)))
     assert line == f"error: --out {tmp_path}: is a directory, not a .csv file"
-    line = one_error_line(pipeline("reproduce", "--profile", "smoke", "--stages-module", "pipeline.engine.toy",
-                                   "--results", str(blocker)))
+    line = one_error_line(
+        pipeline("reproduce", "--profile", "smoke", "--stages-module", "pipeline.engine.toy", "--results", str(blocker))
+    )
     assert line == f"error: --results {blocker}: {blocker} is a file, not a directory"
     assert blocker.read_text() == "keep me\n"
 
@@ -143,28 +178,41 @@ def test_a_replay_table_with_no_runs_is_one_error_line(tmp_path):
 
 # ---- --debug and closed pipes -----------------------------------------------------------
 
+
 def test_debug_shows_the_traceback_of_a_user_error(tmp_path):
     result = pipeline("--debug", *TRAIN, "--set", "lr_actor=abc", "--out", str(tmp_path / "run"))
     assert result.returncode == 1 and "Traceback" in result.stderr
     assert result.stderr.rstrip().endswith(
-        "pipeline.core.errors.ConfigError: --set lr_actor=abc: DDPGConfig.lr_actor must be a float, got 'abc'")
+        "pipeline.core.errors.ConfigError: --set lr_actor=abc: DDPGConfig.lr_actor must be a float, got 'abc'"
+    )
 
 
 def test_status_into_a_closed_pipe_ends_quietly():
     """`status | head -1`: the reader is gone before the command writes (here: at once, so the
     first write fails whatever the pipe's buffer holds)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "pipeline", "status", "--profile", "quick"], cwd=ROOT, env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", "status", "--profile", "quick"],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
     proc.stdout.close()
     _, err = proc.communicate(timeout=120)
-    assert err.decode() == ""                                    # no BrokenPipeError traceback
-    assert proc.returncode == 1                                  # Python's documented status for EPIPE
+    assert err.decode() == ""  # no BrokenPipeError traceback
+    assert proc.returncode == 1  # Python's documented status for EPIPE
 
 
 def test_status_piped_into_head_prints_one_line_and_no_traceback():
-    result = subprocess.run(f"{sys.executable} -m pipeline status --profile paper | head -1", shell=True,
-                            capture_output=True, text=True, timeout=120, cwd=ROOT,
-                            env={**os.environ, "PYTHONPATH": str(ROOT)})
+    result = subprocess.run(
+        f"{sys.executable} -m pipeline status --profile paper | head -1",
+        shell=True,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     assert result.stdout.startswith("status (profile paper") and result.stdout.count("\n") == 1
     assert result.stderr == ""

@@ -14,11 +14,14 @@ pytestmark = pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="co
 
 
 def threads_after(imports: str, **env: str) -> tuple[int, str]:
-    code = (f"import {imports}, os; import numpy as np; np.ones((256, 256), np.float32) @ np.ones((256, 256), np.float32); "
-            "print(len(os.listdir('/proc/self/task')), os.environ.get('OPENBLAS_NUM_THREADS', '-'))")
+    code = (
+        f"import {imports}, os; import numpy as np; np.ones((256, 256), np.float32) @ np.ones((256, 256), np.float32); "
+        "print(len(os.listdir('/proc/self/task')), os.environ.get('OPENBLAS_NUM_THREADS', '-'))"
+    )
     base = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
-    out = subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True,
-                         text=True, check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True, check=True
+    ).stdout.split()
     return int(out[0]), out[1]
 
 
@@ -28,5 +31,5 @@ def test_import_pipeline_leaves_numpy_one_blas_thread():
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="OpenBLAS starts one thread per core")
 def test_without_it_numpy_starts_a_thread_per_core_and_a_chosen_number_is_kept():
-    assert threads_after("numpy")[0] > 1                         # what the cap prevents
+    assert threads_after("numpy")[0] > 1  # what the cap prevents
     assert threads_after("pipeline", OPENBLAS_NUM_THREADS="2") == (2, "2")

@@ -29,5 +29,14 @@ def make_learner(algo: str, cfg: DDPGConfig, env: SwarmConfig, seed: int, **opti
     return cls(cfg, env.n_per_team, obs_dim(env), state_dim(env), cls.action_count, seed, **options)
 
 
-__all__ = ["DDPGConfig", "DDPGLearner", "HIERARCHICAL", "HMADDPG", "HierarchyConfig", "IDDPG", "LEARNERS",
-           "MADDPG", "make_learner"]
+__all__ = [
+    "DDPGConfig",
+    "DDPGLearner",
+    "HIERARCHICAL",
+    "HMADDPG",
+    "HierarchyConfig",
+    "IDDPG",
+    "LEARNERS",
+    "MADDPG",
+    "make_learner",
+]

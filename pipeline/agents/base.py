@@ -100,11 +100,10 @@ class DDPGLearner:
     """How a run gathers this learner's experience: "primitive" (one transition per arena-step)
     or "macro" (one per macro decision); `pipeline.training.collectors` maps it to a class."""
 
-    def __init__(self, cfg: DDPGConfig, n_agents: int, obs_dim: int, state_dim: int,
-                 n_actions: int, seed: int):
+    def __init__(self, cfg: DDPGConfig, n_agents: int, obs_dim: int, state_dim: int, n_actions: int, seed: int):
         self.cfg, self.n, self.n_actions = cfg, n_agents, n_actions
         self.obs_dim, self.state_dim = obs_dim, state_dim
-        with torch.random.fork_rng(devices=[]):        # seeded init, global generator untouched
+        with torch.random.fork_rng(devices=[]):  # seeded init, global generator untouched
             torch.manual_seed(seed)
             self.actor = Actor(obs_dim, n_agents, n_actions, cfg.hidden)
             self.critic = Critic(self.critic_part_dims(), n_agents, cfg.hidden)
@@ -112,8 +111,8 @@ class DDPGLearner:
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)
-        self.generator = torch.Generator().manual_seed(seed)      # Gumbel noise of the updates
-        self.rng = np.random.default_rng([seed, 1])                # exploration while acting
+        self.generator = torch.Generator().manual_seed(seed)  # Gumbel noise of the updates
+        self.rng = np.random.default_rng([seed, 1])  # exploration while acting
         self._eye = torch.eye(n_agents, dtype=torch.bool)[None, :, :, None]
 
     # ---- the hook --------------------------------------------------------------------
@@ -121,8 +120,7 @@ class DDPGLearner:
         """Feature sizes of the parts `critic_input` returns."""
         raise NotImplementedError
 
-    def critic_input(self, obs: torch.Tensor, state: torch.Tensor | None,
-                     joint: torch.Tensor) -> list[torch.Tensor]:
+    def critic_input(self, obs: torch.Tensor, state: torch.Tensor | None, joint: torch.Tensor) -> list[torch.Tensor]:
         """obs [B, n, obs_dim], state [B, n, state_dim], joint [B, n or 1, n, A] -> parts
         [B, n or 1, d_k] whose concatenation is what agent i's critic sees."""
         raise NotImplementedError
@@ -151,15 +149,15 @@ class DDPGLearner:
         self._step(self.actor_opt, self.actor, actor_loss + self.cfg.logit_reg * reg)
         polyak(self.actor, self.actor_target, self.cfg.tau)
         polyak(self.critic, self.critic_target, self.cfg.tau)
-        return {"loss/critic": critic_loss.item(), "loss/actor": actor_loss.item(),
-                "q/mean": q.detach().mean().item()}
+        return {"loss/critic": critic_loss.item(), "loss/actor": actor_loss.item(), "q/mean": q.detach().mean().item()}
 
     def target(self, b: Batch) -> torch.Tensor:
         """y [B, n] = r_i + gamma * (1 - done) * Q'(s'_i, a'_1..a'_n), a'_j ~ target actor (eq. 5)."""
         next_logits = masked_logits(self.actor_target(b.next_obs), self._mask(b.next_action_mask))
         next_action = F.one_hot(gumbel_sample(next_logits, self.generator), self.n_actions).float()
-        q_next = self.critic_target(self._critic_x(b.next_obs, b.next_state, next_action,
-                                                   self._live(b.next_alive), b.state_zeroed))
+        q_next = self.critic_target(
+            self._critic_x(b.next_obs, b.next_state, next_action, self._live(b.next_alive), b.state_zeroed)
+        )
         return b.reward + self.discount(b)[:, None] * q_next
 
     def discount(self, b: Batch) -> torch.Tensor:
@@ -178,19 +176,20 @@ class DDPGLearner:
         critic input (eq. 4), averaged over live agents; and the mean squared logit."""
         live = self._live(b.alive)
         logits = self.actor(b.obs)
-        pi = gumbel_softmax_st(masked_logits(logits, self._mask(b.action_mask)), self.generator,
-                               self.cfg.gumbel_temperature)
+        pi = gumbel_softmax_st(
+            masked_logits(logits, self._mask(b.action_mask)), self.generator, self.cfg.gumbel_temperature
+        )
         replay = self._one_hot(b.action)
-        if self.cfg.death_mask:                 # mask slot j before the [B, n, n, A] joint is built
+        if self.cfg.death_mask:  # mask slot j before the [B, n, n, A] joint is built
             pi, replay = pi * live[..., None], replay * live[..., None]
-        joint = torch.where(self._eye, pi[:, None], replay[:, None])                    # [B, n, n, A]
-        self.critic.requires_grad_(False)       # the actor loss needs no critic weight gradients
+        joint = torch.where(self._eye, pi[:, None], replay[:, None])  # [B, n, n, A]
+        self.critic.requires_grad_(False)  # the actor loss needs no critic weight gradients
         try:
             q_pi = self.critic(self._critic_parts(b.obs, b.state, joint, live, b.state_zeroed))
         finally:
             self.critic.requires_grad_(True)
         n_live = live.sum().clamp(min=1.0)
-        reg = (live[..., None] * logits ** 2).sum() / (n_live * self.n_actions)
+        reg = (live[..., None] * logits**2).sum() / (n_live * self.n_actions)
         return -(live * q_pi).sum() / n_live, reg
 
     def _live(self, alive: torch.Tensor) -> torch.Tensor:
@@ -205,7 +204,7 @@ class DDPGLearner:
         for every agent, or a per-agent joint action [B, n, n, A]; `state_zeroed`: the state
         is already masked (the replay buffer did it, `Batch.state_zeroed`)."""
         if action.dim() == 3:
-            action = action[:, None]                                               # [B, 1, n, A]
+            action = action[:, None]  # [B, 1, n, A]
         if self.cfg.death_mask:
             action = action * live[:, None, :, None]
         return self._critic_parts(obs, state, action, live, state_zeroed)
@@ -228,10 +227,14 @@ class DDPGLearner:
     # ---- persistence -----------------------------------------------------------------
     def state_dict(self) -> dict:
         return {
-            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
-            "actor_target": self.actor_target.state_dict(), "critic_target": self.critic_target.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
-            "generator": self.generator.get_state(), "rng": self.rng.bit_generator.state,
+            "actor": self.actor.state_dict(),
+            "critic": self.critic.state_dict(),
+            "actor_target": self.actor_target.state_dict(),
+            "critic_target": self.critic_target.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(),
+            "critic_opt": self.critic_opt.state_dict(),
+            "generator": self.generator.get_state(),
+            "rng": self.rng.bit_generator.state,
         }
 
     def load_state_dict(self, d: dict) -> None:

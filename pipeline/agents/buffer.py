@@ -37,27 +37,37 @@ STATE_MODES = ("store", "concat", "none")
 class Batch:
     """A minibatch of B transitions with every agent, as float32/bool/long tensors."""
 
-    obs: torch.Tensor               # [B, n, obs_dim]
-    state: torch.Tensor | None      # [B, n, state_dim] (None when the learner needs none)
-    action: torch.Tensor            # [B, n] long
-    action_mask: torch.Tensor       # [B, n, A] bool
-    alive: torch.Tensor             # [B, n] bool
-    reward: torch.Tensor            # [B, n]
-    done: torch.Tensor              # [B] float, 1 = the episode ended with this transition
-    next_obs: torch.Tensor          # [B, n, obs_dim]
+    obs: torch.Tensor  # [B, n, obs_dim]
+    state: torch.Tensor | None  # [B, n, state_dim] (None when the learner needs none)
+    action: torch.Tensor  # [B, n] long
+    action_mask: torch.Tensor  # [B, n, A] bool
+    alive: torch.Tensor  # [B, n] bool
+    reward: torch.Tensor  # [B, n]
+    done: torch.Tensor  # [B] float, 1 = the episode ended with this transition
+    next_obs: torch.Tensor  # [B, n, obs_dim]
     next_state: torch.Tensor | None
     next_action_mask: torch.Tensor  # [B, n, A] bool
-    next_alive: torch.Tensor        # [B, n] bool
+    next_alive: torch.Tensor  # [B, n] bool
     steps: torch.Tensor | None = None  # [B] primitive steps the transition took (macro buffers)
-    state_zeroed: bool = False      # state/next_state already hold zeros where the agent is dead
+    state_zeroed: bool = False  # state/next_state already hold zeros where the agent is dead
 
 
 class ReplayBuffer:
     """Ring of `capacity // num_envs` batched rows of `num_envs` transitions each."""
 
-    def __init__(self, capacity: int, num_envs: int, n_agents: int, obs_dim: int, state_dim: int,
-                 n_actions: int, state: str = "store", dtype: str = "float16", steps: bool = False,
-                 zero_dead_state: bool = False):
+    def __init__(
+        self,
+        capacity: int,
+        num_envs: int,
+        n_agents: int,
+        obs_dim: int,
+        state_dim: int,
+        n_actions: int,
+        state: str = "store",
+        dtype: str = "float16",
+        steps: bool = False,
+        zero_dead_state: bool = False,
+    ):
         if state not in STATE_MODES:
             raise ValueError(f"state must be one of {STATE_MODES}, got {state!r}")
         if capacity < 2 * num_envs:
@@ -66,10 +76,10 @@ class ReplayBuffer:
         self.num_envs, self.n_agents, self.state_mode = num_envs, n_agents, state
         self.zero_dead_state = zero_dead_state and state == "store"
         self.obs_dim, self.state_dim = obs_dim, state_dim
-        self.written = 0                 # batched rows ever added
+        self.written = 0  # batched rows ever added
         shape = (self.rows, num_envs, n_agents)
         fdt = np.dtype(dtype)
-        self.arrays: dict[str, np.ndarray] = {    # np.zeros is lazy: pages cost memory once written
+        self.arrays: dict[str, np.ndarray] = {  # np.zeros is lazy: pages cost memory once written
             "obs": np.zeros(shape + (obs_dim,), fdt),
             "action_mask": np.zeros(shape + (n_actions,), np.bool_),
             "alive": np.zeros(shape, np.bool_),
@@ -79,7 +89,7 @@ class ReplayBuffer:
         }
         if state == "store":
             self.arrays["state"] = np.zeros(shape + (state_dim,), fdt)
-        if steps:                                 # macro transitions: steps each one took
+        if steps:  # macro transitions: steps each one took
             self.arrays["steps"] = np.zeros(shape[:2], np.int16)
         # Flat torch views [rows * E, ...] sharing the numpy memory, for fast gathers.
         self._flat = {k: torch.from_numpy(v.reshape((-1,) + v.shape[2:])) for k, v in self.arrays.items()}
@@ -92,8 +102,9 @@ class ReplayBuffer:
         """Transitions that can be sampled (the newest row waits for its next view)."""
         return max(min(self.written, self.rows) - 1, 0) * self.num_envs
 
-    def add(self, view, action: np.ndarray, reward: np.ndarray, done: np.ndarray,
-            steps: np.ndarray | None = None) -> None:
+    def add(
+        self, view, action: np.ndarray, reward: np.ndarray, done: np.ndarray, steps: np.ndarray | None = None
+    ) -> None:
         """One batched step: the view it acted on, actions [E, n], rewards [E, n], done [E]
         (and, in a buffer made with `steps=True`, the primitive steps [E] it took)."""
         j = self.written % self.rows
@@ -127,18 +138,25 @@ class ReplayBuffer:
 
         obs, next_obs = get("obs", now).float(), get("obs", nxt).float()
         return Batch(
-            obs=obs, state=self._state(now, obs), action=get("action", now).long(),
-            action_mask=get("action_mask", now), alive=get("alive", now), reward=get("reward", now),
-            done=f["done"].index_select(0, now).float(), next_obs=next_obs,
-            next_state=self._state(nxt, next_obs), next_action_mask=get("action_mask", nxt),
+            obs=obs,
+            state=self._state(now, obs),
+            action=get("action", now).long(),
+            action_mask=get("action_mask", now),
+            alive=get("alive", now),
+            reward=get("reward", now),
+            done=f["done"].index_select(0, now).float(),
+            next_obs=next_obs,
+            next_state=self._state(nxt, next_obs),
+            next_action_mask=get("action_mask", nxt),
             next_alive=get("alive", nxt),
             steps=f["steps"].index_select(0, now).long() if "steps" in f else None,
-            state_zeroed=self.zero_dead_state)
+            state_zeroed=self.zero_dead_state,
+        )
 
     def _state(self, idx: torch.Tensor, obs: torch.Tensor) -> torch.Tensor | None:
         if self.state_mode == "store":
             state = self._flat["state"].index_select(0, idx)
-            if self.zero_dead_state:          # x * 1 = x and x * 0 = +-0, in float16 as in float32
+            if self.zero_dead_state:  # x * 1 = x and x * 0 = +-0, in float16 as in float32
                 state.mul_(self._flat["alive"].index_select(0, idx)[..., None])
             return state.float()
         if self.state_mode == "concat":
@@ -150,8 +168,10 @@ class ReplayBuffer:
     def export_rows(self, start: int, stop: int) -> dict[str, np.ndarray]:
         """Copies of batched rows [start, stop) (absolute row numbers still in the ring)."""
         if not (max(0, self.written - self.rows) <= start <= stop <= self.written):
-            raise ValueError(f"rows [{start}, {stop}) are not in the buffer "
-                             f"(it holds [{max(0, self.written - self.rows)}, {self.written}))")
+            raise ValueError(
+                f"rows [{start}, {stop}) are not in the buffer "
+                f"(it holds [{max(0, self.written - self.rows)}, {self.written}))"
+            )
         idx = np.arange(start, stop) % self.rows
         return {k: v[idx] for k, v in self.arrays.items()}
 
@@ -163,8 +183,10 @@ class ReplayBuffer:
         idx = np.arange(start, start + count) % self.rows
         for k, v in arrays.items():
             if v.shape[1:] != self.arrays[k].shape[1:] or v.dtype != self.arrays[k].dtype:
-                raise ValueError(f"buffer field {k!r}: got {v.dtype}{v.shape}, "
-                                 f"expected {self.arrays[k].dtype}(*, {self.arrays[k].shape[1:]})")
+                raise ValueError(
+                    f"buffer field {k!r}: got {v.dtype}{v.shape}, "
+                    f"expected {self.arrays[k].dtype}(*, {self.arrays[k].shape[1:]})"
+                )
             self.arrays[k][idx] = v
         self.written = max(self.written, start + count)
 

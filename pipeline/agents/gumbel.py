@@ -29,8 +29,9 @@ def gumbel_noise(shape, generator: torch.Generator | None = None) -> torch.Tenso
     return -torch.log(-torch.log(u))
 
 
-def gumbel_softmax_st(logits: torch.Tensor, generator: torch.Generator | None = None,
-                      temperature: float = 1.0) -> torch.Tensor:
+def gumbel_softmax_st(
+    logits: torch.Tensor, generator: torch.Generator | None = None, temperature: float = 1.0
+) -> torch.Tensor:
     """[..., A] one-hot sample (forward) carrying the soft sample's gradient (backward).
 
     `logits` must already be masked; a row with every entry -inf is an error of the caller.

@@ -82,8 +82,9 @@ class HMADDPG(MADDPG):
     action_count = NUM_MACROS
     collector = "macro"
 
-    def __init__(self, cfg, n_agents: int, obs_dim: int, state_dim: int, n_actions: int, seed: int,
-                 smdp_discount: bool = False):
+    def __init__(
+        self, cfg, n_agents: int, obs_dim: int, state_dim: int, n_actions: int, seed: int, smdp_discount: bool = False
+    ):
         if n_actions != NUM_MACROS:
             raise ValueError(f"the h-MADDPG high level chooses among {NUM_MACROS} macros, got {n_actions}")
         super().__init__(cfg, n_agents, obs_dim, state_dim, n_actions, seed)

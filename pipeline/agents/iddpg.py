@@ -20,9 +20,8 @@ class IDDPG(DDPGLearner):
     def critic_part_dims(self) -> list[int]:
         return [self.obs_dim, self.n_actions]
 
-    def critic_input(self, obs: torch.Tensor, state: torch.Tensor | None,
-                     joint: torch.Tensor) -> list[torch.Tensor]:
+    def critic_input(self, obs: torch.Tensor, state: torch.Tensor | None, joint: torch.Tensor) -> list[torch.Tensor]:
         """(o_i, a_i): agent i's own slot of its row of the joint action."""
         b, _, n, a = joint.shape
-        own = torch.diagonal(joint.expand(b, n, n, a), dim1=1, dim2=2).transpose(1, 2)   # [B, n, A]
+        own = torch.diagonal(joint.expand(b, n, n, a), dim1=1, dim2=2).transpose(1, 2)  # [B, n, A]
         return [obs, own]

@@ -24,8 +24,7 @@ class MADDPG(DDPGLearner):
     def critic_part_dims(self) -> list[int]:
         return [self.state_dim, self.n * self.n_actions]
 
-    def critic_input(self, obs: torch.Tensor, state: torch.Tensor | None,
-                     joint: torch.Tensor) -> list[torch.Tensor]:
+    def critic_input(self, obs: torch.Tensor, state: torch.Tensor | None, joint: torch.Tensor) -> list[torch.Tensor]:
         """(s_i, a_1, ..., a_n): the joint action flattened in agent order."""
         b, rows, n, a = joint.shape
         return [state, joint.reshape(b, rows, n * a)]

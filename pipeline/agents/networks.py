@@ -30,7 +30,7 @@ class PartsLinear(nn.Module):
         full = nn.Linear(sum(part_dims) + n_agents, out_dim)
         blocks = torch.split(full.weight.detach(), list(part_dims) + [n_agents], dim=1)
         self.weights = nn.ParameterList(nn.Parameter(w.contiguous()) for w in blocks[:-1])
-        self.agent = nn.Parameter(blocks[-1].t().contiguous())      # [n, out]: the one-hot's columns
+        self.agent = nn.Parameter(blocks[-1].t().contiguous())  # [n, out]: the one-hot's columns
         self.bias = nn.Parameter(full.bias.detach().clone())
         self.part_dims = tuple(part_dims)
 

@@ -14,9 +14,8 @@ import numpy as np
 import pandas as pd
 
 from pipeline.analysis.throughput import training_throughput
-from pipeline.env import SwarmBatch, SwarmConfig, parallel_env
+from pipeline.env import SCALES, SwarmBatch, SwarmConfig, parallel_env
 
-SCALES = (3, 5, 10)
 NUM_ENVS = (1, 64, 1024)
 
 

@@ -27,13 +27,16 @@ from pipeline.report.table1 import build_tables
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--results", type=Path, default=Path("results"), help="the results folder (default: results)")
-    p.add_argument("--fig4-recording", type=Path, default=None,
-                   help="the .rrd episode Fig. 4 shows (default: found under --results, "
-                        "see pipeline/report/recording.py)")
+    p.add_argument(
+        "--fig4-recording",
+        type=Path,
+        default=None,
+        help="the .rrd episode Fig. 4 shows (default: found under --results, see pipeline/report/recording.py)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
-    matplotlib.use("Agg")      # files only, also where a display is set
+    matplotlib.use("Agg")  # files only, also where a display is set
     results = Path(args.results)
     if results.exists() and not results.is_dir():
         raise UserError(f"--results {results}: is a file, not a results directory")
@@ -43,16 +46,20 @@ def run(args: argparse.Namespace) -> int:
     except ReportError as err:
         raise UserError(str(err)) from None
     if args.fig4_recording is not None and not args.fig4_recording.is_file():
-        raise UserError(f"--fig4-recording {args.fig4_recording} "
-                        f"{'is a directory' if args.fig4_recording.is_dir() else 'does not exist'}")
+        raise UserError(
+            f"--fig4-recording {args.fig4_recording} "
+            f"{'is a directory' if args.fig4_recording.is_dir() else 'does not exist'}"
+        )
     built = build_figures(runs, refs, results / "figures", results=results, fig4_recording=args.fig4_recording)
     paths = built.paths + build_tables(runs, refs, results / "tables")
-    try:        # the generated tables of REPORT.md, TABLES.md and the README, from the tables just written
+    try:  # the generated tables of REPORT.md, TABLES.md and the README, from the tables just written
         paths += write_report(results)
     except ReportError as err:
         raise UserError(str(err)) from None
     for warning in built.warnings:
         print(f"warning: {warning}", file=sys.stderr)
-    print(f"wrote {len(paths)} files from {results / 'runs.parquet'} ({len(runs)} rows): "
-          f"{results / 'figures'}/, {results / 'tables'}/")
+    print(
+        f"wrote {len(paths)} files from {results / 'runs.parquet'} ({len(runs)} rows): "
+        f"{results / 'figures'}/, {results / 'tables'}/"
+    )
     return 0

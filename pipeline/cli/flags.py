@@ -44,8 +44,13 @@ def field_docs(cls: type) -> dict[str, str]:
         tree = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0]
         body = tree.body if isinstance(tree, ast.ClassDef) else []
         for node, after in zip(body, body[1:]):
-            if (isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name) and isinstance(after, ast.Expr)
-                    and isinstance(after.value, ast.Constant) and isinstance(after.value.value, str)):
+            if (
+                isinstance(node, ast.AnnAssign)
+                and isinstance(node.target, ast.Name)
+                and isinstance(after, ast.Expr)
+                and isinstance(after.value, ast.Constant)
+                and isinstance(after.value.value, str)
+            ):
                 docs[node.target.id] = " ".join(after.value.value.split())
     return docs
 
@@ -96,12 +101,18 @@ def add_flags(parser: Any, root: Any, flags: tuple[Flag, ...]) -> None:
 
 def add_set(parser: Any, example: str) -> None:
     """The repeatable `--set KEY=VALUE` of a command's config (dotted keys)."""
-    parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                        help=f"override any config field by its dotted key, e.g. --set {example} (repeatable)")
+    parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help=f"override any config field by its dotted key, e.g. --set {example} (repeatable)",
+    )
 
 
-def changes(args: argparse.Namespace, root: Any, flags: tuple[Flag, ...],
-            alias: Callable[[str], str] = str) -> tuple[dict, dict]:
+def changes(
+    args: argparse.Namespace, root: Any, flags: tuple[Flag, ...], alias: Callable[[str], str] = str
+) -> tuple[dict, dict]:
     """(dotted key -> value, dotted key -> label for errors) of the flags given, then of
     --set (its keys through `alias`), which wins."""
     values, labels = {}, {}

@@ -23,8 +23,13 @@ from pipeline.training.pretrain import PretrainConfig, pretrain
 
 DEFAULTS = PretrainConfig()
 FLAGS = (
-    Flag("steps"), Flag("seed"), Flag("env.n_per_team", "--scale", "UAVs per team of the training arenas"),
-    Flag("env.obstacles"), Flag("num_envs"), Flag("interval"), Flag("threads"),
+    Flag("steps"),
+    Flag("seed"),
+    Flag("env.n_per_team", "--scale", "UAVs per team of the training arenas"),
+    Flag("env.obstacles"),
+    Flag("num_envs"),
+    Flag("interval"),
+    Flag("threads"),
 )
 
 
@@ -32,8 +37,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--out", required=True, help="output folder")
     add_flags(p, DEFAULTS, FLAGS)
     # not a plain field: 0 skips the report (the config then keeps 1)
-    p.add_argument("--quality-episodes", type=int, default=DEFAULTS.quality_episodes,
-                   help=f"episodes of the quality report (0: skip it; default: {DEFAULTS.quality_episodes})")
+    p.add_argument(
+        "--quality-episodes",
+        type=int,
+        default=DEFAULTS.quality_episodes,
+        help=f"episodes of the quality report (0: skip it; default: {DEFAULTS.quality_episodes})",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_set(p, "gamma=0.95")
 
@@ -55,7 +64,10 @@ def run(args: argparse.Namespace) -> int:
     if table is not None:
         cols = ["low_level", "macro", "r_int", "dist_change_m", "reached", "hits", "died"]
         with pd.option_context("display.width", 200, "display.precision", 3):
-            print(table[~table.obstacles][cols].pivot(index="macro", columns="low_level",
-                                                      values=["r_int", "reached", "hits"]).to_string())
+            print(
+                table[~table.obstacles][cols]
+                .pivot(index="macro", columns="low_level", values=["r_int", "reached", "hits"])
+                .to_string()
+            )
         print(f"quality table: {args.out}/skill_quality.parquet")
     return 0

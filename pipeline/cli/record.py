@@ -12,11 +12,14 @@ from pipeline.record.episode import make_policy, play_episode, policy_names, wri
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
 
-
     p.add_argument("--scale", type=int, default=3, help="UAVs per team (the paper: 3, 5, 10)")
     p.add_argument("--obstacles", action="store_true", help="place the obstacle discs")
-    p.add_argument("--policy", choices=policy_names(), default="heuristic",
-                   help="red team policy (random: uniform over available actions)")
+    p.add_argument(
+        "--policy",
+        choices=policy_names(),
+        default="heuristic",
+        help="red team policy (random: uniform over available actions)",
+    )
     p.add_argument("--enemy", choices=sorted(ENEMY_POLICIES), default="heuristic", help="blue team policy")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--arena", type=int, default=0, help="replay this arena of a batch under --seed")
@@ -26,7 +29,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
 
-
     for flag, value in (("--seed", args.seed), ("--arena", args.arena)):
         if value < 0:
             raise UserError(f"{flag} must be >= 0, got {value}")
@@ -35,7 +37,7 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as e:
         raise UserError(str(e)) from None
     out = args.out or default_out(args)
-    if out.is_dir():                  # refused before the episode is played
+    if out.is_dir():  # refused before the episode is played
         raise UserError(f"--out {out}: is a directory, not an .rrd file")
     trace = play_episode(cfg, make_policy(cfg, args.policy, args.seed), args.seed, arena=args.arena)
     try:
@@ -43,8 +45,7 @@ def run(args: argparse.Namespace) -> int:
     except UserError as err:
         raise UserError(f"--out {out}: " + str(err).removeprefix(f"cannot write {out}: ")) from None
     verdict = {1: "red wins", 0: "draw", -1: "blue wins"}[trace.outcome]
-    print(f"wrote {out}: {trace.length} steps, {verdict} "
-          f"(red lost {trace.red_lost}, blue lost {trace.blue_lost})")
+    print(f"wrote {out}: {trace.length} steps, {verdict} (red lost {trace.red_lost}, blue lost {trace.blue_lost})")
     print(f"open it with: rerun {out}")
     return 0
 

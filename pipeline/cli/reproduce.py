@@ -26,29 +26,56 @@ DEFAULT_RESULTS = Path("results")
 
 
 def add_common_arguments(p: argparse.ArgumentParser, profile_default: str = "paper") -> None:
-    p.add_argument("--profile", default=profile_default, metavar="{" + ",".join(PROFILES) + "}",
-                   help=f"budgets: {', '.join(PROFILES)} (default {profile_default})")
-    p.add_argument("--stages", nargs="+", metavar="STAGE",
-                   help="only these stages (and the runs they consume); default every stage")
-    p.add_argument("--runs", nargs="+", metavar="PATTERN",
-                   help="only the runs whose stage/name matches one of these shell patterns (and the runs "
-                        "they consume), e.g. 'obstacles/iddpg_*'; the keys stay the full graph's")
+    p.add_argument(
+        "--profile",
+        default=profile_default,
+        metavar="{" + ",".join(PROFILES) + "}",
+        help=f"budgets: {', '.join(PROFILES)} (default {profile_default})",
+    )
+    p.add_argument(
+        "--stages",
+        nargs="+",
+        metavar="STAGE",
+        help="only these stages (and the runs they consume); default every stage",
+    )
+    p.add_argument(
+        "--runs",
+        nargs="+",
+        metavar="PATTERN",
+        help="only the runs whose stage/name matches one of these shell patterns (and the runs "
+        "they consume), e.g. 'obstacles/iddpg_*'; the keys stay the full graph's",
+    )
     p.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help="results directory (default results/)")
-    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a config value in every run that has KEY (dotted for nested keys, "
-                        "a budget key changes the budget); repeatable")
-    p.add_argument("--stages-module", default=DEFAULT_REGISTRY, metavar="MODULE",
-                   help="the module whose ALL lists the stages (default: stages)")
+    p.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config value in every run that has KEY (dotted for nested keys, "
+        "a budget key changes the budget); repeatable",
+    )
+    p.add_argument(
+        "--stages-module",
+        default=DEFAULT_REGISTRY,
+        metavar="MODULE",
+        help="the module whose ALL lists the stages (default: stages)",
+    )
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_common_arguments(p)
-    p.add_argument("--executor", choices=("local", "ray"), default="local",
-                   help="local process pool (default) or a Ray cluster")
-    p.add_argument("--jobs", type=int, default=None,
-                   help="runs at once (default: the CPUs of this machine, or of the Ray cluster)")
-    p.add_argument("--ray-address", default=None,
-                   help="Ray cluster to join ('auto' for the running one); default starts a local Ray")
+    p.add_argument(
+        "--executor", choices=("local", "ray"), default="local", help="local process pool (default) or a Ray cluster"
+    )
+    p.add_argument(
+        "--jobs", type=int, default=None, help="runs at once (default: the CPUs of this machine, or of the Ray cluster)"
+    )
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        help="Ray cluster to join ('auto' for the running one); default starts a local Ray",
+    )
     p.add_argument("--keep-checkpoints", action="store_true", help="keep ckpt/ of finished runs")
 
 
@@ -78,9 +105,8 @@ def run(args: argparse.Namespace) -> int:
         plan = graph.build_plan(stages, profile, args.stages, args.runs)
         graph.check_configs(plan)
         if args.executor == "ray":
-
             _import_ray()
-    except (ValueError, RuntimeError) as err:     # build_plan's and check_configs' refusals, a missing Ray
+    except (ValueError, RuntimeError) as err:  # build_plan's and check_configs' refusals, a missing Ray
         raise UserError(str(err)) from None
 
     def executor():
@@ -89,8 +115,9 @@ def run(args: argparse.Namespace) -> int:
 
     command = "python -m pipeline " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
-        summary = graph.execute(plan, args.results, executor, args.jobs, command=command,
-                                keep_checkpoints=args.keep_checkpoints)
+        summary = graph.execute(
+            plan, args.results, executor, args.jobs, command=command, keep_checkpoints=args.keep_checkpoints
+        )
     except RuntimeError as err:  # the results lock, a missing Ray
         raise UserError(str(err)) from None
     return summary.exit_code

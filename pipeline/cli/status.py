@@ -51,8 +51,7 @@ def run(args: argparse.Namespace) -> int:
         tally = {s: sum(states[k].state == s for k in keys) for s in ("done", "partial", "missing")}
         return ", ".join(f"{n} {s}" for s, n in tally.items())
 
-    out.write(f"status (profile {profile.name}, {args.results}/cache): {len(plan.runs)} runs: "
-              f"{counts(plan.runs)}\n")
+    out.write(f"status (profile {profile.name}, {args.results}/cache): {len(plan.runs)} runs: {counts(plan.runs)}\n")
     width = max((len(plan.runs[k].name) for keys in plan.declared.values() for k in keys), default=0)
     for stage_name, keys in plan.declared.items():
         out.write(f"\n{stage_name}: {len(keys)} runs: {counts(keys)}\n")
@@ -64,8 +63,10 @@ def run(args: argparse.Namespace) -> int:
             out.write(f"  {st.state:<8} {plan.runs[key].name:<{width}}  {key}  {detail}".rstrip() + "\n")
     rebuild = sum(states[k].rebuild for k in plan.runs)
     if rebuild:
-        out.write(f"\n{rebuild} corrupt or stale run(s): the next reproduce moves each to "
-                  f"{args.results}/quarantine/<key>-<n>/ and runs it again from nothing\n")
+        out.write(
+            f"\n{rebuild} corrupt or stale run(s): the next reproduce moves each to "
+            f"{args.results}/quarantine/<key>-<n>/ and runs it again from nothing\n"
+        )
     out.write("\n" + _time_summary(plan, states, args.results) + "\n")
     return 0
 
@@ -76,6 +77,8 @@ def _time_summary(plan, states, results) -> str:
     run_seconds = sum(st.seconds or 0.0 for st in done)
     logged = invocations(results, plan.profile.name)
     wall = sum(inv.seconds for inv in logged)
-    return (f"time: {clock(wall)} of wall time in {len(logged)} reproduce invocation(s) logged in "
-            f"{log_dir(results, plan.profile.name)}/; {clock(run_seconds)} of run time in the "
-            f"{len(done)} done runs")
+    return (
+        f"time: {clock(wall)} of wall time in {len(logged)} reproduce invocation(s) logged in "
+        f"{log_dir(results, plan.profile.name)}/; {clock(run_seconds)} of run time in the "
+        f"{len(done)} done runs"
+    )

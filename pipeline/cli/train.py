@@ -28,16 +28,31 @@ DEFAULTS = TrainConfig()
 FLAGS = (
     Flag("algo", required=True),
     Flag("env.n_per_team", "--scale", "UAVs per team", choices=(3, 5, 10), required=True),
-    Flag("env.obstacles"), Flag("seed"), Flag("steps"), Flag("num_envs"), Flag("eval_every"),
-    Flag("eval_episodes"), Flag("ckpt_every"), Flag("threads"),
-    Flag("env.state_mode", "--state"), Flag("env.enemy"),
-    Flag("learner.action_mask"), Flag("learner.death_mask"), Flag("record"), Flag("keep_checkpoint"),
+    Flag("env.obstacles"),
+    Flag("seed"),
+    Flag("steps"),
+    Flag("num_envs"),
+    Flag("eval_every"),
+    Flag("eval_episodes"),
+    Flag("ckpt_every"),
+    Flag("threads"),
+    Flag("env.state_mode", "--state"),
+    Flag("env.enemy"),
+    Flag("learner.action_mask"),
+    Flag("learner.death_mask"),
+    Flag("record"),
+    Flag("keep_checkpoint"),
 )
 HIERARCHY_FLAGS = (
-    Flag("hierarchy.skills", help="pretrained skills.pt (`python -m pipeline pretrain`); "
-                                  "without it the scripted low level flies the macros"),
-    Flag("hierarchy.interval"), Flag("hierarchy.fire_interrupt"), Flag("hierarchy.smdp_discount"),
-    Flag("hierarchy.reward"), Flag("hierarchy.obstacle_guard"),
+    Flag(
+        "hierarchy.skills",
+        help="pretrained skills.pt (`python -m pipeline pretrain`); without it the scripted low level flies the macros",
+    ),
+    Flag("hierarchy.interval"),
+    Flag("hierarchy.fire_interrupt"),
+    Flag("hierarchy.smdp_discount"),
+    Flag("hierarchy.reward"),
+    Flag("hierarchy.obstacle_guard"),
 )
 TOP = tuple(f.name for f in dataclasses.fields(TrainConfig))
 LEARNER = tuple(f.name for f in dataclasses.fields(DDPGConfig))
@@ -59,9 +74,11 @@ def _learner_alias(key: str) -> str:
 def _check_bare_keys(items: list[str]) -> None:
     for key, text in split_set(items).items():
         if "." not in key and key not in TOP + LEARNER:
-            raise ConfigError(f"--set {key}={text}: unknown key {key!r}: not a TrainConfig field ({', '.join(TOP)}) "
-                              f"nor a DDPGConfig one ({', '.join(LEARNER)}), which --set takes bare too; "
-                              f"nested keys are dotted, e.g. env.dt, hierarchy.interval")
+            raise ConfigError(
+                f"--set {key}={text}: unknown key {key!r}: not a TrainConfig field ({', '.join(TOP)}) "
+                f"nor a DDPGConfig one ({', '.join(LEARNER)}), which --set takes bare too; "
+                f"nested keys are dotted, e.g. env.dt, hierarchy.interval"
+            )
 
 
 def config_from(args: argparse.Namespace) -> TrainConfig:
@@ -75,8 +92,9 @@ def config_from(args: argparse.Namespace) -> TrainConfig:
         raise UserError(f"{'/'.join(extra)} is for --algo {'/'.join(HIERARCHICAL)}, not {algo}")
     skills = values.get("hierarchy.skills")
     if isinstance(skills, str) and labels["hierarchy.skills"].startswith("--skills") and not Path(skills).is_file():
-        raise UserError(f"--skills {skills}: "
-                        f"{'is a directory, not a skills.pt' if Path(skills).is_dir() else 'no such file'}")
+        raise UserError(
+            f"--skills {skills}: {'is a directory, not a skills.pt' if Path(skills).is_dir() else 'no such file'}"
+        )
     return train_config(algo, values, labels)
 
 
@@ -84,6 +102,8 @@ def run(args: argparse.Namespace) -> int:
     cfg = config_from(args)
     table = train(cfg, args.out, progress=not args.no_progress)
     last, n = table.iloc[-1], cfg.env.n_per_team
-    print(f"{cfg.algo} {n}v{n} seed {cfg.seed}: {int(last.env_steps)} env steps, "
-          f"win rate {last.win_rate:.2f} (best {table.win_rate.max():.2f}); table {args.out}/eval.parquet")
+    print(
+        f"{cfg.algo} {n}v{n} seed {cfg.seed}: {int(last.env_steps)} env steps, "
+        f"win rate {last.win_rate:.2f} (best {table.win_rate.max():.2f}); table {args.out}/eval.parquet"
+    )
     return 0

@@ -40,8 +40,12 @@ def save(obj: Any, path: str | os.PathLike) -> None:
     buf = io.BytesIO()
     torch.save(obj, buf)
     payload = buf.getbuffer()
-    frame = {"format": FORMAT, "length": len(payload), "sha256": hashlib.sha256(payload).hexdigest(),
-             "payload": torch.frombuffer(payload, dtype=torch.uint8)}
+    frame = {
+        "format": FORMAT,
+        "length": len(payload),
+        "sha256": hashlib.sha256(payload).hexdigest(),
+        "payload": torch.frombuffer(payload, dtype=torch.uint8),
+    }
     atomic_write(Path(path), lambda f: torch.save(frame, f))
 
 
@@ -52,14 +56,18 @@ def load(path: str | os.PathLike) -> Any:
         frame = torch.load(path, weights_only=True)
     except Exception as exc:  # truncated zip, bad pickle, unreadable file
         raise CheckpointError(f"checkpoint {path} is corrupt or truncated: cannot be read ({exc})") from exc
-    if (not isinstance(frame, dict) or frame.get("format") != FORMAT
-            or not {"length", "sha256", "payload"} <= frame.keys()
-            or not isinstance(frame["payload"], torch.Tensor)):
+    if (
+        not isinstance(frame, dict)
+        or frame.get("format") != FORMAT
+        or not {"length", "sha256", "payload"} <= frame.keys()
+        or not isinstance(frame["payload"], torch.Tensor)
+    ):
         raise CheckpointError(f"checkpoint {path} is not a {FORMAT} file")
     payload = frame["payload"].numpy().tobytes()
     if len(payload) != frame["length"]:
-        raise CheckpointError(f"checkpoint {path} is corrupt: payload has {len(payload)} bytes, "
-                              f"header says {frame['length']}")
+        raise CheckpointError(
+            f"checkpoint {path} is corrupt: payload has {len(payload)} bytes, header says {frame['length']}"
+        )
     if hashlib.sha256(payload).hexdigest() != frame["sha256"]:
         raise CheckpointError(f"checkpoint {path} is corrupt: SHA-256 of the payload does not match")
     try:

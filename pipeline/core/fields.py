@@ -69,13 +69,25 @@ class Bounds:
     def holds(self, value: Any) -> bool:
         if self.choices is not None:
             return value in self.choices
-        return not ((self.gt is not None and not value > self.gt) or (self.ge is not None and not value >= self.ge)
-                    or (self.lt is not None and not value < self.lt) or (self.le is not None and not value <= self.le))
+        return not (
+            (self.gt is not None and not value > self.gt)
+            or (self.ge is not None and not value >= self.ge)
+            or (self.lt is not None and not value < self.lt)
+            or (self.le is not None and not value <= self.le)
+        )
 
 
-def bounded(default: Any = dataclasses.MISSING, *, gt: float | None = None, ge: float | None = None,
-            lt: float | None = None, le: float | None = None, choices: Iterable | None = None,
-            default_factory: Any = dataclasses.MISSING, omit_default: bool = False) -> Any:
+def bounded(
+    default: Any = dataclasses.MISSING,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    choices: Iterable | None = None,
+    default_factory: Any = dataclasses.MISSING,
+    omit_default: bool = False,
+) -> Any:
     """A dataclass field whose value must satisfy the bounds (each element, for a tuple);
     `omit_default` leaves it out of `to_dict` while it holds its default (module docstring)."""
     metadata = {_KEY: Bounds(gt, ge, lt, le, None if choices is None else tuple(choices)), _OMIT: omit_default}
@@ -117,6 +129,7 @@ def config_class(kind: Any) -> type | None:
 
 
 # ---- the validator --------------------------------------------------------------------
+
 
 def _type_error(value: Any, kind: Any) -> str | None:
     """Why `value` is not of annotation `kind`, or None when it is (or `kind` is not ours)."""
@@ -198,17 +211,21 @@ def strict_init(cls: type) -> type:
 
 # ---- dicts ----------------------------------------------------------------------------
 
+
 def from_dict(cls: type, values: Any, prefix: str = "") -> Any:
     """`cls` from a mapping (JSON, the command line), nested configs from nested mappings;
     missing keys take their defaults, an unknown key is a ConfigError naming its dotted path."""
     if not isinstance(values, Mapping):
-        raise ConfigError(f"{prefix.rstrip('.') or cls.__name__}: expected a mapping of {cls.__name__} fields, "
-                          f"got {type(values).__name__}")
+        raise ConfigError(
+            f"{prefix.rstrip('.') or cls.__name__}: expected a mapping of {cls.__name__} fields, "
+            f"got {type(values).__name__}"
+        )
     names = [f.name for f in dataclasses.fields(cls) if f.init]
     unknown = sorted(set(values) - set(names))
     if unknown:
-        raise ConfigError(f"unknown {cls.__name__} field(s): {', '.join(prefix + k for k in unknown)} "
-                          f"(known: {', '.join(names)})")
+        raise ConfigError(
+            f"unknown {cls.__name__} field(s): {', '.join(prefix + k for k in unknown)} (known: {', '.join(names)})"
+        )
     kinds = field_types(cls)
     kwargs = {}
     for name, value in values.items():
@@ -260,6 +277,7 @@ class Config:
 
 
 # ---- overrides: --set key=value -------------------------------------------------------
+
 
 def split_set(items: Iterable[str] | None) -> dict[str, str]:
     """`["learner.lr_actor=1e-4", ...]` -> {"learner.lr_actor": "1e-4"}, the values as typed;

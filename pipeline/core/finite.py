@@ -23,8 +23,10 @@ class TrainingDiverged(UserError, RuntimeError):
 def check_finite_metrics(metrics: dict[str, float], env_steps: int, update: int) -> None:
     for name, value in metrics.items():
         if not math.isfinite(value):
-            raise TrainingDiverged(f"training diverged at env step {env_steps} (update {update}): {name} is {value}; "
-                                   f"the run is stopped and not marked done")
+            raise TrainingDiverged(
+                f"training diverged at env step {env_steps} (update {update}): {name} is {value}; "
+                f"the run is stopped and not marked done"
+            )
 
 
 def check_finite_weights(state: dict, env_steps: int) -> None:
@@ -38,6 +40,8 @@ def check_finite_weights(state: dict, env_steps: int) -> None:
         elif isinstance(item, (list, tuple)):
             stack.extend((f"{path}[{i}]", v) for i, v in reversed(list(enumerate(item))))
         elif isinstance(item, torch.Tensor) and item.is_floating_point() and not bool(torch.isfinite(item).all()):
-            raise TrainingDiverged(f"training diverged by env step {env_steps}: tensor {path} holds "
-                                   f"{int((~torch.isfinite(item)).sum())} non-finite value(s); "
-                                   f"the run is stopped and not marked done")
+            raise TrainingDiverged(
+                f"training diverged by env step {env_steps}: tensor {path} holds "
+                f"{int((~torch.isfinite(item)).sum())} non-finite value(s); "
+                f"the run is stopped and not marked done"
+            )

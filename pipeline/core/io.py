@@ -34,7 +34,7 @@ def atomic_write(path: str | os.PathLike, write: Callable[[BinaryIO], object]) -
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    fd = os.open(path.parent, os.O_RDONLY)   # make the rename itself durable
+    fd = os.open(path.parent, os.O_RDONLY)  # make the rename itself durable
     try:
         os.fsync(fd)
     finally:
@@ -58,8 +58,23 @@ def sha256_file(path: str | os.PathLike) -> str:
 
 # A column is a timing (wall-clock) value when one of its name's words is one of these, or
 # when it ends in a seconds unit ("_s", "_sec", "_secs"; rates such as "env_steps_per_s" too).
-TIMING_WORDS = frozenset({"time", "times", "timing", "timestamp", "wall", "clock", "seconds", "secs",
-                          "sec", "duration", "elapsed", "runtime", "walltime"})
+TIMING_WORDS = frozenset(
+    {
+        "time",
+        "times",
+        "timing",
+        "timestamp",
+        "wall",
+        "clock",
+        "seconds",
+        "secs",
+        "sec",
+        "duration",
+        "elapsed",
+        "runtime",
+        "walltime",
+    }
+)
 _TIMING_UNIT = re.compile(r"_(s|sec|secs)$")
 
 
@@ -76,7 +91,7 @@ def timing_columns(columns) -> list:
 
 
 LOCK_FILE = ".lock"
-_held: dict[str, list] = {}    # realpath of a folder -> [fd, depth] for the locks this process holds
+_held: dict[str, list] = {}  # realpath of a folder -> [fd, depth] for the locks this process holds
 
 
 class FolderBusy(UserError, RuntimeError):
@@ -105,8 +120,9 @@ def folder_lock(folder: str | os.PathLike):
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
         os.close(fd)
-        raise FolderBusy(f"{folder} is in use by another running process (its {LOCK_FILE} is held); "
-                         f"wait for it to finish") from None
+        raise FolderBusy(
+            f"{folder} is in use by another running process (its {LOCK_FILE} is held); wait for it to finish"
+        ) from None
     _held[real] = [fd, 1]
     try:
         yield

@@ -21,7 +21,7 @@ from pipeline.core.errors import UserError
 from pipeline.core.io import folder_lock
 
 CONFIG_FILE = "config.json"
-SPEC_FILE = "spec.json"        # written by pipeline.engine.cache.prepare
+SPEC_FILE = "spec.json"  # written by pipeline.engine.cache.prepare
 
 
 def _read_json(path: Path) -> dict:
@@ -51,19 +51,23 @@ def check_folder(out: Path, same_config: Callable[[dict], bool], run_fn: str) ->
         return
     if (out / CONFIG_FILE).exists():
         if not same_config(_read_json(out / CONFIG_FILE)):
-            raise UserError(f"{out}: holds a run of a different configuration ({CONFIG_FILE}); "
-                            f"use another --out, or the same options to resume it")
+            raise UserError(
+                f"{out}: holds a run of a different configuration ({CONFIG_FILE}); "
+                f"use another --out, or the same options to resume it"
+            )
         return
     if (out / SPEC_FILE).exists():
         spec = _read_json(out / SPEC_FILE)
         config, seed = spec.get("config"), spec.get("seed")
-        if (str(spec.get("fn", "")).rsplit(":", 1)[-1] == run_fn and isinstance(config, dict)
-                and same_config({**config, "seed": seed})):
+        if (
+            str(spec.get("fn", "")).rsplit(":", 1)[-1] == run_fn
+            and isinstance(config, dict)
+            and same_config({**config, "seed": seed})
+        ):
             return
         raise UserError(f"{out}: the pipeline prepared this folder for another run ({SPEC_FILE}); use another --out")
     shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
-    raise UserError(f"{out}: is not empty and is not a run folder (it holds {shown}); "
-                    f"give --out a new or empty folder")
+    raise UserError(f"{out}: is not empty and is not a run folder (it holds {shown}); give --out a new or empty folder")
 
 
 @contextlib.contextmanager

@@ -18,6 +18,20 @@ from pipeline.engine.profiles import BUDGET_KEYS, PROFILES, Profile, get_profile
 from pipeline.engine.spec import RunSpec, Stage, StageContext, load_stages
 
 __all__ = [
-    "BUDGET_KEYS", "PROFILES", "Plan", "Profile", "RunContext", "RunSpec", "Stage", "StageContext", "Summary",
-    "build_plan", "check_configs", "execute", "get_profile", "load_stages", "plan_status", "reproduce",
+    "BUDGET_KEYS",
+    "PROFILES",
+    "Plan",
+    "Profile",
+    "RunContext",
+    "RunSpec",
+    "Stage",
+    "StageContext",
+    "Summary",
+    "build_plan",
+    "check_configs",
+    "execute",
+    "get_profile",
+    "load_stages",
+    "plan_status",
+    "reproduce",
 ]

@@ -51,9 +51,9 @@ from pipeline.engine.spec import RunSpec, canonical_json, resolve
 SPEC, PROGRESS, LOG, DONE, CKPT = "spec.json", "progress.json", "run.log", "DONE", "ckpt"
 RESERVED = frozenset({SPEC, PROGRESS, LOG, DONE, CKPT})
 CACHE_DIR = "cache"
-QUARANTINE_DIR = "quarantine"       # <results>/quarantine/<key>-<n>/: corrupt or stale runs, moved aside
-DONE_FORMAT = 2                     # 2: "digest" and "inputs" (format 1 DONEs still read)
-INPUT_DIGESTS = "input_digests"     # spec.json: the inputs' digests when the run started
+QUARANTINE_DIR = "quarantine"  # <results>/quarantine/<key>-<n>/: corrupt or stale runs, moved aside
+DONE_FORMAT = 2  # 2: "digest" and "inputs" (format 1 DONEs still read)
+INPUT_DIGESTS = "input_digests"  # spec.json: the inputs' digests when the run started
 
 
 def cache_root(results: str | os.PathLike) -> Path:
@@ -101,8 +101,7 @@ def output_files(rdir: Path) -> list[str]:
 
 
 def manifest(rdir: Path) -> dict[str, dict[str, Any]]:
-    return {rel: {"size": (rdir / rel).stat().st_size, "sha256": sha256_file(rdir / rel)}
-            for rel in output_files(rdir)}
+    return {rel: {"size": (rdir / rel).stat().st_size, "sha256": sha256_file(rdir / rel)} for rel in output_files(rdir)}
 
 
 @dataclass(frozen=True)
@@ -113,9 +112,9 @@ class RunState:
     reason: str = ""
     env_steps: int | None = None
     total: int | None = None
-    seconds: float | None = None      # a done run: how long its last attempt took (DONE)
-    rebuild: bool = False             # partial with a DONE that fails the check: quarantine, run afresh
-    done: dict | None = field(default=None, repr=False, compare=False)   # a done run: its parsed DONE
+    seconds: float | None = None  # a done run: how long its last attempt took (DONE)
+    rebuild: bool = False  # partial with a DONE that fails the check: quarantine, run afresh
+    done: dict | None = field(default=None, repr=False, compare=False)  # a done run: its parsed DONE
 
 
 def read_progress(rdir: Path) -> dict[str, Any]:
@@ -152,11 +151,15 @@ def inspect(rdir: Path, key: str | None = None, verify: bool = True) -> RunState
     missing = sorted(set(files) - set(on_disk))
     extra = sorted(set(on_disk) - set(files))
     if missing:
-        return partial(f"corrupt: output {missing[0]!r} listed in DONE is missing" +
-                       (f" (and {len(missing) - 1} more)" if len(missing) > 1 else ""))
+        return partial(
+            f"corrupt: output {missing[0]!r} listed in DONE is missing"
+            + (f" (and {len(missing) - 1} more)" if len(missing) > 1 else "")
+        )
     if extra:
-        return partial(f"corrupt: output {extra[0]!r} is not in DONE's manifest" +
-                       (f" (and {len(extra) - 1} more)" if len(extra) > 1 else ""))
+        return partial(
+            f"corrupt: output {extra[0]!r} is not in DONE's manifest"
+            + (f" (and {len(extra) - 1} more)" if len(extra) > 1 else "")
+        )
     for rel, entry in files.items():
         path = rdir / rel
         if path.stat().st_size != entry.get("size"):
@@ -167,12 +170,13 @@ def inspect(rdir: Path, key: str | None = None, verify: bool = True) -> RunState
 
 
 def status(spec: RunSpec, results: str | os.PathLike, verify: bool = True) -> str:
-    """"done", "partial" or "missing" for a spec under `results` (its own files only; see
+    """ "done", "partial" or "missing" for a spec under `results` (its own files only; see
     `graph.plan_status` for the inputs' digests)."""
     return inspect(run_dir(results, spec), spec.key(), verify).state
 
 
 # ---- digests ------------------------------------------------------------------------------
+
 
 def manifest_hash(files: dict[str, dict[str, Any]]) -> str:
     """One hash of a DONE manifest (names, sizes, sha256s): equal iff the files are."""
@@ -181,8 +185,10 @@ def manifest_hash(files: dict[str, dict[str, Any]]) -> str:
 
 def default_digest(files: dict[str, dict[str, Any]]) -> str:
     """The digest of a run whose function declares none: the sha256s of its outputs."""
-    return "files:" + hashlib.sha256(canonical_json({rel: e.get("sha256") for rel, e in files.items()})
-                                     .encode()).hexdigest()
+    return (
+        "files:"
+        + hashlib.sha256(canonical_json({rel: e.get("sha256") for rel, e in files.items()}).encode()).hexdigest()
+    )
 
 
 def compute_digest(rdir: Path, fn_path: str | None, files: dict[str, dict[str, Any]]) -> str:
@@ -232,24 +238,23 @@ def input_change(recorded: Any, key: str, rdir: Path, done: dict) -> str:
     if recorded.get("key") != key:
         return f"its DONE records key {recorded.get('key')!r}"
     if recorded.get("manifest") == manifest_hash(done["files"]):
-        return ""                                   # the very same files: nothing to compute
+        return ""  # the very same files: nothing to compute
     try:
         current = done_digest(rdir, done)
     except Exception as err:  # noqa: BLE001 - an old DONE whose outputs the digest cannot read
         return f"its digest cannot be computed ({type(err).__name__}: {err})"
     if recorded.get("digest") == current:
-        return ""                                   # rebuilt, to the same content
+        return ""  # rebuilt, to the same content
     return "it was rebuilt with different content since this run used it"
 
 
-def stale_reason(spec: RunSpec, state: RunState, results: str | os.PathLike,
-                 input_states: dict[str, RunState]) -> str:
-    """"stale: ..." when a done run consumed an input that has since been rebuilt with
+def stale_reason(spec: RunSpec, state: RunState, results: str | os.PathLike, input_states: dict[str, RunState]) -> str:
+    """ "stale: ..." when a done run consumed an input that has since been rebuilt with
     different content; "" otherwise. Inputs that are not done are not compared (they run
     first, and the consumer is compared again once they are done: `graph.execute`)."""
     recorded = (state.done or {}).get("inputs")
     if not isinstance(recorded, dict):
-        return ""                                   # a DONE from before digests: nothing to compare
+        return ""  # a DONE from before digests: nothing to compare
     for name, inp in spec.inputs.items():
         ist = input_states.get(inp.key())
         if ist is None or ist.state != "done" or ist.done is None:
@@ -261,6 +266,7 @@ def stale_reason(spec: RunSpec, state: RunState, results: str | os.PathLike,
 
 
 # ---- moving a run aside ------------------------------------------------------------------
+
 
 def quarantine_root(results: str | os.PathLike) -> Path:
     return Path(results) / QUARANTINE_DIR
@@ -278,7 +284,7 @@ def quarantine(results: str | os.PathLike, key: str) -> Path:
         n += 1
     dst = base / f"{key}-{n}"
     with _unless_in_use(src):
-        shutil.move(str(src), str(dst))             # a rename on one file system
+        shutil.move(str(src), str(dst))  # a rename on one file system
     _fsync_dir(src.parent)
     _fsync_dir(base)
     return dst
@@ -305,6 +311,7 @@ def _unless_in_use(rdir: Path):
 
 # ---- the writing side (used inside the worker) ------------------------------------------
 
+
 def prepare(rdir: Path, spec: RunSpec, command: str) -> None:
     """Start (or restart) a run: spec.json first (with the digests of its inputs, read from
     their DONEs now), a stale DONE removed. Outputs and ckpt/ stay: the run owns them and
@@ -312,8 +319,9 @@ def prepare(rdir: Path, spec: RunSpec, command: str) -> None:
     inputs = {name: input_record(rdir.parent / inp.key(), inp.key()) for name, inp in spec.inputs.items()}
     rdir.mkdir(parents=True, exist_ok=True)
     (rdir / CKPT).mkdir(exist_ok=True)
-    write_atomic(rdir / SPEC, json.dumps({**spec.to_json(), "command": command, INPUT_DIGESTS: inputs},
-                                         indent=2) + "\n")
+    write_atomic(
+        rdir / SPEC, json.dumps({**spec.to_json(), "command": command, INPUT_DIGESTS: inputs}, indent=2) + "\n"
+    )
     try:
         (rdir / DONE).unlink()
     except FileNotFoundError:
@@ -328,10 +336,16 @@ def finish(rdir: Path, key: str, seconds: float, keep_checkpoints: bool = False)
     files = manifest(rdir)
     progress = read_progress(rdir)
     spec = json.loads((rdir / SPEC).read_text())
-    done = {"format": DONE_FORMAT, "key": key, "files": files, "seconds": round(seconds, 3),
-            "env_steps": progress.get("env_steps"), "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
-            "digest": compute_digest(rdir, spec.get("fn"), files)}
-    if isinstance(spec.get(INPUT_DIGESTS), dict):     # absent: a spec.json from before digests
+    done = {
+        "format": DONE_FORMAT,
+        "key": key,
+        "files": files,
+        "seconds": round(seconds, 3),
+        "env_steps": progress.get("env_steps"),
+        "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "digest": compute_digest(rdir, spec.get("fn"), files),
+    }
+    if isinstance(spec.get(INPUT_DIGESTS), dict):  # absent: a spec.json from before digests
         done["inputs"] = spec[INPUT_DIGESTS]
     write_atomic(rdir / DONE, json.dumps(done, indent=1, sort_keys=True) + "\n")
     _fsync_dir(rdir)
@@ -373,5 +387,6 @@ class RunContext:
             return
         steps, total = self._pending
         self._pending, self._last_write = None, time.monotonic()
-        write_atomic(self.run_dir / PROGRESS,
-                     json.dumps({"env_steps": steps, "total": total, "time": time.time()}) + "\n")
+        write_atomic(
+            self.run_dir / PROGRESS, json.dumps({"env_steps": steps, "total": total, "time": time.time()}) + "\n"
+        )

@@ -60,13 +60,14 @@ def available_cpus() -> int:
 def _crashed(job: Job, err: BaseException) -> RunResult:
 
     spec = job.spec
-    return RunResult(spec.key(), spec.label, False, f"{type(err).__name__}: {err}",
-                     str(run_dir(job.results, spec.key()) / LOG))
+    return RunResult(
+        spec.key(), spec.label, False, f"{type(err).__name__}: {err}", str(run_dir(job.results, spec.key()) / LOG)
+    )
 
 
 # ---- nothing outlives the driver ------------------------------------------------------------
 
-_link: tuple[int, worker.DriverLink, int] | None = None   # (pid, link, write end) of this driver
+_link: tuple[int, worker.DriverLink, int] | None = None  # (pid, link, write end) of this driver
 
 
 def driver_link() -> worker.DriverLink:
@@ -99,7 +100,7 @@ def process_table() -> dict[int, tuple[int, int]]:
     """{pid: (parent pid, start time)} of every live process (zombies left out), from /proc."""
     try:
         names = os.listdir("/proc")
-    except OSError:              # not Linux: nothing to guard by pid
+    except OSError:  # not Linux: nothing to guard by pid
         return {}
     stats = ((int(name), worker.proc_stat(int(name))) for name in names if name.isdigit())
     return {pid: stat for pid, stat in stats if stat is not None}
@@ -127,7 +128,7 @@ def _descendants(roots: dict[int, int]) -> dict[int, int]:
     return out
 
 
-REAP_INTERVAL = 0.5   # seconds between two looks of the reaper at the processes it guards
+REAP_INTERVAL = 0.5  # seconds between two looks of the reaper at the processes it guards
 
 
 def _reaper(tokens: list[str]) -> None:
@@ -135,10 +136,10 @@ def _reaper(tokens: list[str]) -> None:
     named by `tokens` ("pid:start") and their descendants, looking again every REAP_INTERVAL
     (a process that has left the tree, e.g. a raylet's agent whose raylet died, stays guarded);
     when stdin reads EOF (the driver closed it or died), SIGKILL every guarded process left."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)          # ^C is the driver's to handle
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # ^C is the driver's to handle
     guarded = {int(p): int(s) for p, s in (t.split(":") for t in tokens)}
     while True:
-        guarded = _descendants(guarded)                   # the new ones in, the dead ones out
+        guarded = _descendants(guarded)  # the new ones in, the dead ones out
         ready, _, _ = select.select([0], [], [], REAP_INTERVAL)
         if ready and not os.read(0, 4096):
             break
@@ -161,9 +162,19 @@ def _start_reaper(roots: dict[int, int]) -> subprocess.Popen:
     tokens = [f"{p}:{s}" for p, s in _descendants(roots).items()]
     package_root = str(Path(__file__).resolve().parents[2])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [package_root, os.environ.get("PYTHONPATH")]))}
-    return subprocess.Popen([sys.executable, "-c", "import sys; from pipeline.engine.executors import _reaper; "
-                             "_reaper(sys.argv[1:])", *tokens], stdin=subprocess.PIPE, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, env=env, start_new_session=True)
+    return subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from pipeline.engine.executors import _reaper; _reaper(sys.argv[1:])",
+            *tokens,
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+        start_new_session=True,
+    )
 
 
 class LocalExecutor:
@@ -198,9 +209,12 @@ class LocalExecutor:
             link = driver_link()
             if self._context.get_start_method() == "forkserver":
                 _start_forkserver(link)
-            self._pool = cf.ProcessPoolExecutor(max_workers=self.jobs, mp_context=self._context,
-                                                initializer=worker.init_worker,
-                                                initargs=(dict(os.environ), link))
+            self._pool = cf.ProcessPoolExecutor(
+                max_workers=self.jobs,
+                mp_context=self._context,
+                initializer=worker.init_worker,
+                initargs=(dict(os.environ), link),
+            )
         return self._pool
 
     def submit(self, job: Job) -> cf.Future:
@@ -229,8 +243,17 @@ class LocalExecutor:
                 out.append((fut, fut.result()))
             except cf.process.BrokenProcessPool as err:
                 broken = True
-                out.append((fut, _crashed(job, RuntimeError(
-                    f"a worker process died (killed or crashed) while this run was in flight ({err})"))))
+                out.append(
+                    (
+                        fut,
+                        _crashed(
+                            job,
+                            RuntimeError(
+                                f"a worker process died (killed or crashed) while this run was in flight ({err})"
+                            ),
+                        ),
+                    )
+                )
             except Exception as err:  # noqa: BLE001 - e.g. a job that does not pickle
                 out.append((fut, _crashed(job, err)))
         if broken:
@@ -273,7 +296,7 @@ class RayExecutor:
             ray.init(address=address, **init_kwargs)
             self._owns = True
             started = {p: s for p, s in _children(os.getpid()).items() if before.get(p) != s}
-            if started:                    # a local instance of our own (joining one starts nothing)
+            if started:  # a local instance of our own (joining one starts nothing)
                 self._reaper = _start_reaper(started)
         self._task = ray.remote(num_cpus=1)(worker.execute)
         cpus = int(ray.cluster_resources().get("CPU", 1))
@@ -313,7 +336,7 @@ class RayExecutor:
         if self._owns:
             self._ray.shutdown()
             self._owns = False
-        if self._reaper is not None:       # whatever the shutdown left: SIGKILL, then it exits
+        if self._reaper is not None:  # whatever the shutdown left: SIGKILL, then it exits
             assert self._reaper.stdin is not None  # started with stdin=PIPE
             with contextlib.suppress(OSError):
                 self._reaper.stdin.close()

@@ -46,9 +46,9 @@ LINKS_DIR = "runs"
 @dataclass
 class Plan:
     profile: Profile
-    stages: list[Stage]                 # the selected stages, in registry order
-    declared: dict[str, list[str]]      # stage name -> keys of the runs it declares (or pulls in)
-    runs: dict[str, RunSpec]            # key -> spec, inputs before the runs that consume them
+    stages: list[Stage]  # the selected stages, in registry order
+    declared: dict[str, list[str]]  # stage name -> keys of the runs it declares (or pulls in)
+    runs: dict[str, RunSpec]  # key -> spec, inputs before the runs that consume them
 
     def consumers(self) -> dict[str, list[str]]:
         out: dict[str, list[str]] = defaultdict(list)
@@ -58,8 +58,9 @@ class Plan:
         return out
 
 
-def build_plan(stages: Iterable[Stage], profile: Profile, select: Iterable[str] | None = None,
-               only: Iterable[str] | None = None) -> Plan:
+def build_plan(
+    stages: Iterable[Stage], profile: Profile, select: Iterable[str] | None = None, only: Iterable[str] | None = None
+) -> Plan:
     """Collect and check the runs of the selected stages (all by default) and of everything
     upstream of them; with `only` (shell patterns over "stage/name"), keep just the runs that
     match and the runs they consume. Raises ValueError on any inconsistency; touches no file."""
@@ -88,8 +89,10 @@ def build_plan(stages: Iterable[Stage], profile: Profile, select: Iterable[str] 
         key = spec.key()
         other = label_key.setdefault(spec.label, key)
         if other != key:
-            raise ValueError(f"run {spec.label} is declared twice with different contents "
-                             f"(keys {other} and {key}): give the runs different names")
+            raise ValueError(
+                f"run {spec.label} is declared twice with different contents "
+                f"(keys {other} and {key}): give the runs different names"
+            )
         if key in runs:
             return
         if key in path:  # pragma: no cover - impossible with immutable specs, kept as a guard
@@ -121,13 +124,17 @@ def build_plan(stages: Iterable[Stage], profile: Profile, select: Iterable[str] 
         for key in keys:
             other = seen_names.setdefault(runs[key].name, key)
             if other != key:
-                raise ValueError(f"stage {name} declares two different runs named {runs[key].name!r} "
-                                 f"({runs[other].label} and {runs[key].label}): give them different names")
+                raise ValueError(
+                    f"stage {name} declares two different runs named {runs[key].name!r} "
+                    f"({runs[other].label} and {runs[key].label}): give them different names"
+                )
 
     for dotted in profile.config_overrides:
         if not any(has_path(spec.config, dotted) for spec in runs.values()):
-            raise ValueError(f"--set {dotted}: no run of the selected stages has a config key {dotted!r} "
-                             f"(budget keys: {', '.join(BUDGET_KEYS)})")
+            raise ValueError(
+                f"--set {dotted}: no run of the selected stages has a config key {dotted!r} "
+                f"(budget keys: {', '.join(BUDGET_KEYS)})"
+            )
     plan = Plan(profile=profile, stages=chosen, declared=declared, runs=runs)
     return _only(plan, list(only)) if only else plan
 
@@ -139,14 +146,20 @@ def _only(plan: Plan, patterns: list[str]) -> Plan:
     matched: set[str] = set()
     unused = []
     for pattern in patterns:
-        hits = {key for stage, keys in plan.declared.items() for key in keys
-                if fnmatch.fnmatchcase(f"{stage}/{plan.runs[key].name}", pattern)}
+        hits = {
+            key
+            for stage, keys in plan.declared.items()
+            for key in keys
+            if fnmatch.fnmatchcase(f"{stage}/{plan.runs[key].name}", pattern)
+        }
         if not hits:
             unused.append(pattern)
         matched |= hits
     if unused:
-        raise ValueError(f"--runs {' '.join(map(repr, unused))}: no run of the selected stages matches "
-                         f"(patterns are over stage/name, e.g. 'obstacles/iddpg_*')")
+        raise ValueError(
+            f"--runs {' '.join(map(repr, unused))}: no run of the selected stages matches "
+            f"(patterns are over stage/name, e.g. 'obstacles/iddpg_*')"
+        )
     keep: set[str] = set()
     stack = list(matched)
     while stack:
@@ -155,8 +168,12 @@ def _only(plan: Plan, patterns: list[str]) -> Plan:
             keep.add(key)
             stack.extend(inp.key() for inp in plan.runs[key].inputs.values())
     declared = {stage: [k for k in keys if k in keep] for stage, keys in plan.declared.items()}
-    return Plan(profile=plan.profile, stages=plan.stages, runs={k: s for k, s in plan.runs.items() if k in keep},
-                declared={stage: keys for stage, keys in declared.items() if keys})
+    return Plan(
+        profile=plan.profile,
+        stages=plan.stages,
+        runs={k: s for k, s in plan.runs.items() if k in keep},
+        declared={stage: keys for stage, keys in declared.items() if keys},
+    )
 
 
 def check_configs(plan: Plan) -> None:
@@ -182,7 +199,7 @@ def plan_status(plan: Plan, results: str | os.PathLike, verify: bool = True) -> 
     its recorded input digests against its inputs' DONEs (cache.stale_reason): a stale run is
     partial, to be rebuilt. What `status` shows and what `execute` acts on."""
     states: dict[str, cache.RunState] = {}
-    for key, spec in plan.runs.items():            # inputs come before their consumers
+    for key, spec in plan.runs.items():  # inputs come before their consumers
         st = cache.inspect(cache.run_dir(results, key), key, verify)
         if st.state == "done" and spec.inputs:
             why = cache.stale_reason(spec, st, results, states)
@@ -194,11 +211,11 @@ def plan_status(plan: Plan, results: str | os.PathLike, verify: bool = True) -> 
 
 @dataclass
 class Summary:
-    ran: list[RunResult] = field(default_factory=list)       # every run executed this time
+    ran: list[RunResult] = field(default_factory=list)  # every run executed this time
     failed: list[RunResult] = field(default_factory=list)
     blocked: list[tuple[str, str, str]] = field(default_factory=list)  # (key, label, why)
     after_errors: list[str] = field(default_factory=list)
-    cached: int = 0                                          # runs already done at the start
+    cached: int = 0  # runs already done at the start
     interrupted: bool = False
 
     @property
@@ -224,8 +241,9 @@ class ResultsLock:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             os.close(self._fd)
-            raise RuntimeError(f"another reproduce is running on {self.path.parent.parent}; "
-                               f"wait for it or use another --results") from None
+            raise RuntimeError(
+                f"another reproduce is running on {self.path.parent.parent}; wait for it or use another --results"
+            ) from None
         return self
 
     def __exit__(self, *exc) -> None:
@@ -256,9 +274,17 @@ def _link_runs(plan: Plan, results: Path, keys: Iterable[str]) -> None:
                 return  # a file system without symlinks: the links are a convenience only
 
 
-def execute(plan: Plan, results: str | os.PathLike, executor: str | Executor | Callable[[], Executor] = "local",
-            jobs: int | None = None, stream: TextIO | None = None, command: str | None = None,
-            keep_checkpoints: bool = False, tty: bool | None = None, interval: float = 2.0) -> Summary:
+def execute(
+    plan: Plan,
+    results: str | os.PathLike,
+    executor: str | Executor | Callable[[], Executor] = "local",
+    jobs: int | None = None,
+    stream: TextIO | None = None,
+    command: str | None = None,
+    keep_checkpoints: bool = False,
+    tty: bool | None = None,
+    interval: float = 2.0,
+) -> Summary:
     """Execute every run of the plan that is not done; then each selected stage's `after`."""
     results = Path(results).resolve()
     stream = stream or sys.stderr
@@ -269,8 +295,9 @@ def execute(plan: Plan, results: str | os.PathLike, executor: str | Executor | C
         todo = [k for k in plan.runs if states[k].state != "done"]
         summary.cached = len(plan.runs) - len(todo)
         with walltime.open_log(results, plan.profile.name, command, enabled=bool(todo)) as log:
-            display = Progress(total=len(plan.runs), done=summary.cached, stream=stream, tty=tty,
-                               interval=interval, log=log)
+            display = Progress(
+                total=len(plan.runs), done=summary.cached, stream=stream, tty=tty, interval=interval, log=log
+            )
             if todo:
                 _run_todo(plan, results, todo, states, executor, jobs, display, command, keep_checkpoints, summary)
             display.close()
@@ -292,14 +319,29 @@ def _set_aside(plan: Plan, results: Path, key: str, reason: str, display: Progre
         where = cache.quarantine(results, key)
     except OSError as err:
         display.note(f"{label} ({key}) is {reason}; could not move it aside: {err}")
-        return RunResult(key, label, False, f"is {reason.split(':')[0]} and could not be moved to "
-                         f"{cache.quarantine_root(results)}/: {err}", str(cache.run_dir(results, key) / cache.LOG))
+        return RunResult(
+            key,
+            label,
+            False,
+            f"is {reason.split(':')[0]} and could not be moved to {cache.quarantine_root(results)}/: {err}",
+            str(cache.run_dir(results, key) / cache.LOG),
+        )
     display.note(f"{label} ({key}) is {reason}; moved it to {where}; running it again from nothing")
     return None
 
 
-def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cache.RunState], executor,
-              jobs: int | None, display: Progress, command: str, keep_checkpoints: bool, summary: Summary) -> None:
+def _run_todo(
+    plan: Plan,
+    results: Path,
+    todo: list[str],
+    states: dict[str, cache.RunState],
+    executor,
+    jobs: int | None,
+    display: Progress,
+    command: str,
+    keep_checkpoints: bool,
+    summary: Summary,
+) -> None:
     consumers = plan.consumers()
     pending = set(todo)
     done = {k for k in plan.runs if states[k].state == "done"}
@@ -375,8 +417,14 @@ def _run_todo(plan: Plan, results: Path, todo: list[str], states: dict[str, cach
         ex.close(cancel=cancel)
 
 
-def _stale_consumers(plan: Plan, results: Path, key: str, consumers: dict[str, list[str]], done: set[str],
-                     states: dict[str, cache.RunState]) -> list[str]:
+def _stale_consumers(
+    plan: Plan,
+    results: Path,
+    key: str,
+    consumers: dict[str, list[str]],
+    done: set[str],
+    states: dict[str, cache.RunState],
+) -> list[str]:
     """The done runs that consumed `key` (just finished) as it was before: their recorded
     digest of it differs from its new DONE's. Their states become partial, with the reason."""
     out: list[str] = []
@@ -396,8 +444,9 @@ def _stale_consumers(plan: Plan, results: Path, key: str, consumers: dict[str, l
     return out
 
 
-def _block_downstream(plan: Plan, failed: str, consumers: dict[str, list[str]], pending: set[str],
-                      summary: Summary) -> None:
+def _block_downstream(
+    plan: Plan, failed: str, consumers: dict[str, list[str]], pending: set[str], summary: Summary
+) -> None:
     """Every run still to run downstream of `failed`, through done runs too (a done run whose
     input failed to rebuild is not read: its consumers wait for it, so they are blocked)."""
     stack = list(consumers.get(failed, []))
@@ -410,8 +459,11 @@ def _block_downstream(plan: Plan, failed: str, consumers: dict[str, list[str]], 
         if key in pending:
             pending.discard(key)
             direct = any(i.key() == failed for i in plan.runs[key].inputs.values())
-            why = f"its input {plan.runs[failed].label} failed" if direct else \
-                f"{plan.runs[failed].label}, upstream of it, failed"
+            why = (
+                f"its input {plan.runs[failed].label} failed"
+                if direct
+                else f"{plan.runs[failed].label}, upstream of it, failed"
+            )
             summary.blocked.append((key, plan.runs[key].label, why))
         stack.extend(consumers.get(key, []))
 
@@ -422,13 +474,14 @@ def _run_after_hooks(plan: Plan, results: Path, summary: Summary) -> None:
         if stage.after is None:
             continue
         keys = plan.declared.get(stage.name, [])
-        if not keys:                      # cut away by --runs: publishing nothing must not overwrite
-            continue                      # what an earlier reproduce of the stage published
+        if not keys:  # cut away by --runs: publishing nothing must not overwrite
+            continue  # what an earlier reproduce of the stage published
         if any(k in bad for k in keys):
             summary.after_errors.append(f"stage {stage.name}: not finished (some of its runs failed)")
             continue
-        ctx = StageContext(results=results, profile=plan.profile,
-                           runs=[(plan.runs[k], cache.run_dir(results, k)) for k in keys])
+        ctx = StageContext(
+            results=results, profile=plan.profile, runs=[(plan.runs[k], cache.run_dir(results, k)) for k in keys]
+        )
         try:
             stage.after(ctx)
         except Exception as err:  # noqa: BLE001 - reported, the exit code says it
@@ -437,8 +490,10 @@ def _run_after_hooks(plan: Plan, results: Path, summary: Summary) -> None:
 
 def _report(plan: Plan, summary: Summary, stream: TextIO) -> None:
     ran_ok = sum(r.ok for r in summary.ran)
-    stream.write(f"reproduce ({plan.profile.name}): {len(plan.runs)} runs, {summary.cached} already done, "
-                 f"{ran_ok} run now, {len(summary.failed)} failed, {len(summary.blocked)} not started\n")
+    stream.write(
+        f"reproduce ({plan.profile.name}): {len(plan.runs)} runs, {summary.cached} already done, "
+        f"{ran_ok} run now, {len(summary.failed)} failed, {len(summary.blocked)} not started\n"
+    )
     for res in summary.failed:
         stream.write(f"error: run {res.label} ({res.key}) failed: {res.error}\n       log: {res.log}\n")
     for _, label, why in summary.blocked:
@@ -448,9 +503,16 @@ def _report(plan: Plan, summary: Summary, stream: TextIO) -> None:
     stream.flush()
 
 
-def reproduce(stages: Iterable[Stage], profile: Profile, results: str | os.PathLike,
-              executor: str | Executor | Callable[[], Executor] = "local", jobs: int | None = None,
-              select: Iterable[str] | None = None, only: Iterable[str] | None = None, **kwargs) -> Summary:
+def reproduce(
+    stages: Iterable[Stage],
+    profile: Profile,
+    results: str | os.PathLike,
+    executor: str | Executor | Callable[[], Executor] = "local",
+    jobs: int | None = None,
+    select: Iterable[str] | None = None,
+    only: Iterable[str] | None = None,
+    **kwargs,
+) -> Summary:
     """build_plan + check_configs (both raise ValueError before anything is written) + execute."""
     plan = build_plan(stages, profile, select, only)
     check_configs(plan)

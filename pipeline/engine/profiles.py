@@ -37,20 +37,42 @@ BUDGET_KEYS: dict[str, str] = {
 # [ours] The paper's x-axes end near 1M environment steps; quick keeps every figure's shape
 # in minutes, smoke only proves the graph runs end to end.
 PROFILES: dict[str, dict[str, int]] = {
-    "smoke": {"seeds": 2, "env_steps": 2_000, "sweep_env_steps": 2_000, "skill_env_steps": 1_000,
-              "eval_every": 1_000, "eval_episodes": 4, "learning_starts": 500},
-    "quick": {"seeds": 5, "env_steps": 50_000, "sweep_env_steps": 25_000, "skill_env_steps": 20_000,
-              "eval_every": 5_000, "eval_episodes": 20, "learning_starts": 2_000},
-    "paper": {"seeds": 5, "env_steps": 1_000_000, "sweep_env_steps": 1_000_000, "skill_env_steps": 300_000,
-              "eval_every": 25_000, "eval_episodes": 100, "learning_starts": 5_000},
+    "smoke": {
+        "seeds": 2,
+        "env_steps": 2_000,
+        "sweep_env_steps": 2_000,
+        "skill_env_steps": 1_000,
+        "eval_every": 1_000,
+        "eval_episodes": 4,
+        "learning_starts": 500,
+    },
+    "quick": {
+        "seeds": 5,
+        "env_steps": 50_000,
+        "sweep_env_steps": 25_000,
+        "skill_env_steps": 20_000,
+        "eval_every": 5_000,
+        "eval_episodes": 20,
+        "learning_starts": 2_000,
+    },
+    "paper": {
+        "seeds": 5,
+        "env_steps": 1_000_000,
+        "sweep_env_steps": 1_000_000,
+        "skill_env_steps": 300_000,
+        "eval_every": 25_000,
+        "eval_episodes": 100,
+        "learning_starts": 5_000,
+    },
 }
 
 
 def _check_budget(name: str, budget: Mapping[str, Any]) -> None:
     unknown = sorted(set(budget) - set(BUDGET_KEYS))
     if unknown:
-        raise ValueError(f"profile {name!r}: unknown budget key(s) {', '.join(unknown)} "
-                         f"(known: {', '.join(BUDGET_KEYS)})")
+        raise ValueError(
+            f"profile {name!r}: unknown budget key(s) {', '.join(unknown)} (known: {', '.join(BUDGET_KEYS)})"
+        )
     missing = sorted(set(BUDGET_KEYS) - set(budget))
     if missing:
         raise ValueError(f"profile {name!r}: missing budget key(s) {', '.join(missing)}")
@@ -92,8 +114,10 @@ class Profile:
         """`base` with its budget keys and the overrides it names replaced (module docstring)."""
         for config_key, budget_key in aliases.items():
             if budget_key not in self.budget:
-                raise ValueError(f"apply({config_key}={budget_key!r}): unknown budget key {budget_key!r} "
-                                 f"(known: {', '.join(BUDGET_KEYS)})")
+                raise ValueError(
+                    f"apply({config_key}={budget_key!r}): unknown budget key {budget_key!r} "
+                    f"(known: {', '.join(BUDGET_KEYS)})"
+                )
             if not has_path(base, config_key):
                 raise ValueError(f"apply({config_key}={budget_key!r}): the base config has no key {config_key!r}")
         config = copy.deepcopy(dict(base))
@@ -132,8 +156,9 @@ def has_path(config: Mapping[str, Any], dotted: str) -> bool:
     return True
 
 
-def get_profile(name: str, overrides: Mapping[str, Any] | None = None,
-                profiles: Mapping[str, Mapping[str, int]] = PROFILES) -> Profile:
+def get_profile(
+    name: str, overrides: Mapping[str, Any] | None = None, profiles: Mapping[str, Mapping[str, int]] = PROFILES
+) -> Profile:
     """The profile `name` with the overrides applied; budget keys among them replace the budget."""
     if name not in profiles:
         raise ValueError(f"unknown profile {name!r} (known: {', '.join(profiles)})")

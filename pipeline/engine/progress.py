@@ -30,9 +30,17 @@ def clock(seconds: float) -> str:
 
 
 class Progress:
-    def __init__(self, total: int, done: int = 0, stream: TextIO | None = None, tty: bool | None = None,
-                 interval: float = 2.0, max_rows: int = 20, log: TextIO | None = None,
-                 heartbeat: float = 300.0):
+    def __init__(
+        self,
+        total: int,
+        done: int = 0,
+        stream: TextIO | None = None,
+        tty: bool | None = None,
+        interval: float = 2.0,
+        max_rows: int = 20,
+        log: TextIO | None = None,
+        heartbeat: float = 300.0,
+    ):
         self.stream = stream or sys.stderr
         self.log, self.heartbeat = log, heartbeat
         self.tty = self.stream.isatty() if tty is None else tty
@@ -69,8 +77,10 @@ class Progress:
     # ---- drawing --------------------------------------------------------------------
     def counts(self) -> str:
         left = self.total - self.done - self.failed - len(self.running)
-        return (f"runs: {self.done} done, {len(self.running)} running, {left} left"
-                f"  ({self.failed} failed)  elapsed {clock(time.monotonic() - self.t0)}")
+        return (
+            f"runs: {self.done} done, {len(self.running)} running, {left} left"
+            f"  ({self.failed} failed)  elapsed {clock(time.monotonic() - self.t0)}"
+        )
 
     def _rows(self) -> list[str]:
         rows = [self.counts()]

@@ -41,8 +41,9 @@ def _jsonable(config: Any, where: str) -> Any:
     try:
         text = canonical_json(config)
     except (TypeError, ValueError) as err:
-        raise ValueError(f"{where}: the config must be plain JSON (dicts, lists, str, int, finite float, "
-                         f"bool, None): {err}") from None
+        raise ValueError(
+            f"{where}: the config must be plain JSON (dicts, lists, str, int, finite float, bool, None): {err}"
+        ) from None
     return json.loads(text)
 
 
@@ -86,8 +87,10 @@ class RunSpec:
         where = f"run {self.stage}/{self.name}"
         for label, value in (("stage", self.stage), ("name", self.name)):
             if not isinstance(value, str) or not _NAME.match(value):
-                raise ValueError(f"{where}: {label} {value!r} must be a non-empty name of letters, digits "
-                                 f"and _ . = + - (it becomes a path)")
+                raise ValueError(
+                    f"{where}: {label} {value!r} must be a non-empty name of letters, digits "
+                    f"and _ . = + - (it becomes a path)"
+                )
         if not isinstance(self.fn, str) or not _FN_PATH.match(self.fn):
             raise ValueError(f"{where}: fn {self.fn!r} must be an importable path 'package.module:function'")
         if not isinstance(self.config, dict):
@@ -126,8 +129,13 @@ class RunSpec:
     def to_json(self) -> dict:
         """What spec.json records (besides the command): enough to read the run without code."""
         return {
-            "key": self.key(), "stage": self.stage, "name": self.name, "fn": self.fn,
-            "config": self.config, "seed": self.seed, "code_version": self.code_version,
+            "key": self.key(),
+            "stage": self.stage,
+            "name": self.name,
+            "fn": self.fn,
+            "config": self.config,
+            "seed": self.seed,
+            "code_version": self.code_version,
             "inputs": {name: spec.key() for name, spec in self.inputs.items()},
         }
 
@@ -178,14 +186,20 @@ class Stage:
         if self.after is not None and not callable(self.after):
             raise ValueError(f"stage {self.name}: after must be callable or None")
 
-    def run(self, name: str, fn: str, config: dict, seed: int = 0,
-            inputs: dict[str, RunSpec] | None = None) -> RunSpec:
+    def run(self, name: str, fn: str, config: dict, seed: int = 0, inputs: dict[str, RunSpec] | None = None) -> RunSpec:
         """A RunSpec labelled with this stage and carrying its code version.
 
         A stage that needs a run another stage owns (the sweep's n = 5 is train_high's
         run) builds it with the owner's helper, so both get the same key: one run."""
-        return RunSpec(stage=self.name, name=name, fn=fn, config=config, seed=seed,
-                       inputs=dict(inputs or {}), code_version=self.code_version)
+        return RunSpec(
+            stage=self.name,
+            name=name,
+            fn=fn,
+            config=config,
+            seed=seed,
+            inputs=dict(inputs or {}),
+            code_version=self.code_version,
+        )
 
 
 def load_stages(module_name: str = DEFAULT_REGISTRY) -> list[Stage]:
@@ -198,8 +212,9 @@ def load_stages(module_name: str = DEFAULT_REGISTRY) -> list[Stage]:
         raise
     registry = getattr(module, "ALL", None)
     if registry is None:
-        raise ValueError(f"no stage registry: {module_name} must define ALL = [...] "
-                         f"(the stages in order, e.g. stages/__init__.py)")
+        raise ValueError(
+            f"no stage registry: {module_name} must define ALL = [...] (the stages in order, e.g. stages/__init__.py)"
+        )
     stages = []
     for item in registry:
         stage = getattr(item, "STAGE", None) if isinstance(item, ModuleType) else item

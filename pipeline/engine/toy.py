@@ -94,19 +94,26 @@ def sum_run(config: dict, seed: int, ctx: RunContext) -> None:
     total = 0.0
     for name in sorted(ctx.inputs):
         total += json.loads((ctx.inputs[name] / "result.json").read_text())["final"]
-    write_atomic(ctx.run_dir / "result.json",
-                 json.dumps({"final": round(total * float(config["weight"]), 12), "inputs": sorted(ctx.inputs)}))
+    write_atomic(
+        ctx.run_dir / "result.json",
+        json.dumps({"final": round(total * float(config["weight"]), 12), "inputs": sorted(ctx.inputs)}),
+    )
     ctx.report_progress(1, total=1)
 
 
 def threads_run(config: dict, seed: int, ctx: RunContext) -> None:
     """Writes the thread settings a worker gives a run that imports torch."""
 
-    write_atomic(ctx.run_dir / "threads.json", json.dumps({
-        "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
-        "MKL_NUM_THREADS": os.environ.get("MKL_NUM_THREADS"),
-        "torch": torch.get_num_threads(),
-    }))
+    write_atomic(
+        ctx.run_dir / "threads.json",
+        json.dumps(
+            {
+                "OMP_NUM_THREADS": os.environ.get("OMP_NUM_THREADS"),
+                "MKL_NUM_THREADS": os.environ.get("MKL_NUM_THREADS"),
+                "torch": torch.get_num_threads(),
+            }
+        ),
+    )
 
 
 COUNT = "pipeline.engine.toy:count_run"
@@ -131,8 +138,13 @@ def toy_stages(steps: int = 6, tweak: dict[str, dict] | None = None, roots_versi
         return [count_spec(profile, scale, seed) for scale in (1, 3) for seed in profile.seeds]
 
     def consumer_spec(profile: Profile, scale: int, seed: int) -> RunSpec:
-        return consumers.run(f"sum_x{scale}_s{seed}", SUM, profile.apply({"weight": 1.0}), seed,
-                             inputs={"root": count_spec(profile, scale, seed)})
+        return consumers.run(
+            f"sum_x{scale}_s{seed}",
+            SUM,
+            profile.apply({"weight": 1.0}),
+            seed,
+            inputs={"root": count_spec(profile, scale, seed)},
+        )
 
     def consumers_runs(profile: Profile) -> list[RunSpec]:
         return [consumer_spec(profile, scale, seed) for scale in (1, 2) for seed in profile.seeds]

@@ -30,8 +30,8 @@ _NAME = re.compile(r"reproduce-(\d{8}-\d{6})(?:-(\d+))?\.log")
 @dataclass(frozen=True)
 class Invocation:
     log: Path
-    seconds: int          # the largest elapsed time the log records
-    done_at_end: int      # runs of the profile done at its last line
+    seconds: int  # the largest elapsed time the log records
+    done_at_end: int  # runs of the profile done at its last line
 
 
 def log_dir(results: str | Path, profile: str) -> Path:
@@ -41,9 +41,11 @@ def log_dir(results: str | Path, profile: str) -> Path:
 def log_files(results: str | Path, profile: str) -> list[Path]:
     """The invocations' logs, oldest first. Not by name: the second invocation of a second is
     `...-2.log`, which sorts before the first's `....log`."""
+
     def start(path: Path) -> tuple[str, int]:
         m = _NAME.fullmatch(path.name)
         return (m.group(1), int(m.group(2) or 1)) if m else (path.name, 0)
+
     return sorted(log_dir(results, profile).glob("reproduce-*.log"), key=start)
 
 
@@ -58,7 +60,7 @@ def open_log(results: Path, profile: str, command: str, enabled: bool = True) ->
     stamp = time.strftime("%Y%m%d-%H%M%S", time.gmtime())
     path = folder / f"reproduce-{stamp}.log"
     n = 1
-    while path.exists():                     # two invocations in one second (tests)
+    while path.exists():  # two invocations in one second (tests)
         n += 1
         path = folder / f"reproduce-{stamp}-{n}.log"
     with open(path, "a", encoding="utf-8") as f:

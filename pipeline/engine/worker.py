@@ -40,8 +40,13 @@ from pipeline.core.io import FolderBusy, folder_lock
 from pipeline.engine import cache
 from pipeline.engine.spec import RunSpec, resolve
 
-THREAD_VARS = ("OMP_NUM_THREADS", "MKL_NUM_THREADS", "OPENBLAS_NUM_THREADS", "NUMEXPR_NUM_THREADS",
-               "VECLIB_MAXIMUM_THREADS")
+THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+)
 
 
 @dataclass(frozen=True)
@@ -84,9 +89,9 @@ def init_worker(environ: dict[str, str] | None = None, driver: "DriverLink | Non
     to the driver's (module docstring)."""
     if driver is not None:
         parent = os.getppid()
-        if parent != driver.pid:           # forked by a fork server: go when it goes
+        if parent != driver.pid:  # forked by a fork server: go when it goes
             _set_pdeathsig()
-            if os.getppid() != parent:     # it went before we asked
+            if os.getppid() != parent:  # it went before we asked
                 os._exit(DRIVER_GONE_EXIT)
         watch_driver(driver)
     if environ is not None:
@@ -97,12 +102,12 @@ def init_worker(environ: dict[str, str] | None = None, driver: "DriverLink | Non
 
 # ---- a worker never outlives its driver ---------------------------------------------------
 
-DRIVER_ENV = "PIPELINE_ENGINE_DRIVER"   # "<pid>:<start time>", set only while a fork server starts
-DRIVER_GONE_EXIT = 75                   # the exit status of a process whose driver is gone
-WATCH_INTERVAL = 1.0                    # seconds between two looks at /proc/<driver pid>/stat
+DRIVER_ENV = "PIPELINE_ENGINE_DRIVER"  # "<pid>:<start time>", set only while a fork server starts
+DRIVER_GONE_EXIT = 75  # the exit status of a process whose driver is gone
+WATCH_INTERVAL = 1.0  # seconds between two looks at /proc/<driver pid>/stat
 _PR_SET_PDEATHSIG = 1
-_watching: set[int] = set()             # the pids (this process, after forks) that have a watchdog
-_in_flight: list[str] = []              # the label of the run this worker is executing, if any
+_watching: set[int] = set()  # the pids (this process, after forks) that have a watchdog
+_in_flight: list[str] = []  # the label of the run this worker is executing, if any
 
 
 def proc_stat(pid: int) -> tuple[int, int] | None:
@@ -113,7 +118,7 @@ def proc_stat(pid: int) -> tuple[int, int] | None:
             stat = f.read()
     except OSError:
         return None
-    fields = stat[stat.rindex(b")") + 2:].split()
+    fields = stat[stat.rindex(b")") + 2 :].split()
     if fields[0] in (b"Z", b"X"):
         return None
     return int(fields[1]), int(fields[19])
@@ -162,10 +167,13 @@ def _set_pdeathsig() -> None:
 def _driver_gone(link: DriverLink, grace: float) -> None:
     time.sleep(grace)
     label = _in_flight[-1] if _in_flight else None
-    if label is not None:   # fd 2 is the run's log: say why the attempt ends here
+    if label is not None:  # fd 2 is the run's log: say why the attempt ends here
         with contextlib.suppress(Exception):
-            os.write(2, f"==== {label} abandoned at {time.strftime('%Y-%m-%d %H:%M:%S')}: its driver (pid "
-                        f"{link.pid}) is gone; left partial, to resume\n".encode())
+            os.write(
+                2,
+                f"==== {label} abandoned at {time.strftime('%Y-%m-%d %H:%M:%S')}: its driver (pid "
+                f"{link.pid}) is gone; left partial, to resume\n".encode(),
+            )
     os._exit(DRIVER_GONE_EXIT)
 
 
@@ -188,7 +196,7 @@ def _watch(link: DriverLink, grace: float) -> None:
                     raise OSError("the driver pipe's fd is no longer the pipe")
                 ready, _, _ = select.select([link.fd], [], [], WATCH_INTERVAL)
                 if ready and not os.read(link.fd, 1):
-                    _driver_gone(link, grace)   # EOF: every write end is closed
+                    _driver_gone(link, grace)  # EOF: every write end is closed
             except OSError:
                 link.fd = None
         else:
@@ -236,8 +244,7 @@ def _redirect_output(log_path: Path):
     saved_streams = (sys.stdout, sys.stderr)
     os.dup2(log_fd, 1)
     os.dup2(log_fd, 2)
-    text = io.TextIOWrapper(os.fdopen(os.dup(log_fd), "wb", buffering=0), line_buffering=True,
-                            write_through=True)
+    text = io.TextIOWrapper(os.fdopen(os.dup(log_fd), "wb", buffering=0), line_buffering=True, write_through=True)
     sys.stdout = sys.stderr = text
     try:
         yield
@@ -264,11 +271,13 @@ def execute(job: Job) -> RunResult:
         lock = folder_lock(rdir)
         lock.__enter__()
     except FolderBusy as err:
-        return RunResult(key, label, False, f"another process is running this run's folder: {err}",
-                         str(rdir / cache.LOG), 0.0)
+        return RunResult(
+            key, label, False, f"another process is running this run's folder: {err}", str(rdir / cache.LOG), 0.0
+        )
     except Exception as err:  # noqa: BLE001 - reported, never raised
-        return RunResult(key, label, False, f"could not lock {rdir}: {type(err).__name__}: {err}",
-                         str(rdir / cache.LOG), 0.0)
+        return RunResult(
+            key, label, False, f"could not lock {rdir}: {type(err).__name__}: {err}", str(rdir / cache.LOG), 0.0
+        )
     _in_flight.append(label)
     try:
         return _execute(job)
@@ -296,8 +305,7 @@ def _execute(job: Job) -> RunResult:
         key=key,
     )
     with _redirect_output(log):
-        print(f"==== {label} key={key} pid={os.getpid()} started {time.strftime('%Y-%m-%d %H:%M:%S')}",
-              flush=True)
+        print(f"==== {label} key={key} pid={os.getpid()} started {time.strftime('%Y-%m-%d %H:%M:%S')}", flush=True)
         try:
             fn = resolve(spec.fn)
             limit_threads()  # the module may have imported torch just now
@@ -311,10 +319,11 @@ def _execute(job: Job) -> RunResult:
                 ctx.flush()
             message = f"{type(err).__name__}: {err}".strip().splitlines()
             print(f"==== {label} FAILED after {time.perf_counter() - t0:.1f}s", flush=True)
-            return RunResult(key, label, False, message[0] if message else type(err).__name__, str(log),
-                             time.perf_counter() - t0)
+            return RunResult(
+                key, label, False, message[0] if message else type(err).__name__, str(log), time.perf_counter() - t0
+            )
         print(f"==== {label} done in {seconds:.1f}s", flush=True)
     return RunResult(key, label, True, "", str(log), seconds)
 
 
-_watch_from_environment()   # a fork server preloading this module watches its driver (DRIVER_ENV)
+_watch_from_environment()  # a fork server preloading this module watches its driver (DRIVER_ENV)

@@ -17,15 +17,15 @@ from pipeline.env.state import SwarmState
 class StepOut:
     """The result of one `SwarmBatch.step`. Per-arena fields are [E]; per-red-UAV [E, n]."""
 
-    view: RedView | None   # inputs for the next action (restarted arenas show their new episode)
+    view: RedView | None  # inputs for the next action (restarted arenas show their new episode)
     final: RedView | None  # the state the step reached, before any restart (for bootstrapping)
-    reward: np.ndarray     # [E, n] f32 extrinsic reward of each red UAV
-    done: np.ndarray       # [E] bool, episode ended with this step
+    reward: np.ndarray  # [E, n] f32 extrinsic reward of each red UAV
+    done: np.ndarray  # [E] bool, episode ended with this step
     truncated: np.ndarray  # [E] bool, ended at the time limit with both teams standing
-    outcome: np.ndarray    # [E] i8 +1 red win, 0 draw, -1 red loss (where done)
-    red_lost: np.ndarray   # [E] i32 red UAVs destroyed in the episode so far
+    outcome: np.ndarray  # [E] i8 +1 red win, 0 draw, -1 red loss (where done)
+    red_lost: np.ndarray  # [E] i32 red UAVs destroyed in the episode so far
     blue_lost: np.ndarray  # [E] i32
-    length: np.ndarray     # [E] i32 steps of the episode so far
+    length: np.ndarray  # [E] i32 steps of the episode so far
     transition: Transition  # both teams' events (shots, hits, crashes) for recorders
 
 
@@ -36,8 +36,9 @@ class SwarmBatch:
     a large batch can be replayed alone (or a set of evaluation episodes split over workers).
     """
 
-    def __init__(self, cfg: SwarmConfig, num_envs: int = 1, seed: int = 0, autoreset: bool = True,
-                 first_arena: int = 0):
+    def __init__(
+        self, cfg: SwarmConfig, num_envs: int = 1, seed: int = 0, autoreset: bool = True, first_arena: int = 0
+    ):
         if not isinstance(cfg, SwarmConfig):
             raise TypeError(f"cfg must be a SwarmConfig, got {type(cfg).__name__}")
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
@@ -85,9 +86,18 @@ class SwarmBatch:
                 assert final is not None  # built above when observing
                 view = _rows_replaced(final, red_view_rows(self.cfg, self.state, tr.done), tr.done)
         n = self.cfg.n_per_team
-        return StepOut(view=view, final=final, reward=tr.reward[:, :n], done=tr.done,
-                       truncated=tr.truncated, outcome=tr.outcome, red_lost=tr.red_lost,
-                       blue_lost=tr.blue_lost, length=tr.state.t, transition=tr)
+        return StepOut(
+            view=view,
+            final=final,
+            reward=tr.reward[:, :n],
+            done=tr.done,
+            truncated=tr.truncated,
+            outcome=tr.outcome,
+            red_lost=tr.red_lost,
+            blue_lost=tr.blue_lost,
+            length=tr.state.t,
+            transition=tr,
+        )
 
     def _check_actions(self, actions, what: str) -> np.ndarray:
         return check_choices(actions, (self.num_envs, self.cfg.n_per_team), NUM_ACTIONS, what)
@@ -99,9 +109,12 @@ class SwarmBatch:
         s = self.state
         return {
             "team": np.repeat(np.array([0, 1], np.int8), self.cfg.n_per_team),
-            "pos": s.pos[arena].copy(), "heading": s.heading[arena].copy(),
-            "speed": s.speed[arena].copy(), "alive": s.alive[arena].copy(),
-            "ammo": s.ammo[arena].copy(), "obstacles": s.obstacles[arena].copy(),
+            "pos": s.pos[arena].copy(),
+            "heading": s.heading[arena].copy(),
+            "speed": s.speed[arena].copy(),
+            "alive": s.alive[arena].copy(),
+            "ammo": s.ammo[arena].copy(),
+            "obstacles": s.obstacles[arena].copy(),
             "t": int(s.t[arena]),
         }
 
@@ -121,9 +134,14 @@ def check_choices(values, shape: tuple[int, int], count: int, what: str) -> np.n
 def red_view_rows(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> RedView:
     """The red view of only the arenas in `mask`, computed on that subset."""
     idx = np.flatnonzero(mask)
-    sub = SwarmState(**{name: getattr(state, name)[idx] for name in
-                        ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode", "arena")},
-                     seed=state.seed, geometry=type(state.geometry)(**{k: v[idx] for k, v in vars(state.geometry).items()}))
+    sub = SwarmState(
+        **{
+            name: getattr(state, name)[idx]
+            for name in ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode", "arena")
+        },
+        seed=state.seed,
+        geometry=type(state.geometry)(**{k: v[idx] for k, v in vars(state.geometry).items()}),
+    )
     return red_view(cfg, sub)
 
 

@@ -20,6 +20,8 @@ NOOP, LEFT, RIGHT, ACCEL, DECEL, FIRE = range(6)
 ACTION_NAMES = ("noop", "turn_left", "turn_right", "accelerate", "decelerate", "fire")
 NUM_ACTIONS = len(ACTION_NAMES)
 
+SCALES = (3, 5, 10)  # [paper] UAVs per team of the paper's three scenarios (Table 1)
+
 STATE_MODES = ("agent_specific", "concat")
 
 
@@ -102,22 +104,26 @@ class SwarmConfig(Config):
     """Critic input: "agent_specific" global state (paper section 4.5) or "concat" of local observations."""
 
     def __post_init__(self) -> None:
-        check_fields(self)      # types and the bounds declared beside each field (numpy scalars as numbers)
+        check_fields(self)  # types and the bounds declared beside each field (numpy scalars as numbers)
         if not self.speed_min < self.speed_max:
             raise ConfigError(
-                f"SwarmConfig speed range is empty: speed_min={self.speed_min} >= speed_max={self.speed_max}")
+                f"SwarmConfig speed range is empty: speed_min={self.speed_min} >= speed_max={self.speed_max}"
+            )
         if not self.speed_min <= self.speed_init <= self.speed_max:
             raise ConfigError(f"SwarmConfig.speed_init={self.speed_init} is outside [speed_min, speed_max]")
         half_line = (self.n_per_team - 1) * self.dy / 2
         for name in ("x_min", "x_max"):
             if abs(getattr(self, name)) >= self.arena_half:
-                raise ConfigError(f"SwarmConfig.{name}={getattr(self, name)} lies outside the arena "
-                                  f"(arena_half={self.arena_half})")
+                raise ConfigError(
+                    f"SwarmConfig.{name}={getattr(self, name)} lies outside the arena (arena_half={self.arena_half})"
+                )
         if half_line >= self.arena_half:
             raise ConfigError("SwarmConfig.dy: the start line does not fit in the arena")
         if self.enemy not in ENEMY_POLICIES:
-            raise ConfigError(f"SwarmConfig.enemy={self.enemy!r} is not a registered enemy policy; "
-                              f"registered: {sorted(ENEMY_POLICIES)}")
+            raise ConfigError(
+                f"SwarmConfig.enemy={self.enemy!r} is not a registered enemy policy; "
+                f"registered: {sorted(ENEMY_POLICIES)}"
+            )
         if self.obstacles and self.x_min + self.obstacle_x_margin > self.x_max - self.obstacle_x_margin:
             raise ConfigError("SwarmConfig.obstacle_x_margin leaves no room between the start lines")
 

@@ -25,17 +25,17 @@ assert _TURN[LEFT] == 1 and _TURN[RIGHT] == -1 and _ACCEL[ACCEL] == 1 and _ACCEL
 class Transition:
     """What happened in one step, for every UAV of both teams."""
 
-    state: SwarmState      # the state after the step (before any restart)
-    reward: np.ndarray     # [E, M] f32 extrinsic reward of every UAV (both teams)
-    fired: np.ndarray      # [E, M] bool, a shot left the gun (ammo was spent)
-    hit: np.ndarray        # [E, M] bool, the shot destroyed its target
-    target: np.ndarray     # [E, M] i64, the UAV a hit destroyed, -1 where no hit
+    state: SwarmState  # the state after the step (before any restart)
+    reward: np.ndarray  # [E, M] f32 extrinsic reward of every UAV (both teams)
+    fired: np.ndarray  # [E, M] bool, a shot left the gun (ammo was spent)
+    hit: np.ndarray  # [E, M] bool, the shot destroyed its target
+    target: np.ndarray  # [E, M] i64, the UAV a hit destroyed, -1 where no hit
     shot_down: np.ndarray  # [E, M] bool, destroyed by a shot this step
-    crashed: np.ndarray    # [E, M] bool, destroyed by an obstacle this step
-    done: np.ndarray       # [E] bool, the episode ended with this step
+    crashed: np.ndarray  # [E, M] bool, destroyed by an obstacle this step
+    done: np.ndarray  # [E] bool, the episode ended with this step
     truncated: np.ndarray  # [E] bool, it ended at the time limit with both sides standing
-    outcome: np.ndarray    # [E] i8, +1 red win, 0 draw, -1 red loss (meaningful where done)
-    red_lost: np.ndarray   # [E] i32 red UAVs destroyed so far
+    outcome: np.ndarray  # [E] i8, +1 red win, 0 draw, -1 red loss (meaningful where done)
+    red_lost: np.ndarray  # [E] i32 red UAVs destroyed so far
     blue_lost: np.ndarray  # [E] i32
 
 
@@ -73,10 +73,18 @@ def initial_state(cfg: SwarmConfig, seed: int, arena: np.ndarray, episode: np.nd
     obstacles[..., 2] = cfg.obstacle_radius
     alive = np.ones((e, m), bool)
     return SwarmState(
-        pos=pos, heading=heading, speed=np.full((e, m), float(cfg.speed_init)), alive=alive,
-        ammo=np.full((e, m), cfg.ammo, np.int32), obstacles=obstacles, t=np.zeros(e, np.int32),
-        episode=episode.astype(np.int64), arena=np.asarray(arena, np.int64), seed=int(seed),
-        geometry=compute_geometry(cfg, pos, heading, alive, obstacles))
+        pos=pos,
+        heading=heading,
+        speed=np.full((e, m), float(cfg.speed_init)),
+        alive=alive,
+        ammo=np.full((e, m), cfg.ammo, np.int32),
+        obstacles=obstacles,
+        t=np.zeros(e, np.int32),
+        episode=episode.astype(np.int64),
+        arena=np.asarray(arena, np.int64),
+        seed=int(seed),
+        geometry=compute_geometry(cfg, pos, heading, alive, obstacles),
+    )
 
 
 def restart(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> SwarmState:
@@ -90,8 +98,12 @@ def restart(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> SwarmState
         arr = getattr(state, name).copy()
         arr[idx] = getattr(fresh, name)
         merged[name] = arr
-    return SwarmState(**merged, arena=state.arena, seed=state.seed, geometry=compute_geometry(
-        cfg, merged["pos"], merged["heading"], merged["alive"], merged["obstacles"]))
+    return SwarmState(
+        **merged,
+        arena=state.arena,
+        seed=state.seed,
+        geometry=compute_geometry(cfg, merged["pos"], merged["heading"], merged["alive"], merged["obstacles"]),
+    )
 
 
 def transition(cfg: SwarmConfig, state: SwarmState, actions: np.ndarray) -> Transition:
@@ -107,12 +119,13 @@ def transition(cfg: SwarmConfig, state: SwarmState, actions: np.ndarray) -> Tran
     fired = alive0 & (actions == FIRE) & (state.ammo > 0)
     ammo = state.ammo - fired
     target_dist = np.where(geo.in_sector, geo.dist, np.inf)
-    target = np.argmin(target_dist, axis=2)                                     # [E, M]
+    target = np.argmin(target_dist, axis=2)  # [E, M]
     has_target = np.take_along_axis(target_dist, target[..., None], 2)[..., 0] < np.inf
-    u = rng.uniform(state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None],
-                    np.arange(m)[None, :], rng.SHOT)
+    u = rng.uniform(
+        state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None], np.arange(m)[None, :], rng.SHOT
+    )
     hit = fired & has_target & (u < cfg.p_kill)
-    hits_on = (hit[:, :, None] & (target[:, :, None] == np.arange(m))).sum(1)          # [E, M(target)]
+    hits_on = (hit[:, :, None] & (target[:, :, None] == np.arange(m))).sum(1)  # [E, M(target)]
     shot_down = hits_on > 0
     # One kill is worth reward_kill in all, shared by the shooters that hit it together.
     kill_share = np.where(hit, 1.0 / np.maximum(np.take_along_axis(hits_on, target, 1), 1), 0.0)
@@ -123,8 +136,9 @@ def transition(cfg: SwarmConfig, state: SwarmState, actions: np.ndarray) -> Tran
     pos = state.pos + np.stack([step * np.cos(state.heading), step * np.sin(state.heading)], -1)
     np.clip(pos, -cfg.arena_half, cfg.arena_half, out=pos)
     heading = np.where(movers, wrap_angle(state.heading + _TURN[actions] * cfg.phi_max), state.heading)
-    speed = np.where(movers, np.clip(state.speed + _ACCEL[actions] * cfg.accel * cfg.dt,
-                                     cfg.speed_min, cfg.speed_max), state.speed)
+    speed = np.where(
+        movers, np.clip(state.speed + _ACCEL[actions] * cfg.accel * cfg.dt, cfg.speed_min, cfg.speed_max), state.speed
+    )
 
     # Crashes, from the new positions.
     ox = state.obstacles[:, None, :, 0] - pos[:, :, None, 0]
@@ -144,10 +158,30 @@ def transition(cfg: SwarmConfig, state: SwarmState, actions: np.ndarray) -> Tran
     reward[:, :n] += cfg.reward_win * (done & (outcome > 0))[:, None]
     reward[:, n:] += cfg.reward_win * (done & (outcome < 0))[:, None]
 
-    new_state = SwarmState(pos=pos, heading=heading, speed=speed, alive=alive, ammo=ammo,
-                           obstacles=state.obstacles, t=t, episode=state.episode,
-                           arena=state.arena, seed=state.seed,
-                           geometry=compute_geometry(cfg, pos, heading, alive, state.obstacles))
-    return Transition(state=new_state, reward=reward.astype(np.float32), fired=fired, hit=hit,
-                      target=np.where(hit, target, -1), shot_down=shot_down, crashed=crashed, done=done, truncated=done & ~wiped,
-                      outcome=outcome, red_lost=red_lost, blue_lost=blue_lost)
+    new_state = SwarmState(
+        pos=pos,
+        heading=heading,
+        speed=speed,
+        alive=alive,
+        ammo=ammo,
+        obstacles=state.obstacles,
+        t=t,
+        episode=state.episode,
+        arena=state.arena,
+        seed=state.seed,
+        geometry=compute_geometry(cfg, pos, heading, alive, state.obstacles),
+    )
+    return Transition(
+        state=new_state,
+        reward=reward.astype(np.float32),
+        fired=fired,
+        hit=hit,
+        target=np.where(hit, target, -1),
+        shot_down=shot_down,
+        crashed=crashed,
+        done=done,
+        truncated=done & ~wiped,
+        outcome=outcome,
+        red_lost=red_lost,
+        blue_lost=blue_lost,
+    )

@@ -17,20 +17,20 @@ import numpy as np
 from pipeline.env.config import FIRE, NOOP, NUM_ACTIONS, SwarmConfig
 from pipeline.env.state import SwarmState
 
-OWN = 8     # x, y, cos h, sin h, speed, ammo, alive, t/T
-PAIR = 12   # present, enemy, rel x, rel y, dist, cos dh, sin dh, bearing, its bearing to me,
-            # its speed, it is in my sector, I am in its sector
-OBST = 5    # present, rel x, rel y, clearance, radius
+OWN = 8  # x, y, cos h, sin h, speed, ammo, alive, t/T
+PAIR = 12  # present, enemy, rel x, rel y, dist, cos dh, sin dh, bearing, its bearing to me,
+# its speed, it is in my sector, I am in its sector
+OBST = 5  # present, rel x, rel y, clearance, radius
 
 
 @dataclass(frozen=True)
 class RedView:
     """The red team's inputs for one step, batch first."""
 
-    obs: np.ndarray          # [E, n, obs_dim] f32 local observation o_i
-    state: np.ndarray        # [E, n, state_dim] f32 critic input s_i (per cfg.state_mode)
+    obs: np.ndarray  # [E, n, obs_dim] f32 local observation o_i
+    state: np.ndarray  # [E, n, state_dim] f32 critic input s_i (per cfg.state_mode)
     action_mask: np.ndarray  # [E, n, 6] i8, 1 = available; a dead UAV has only no-op
-    alive: np.ndarray        # [E, n] bool, the death mask (False = dead)
+    alive: np.ndarray  # [E, n] bool, the death mask (False = dead)
 
 
 def obs_dim(cfg: SwarmConfig) -> int:
@@ -43,7 +43,7 @@ def state_dim(cfg: SwarmConfig) -> int:
     return obs_dim(cfg)
 
 
-BOUND_SLACK = 1e-4   # float32 rounding: cos(a)cos(b) + sin(a)sin(b) can come out at 1 + 1e-7
+BOUND_SLACK = 1e-4  # float32 rounding: cos(a)cos(b) + sin(a)sin(b) can come out at 1 + 1e-7
 
 
 def observation_bounds(cfg: SwarmConfig, local: bool = True) -> tuple[np.ndarray, np.ndarray]:
@@ -52,12 +52,12 @@ def observation_bounds(cfg: SwarmConfig, local: bool = True) -> tuple[np.ndarray
     agent-specific state row (everything, anywhere in the arena). The functions below divide
     positions by the arena's half width, distances by D and angles by pi; widened by BOUND_SLACK."""
     r = cfg.obstacle_radius / cfg.detect_range
-    span = 1.0 if local else 2 * np.sqrt(2) * cfg.arena_half / cfg.detect_range   # largest distance / D
-    far = span                      # relative x, y are in the UAV's own frame: as far as the distance
+    span = 1.0 if local else 2 * np.sqrt(2) * cfg.arena_half / cfg.detect_range  # largest distance / D
+    far = span  # relative x, y are in the UAV's own frame: as far as the distance
     own_lo = [-1, -1, -1, -1, 0, 0, 0, 0]
     pair_lo = [0, 0, -far, -far, 0, -1, -1, -1, -1, 0, 0, 0]
     pair_hi = [1, 1, far, far, span, 1, 1, 1, 1, 1, 1, 1]
-    reach = span + r                                                 # an obstacle's centre, its edge within span
+    reach = span + r  # an obstacle's centre, its edge within span
     obst_lo = [0, -reach, -reach, -r, 0]
     obst_hi = [1, reach, reach, span, r]
     m = cfg.n_agents - 1
@@ -106,8 +106,8 @@ def pair_features(cfg: SwarmConfig, s: SwarmState) -> np.ndarray:
     out[:, :, :m, 2] = g.rel_x[:, :n] * inv_d
     out[:, :, :m, 3] = g.rel_y[:, :n] * inv_d
     out[:, :, :m, 4] = g.dist[:, :n] * inv_d
-    out[:, :, :m, 5] = c[:, None, :] * c[:, :n, None] + sn[:, None, :] * sn[:, :n, None]   # cos(h_j - h_i)
-    out[:, :, :m, 6] = sn[:, None, :] * c[:, :n, None] - c[:, None, :] * sn[:, :n, None]   # sin(h_j - h_i)
+    out[:, :, :m, 5] = c[:, None, :] * c[:, :n, None] + sn[:, None, :] * sn[:, :n, None]  # cos(h_j - h_i)
+    out[:, :, :m, 6] = sn[:, None, :] * c[:, :n, None] - c[:, None, :] * sn[:, :n, None]  # sin(h_j - h_i)
     out[:, :, :m, 7] = g.bearing[:, :n] * (1 / np.pi)
     out[:, :, :m, 8] = np.swapaxes(g.bearing[:, :, :n], 1, 2) * (1 / np.pi)
     out[:, :, :m, 9] = ((s.speed - cfg.speed_min) / (cfg.speed_max - cfg.speed_min))[:, None, :]
@@ -124,7 +124,7 @@ def _obstacle_features(cfg: SwarmConfig, s: SwarmState, local: bool) -> np.ndarr
     out = np.zeros((e, n, cfg.n_obstacles, OBST), np.float32)
     k = s.obstacles.shape[1]
     if k:
-        d = s.obstacles[:, None, :, :2] - s.pos[:, :n, None, :]                   # [E, n, K, 2]
+        d = s.obstacles[:, None, :, :2] - s.pos[:, :n, None, :]  # [E, n, K, 2]
         c, sn = np.cos(s.heading[:, :n, None]), np.sin(s.heading[:, :n, None])
         clearance = s.geometry.obstacle_clearance[:, :n]
         present = clearance < cfg.detect_range if local else np.ones_like(clearance, bool)
@@ -153,15 +153,16 @@ def _gather_slots(pairs: np.ndarray, slot_uav: np.ndarray) -> np.ndarray:
     return pairs.reshape(-1, p).take(rows, axis=0)
 
 
-def local_observation(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None,
-                      out: np.ndarray | None = None) -> np.ndarray:
+def local_observation(
+    cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None, out: np.ndarray | None = None
+) -> np.ndarray:
     """[E, n, obs_dim]: UAVs in detection range sorted nearest first, zero padded."""
     n, m = cfg.n_per_team, cfg.n_agents
     pairs = pair_features(cfg, s) if pairs is None else pairs
     dist = np.where(s.alive[:, None, :], s.geometry.dist[:, :n], np.inf)
     dist[:, np.arange(n), np.arange(n)] = np.inf
     dist[dist >= cfg.detect_range] = np.inf
-    order = np.argsort(dist, axis=2, kind="stable")[:, :, : m - 1]                      # [E, n, M-1]
+    order = np.argsort(dist, axis=2, kind="stable")[:, :, : m - 1]  # [E, n, M-1]
     seen = np.isfinite(np.take_along_axis(dist, order, 2))
     slots = _gather_slots(pairs, np.where(seen, order, m))
     return _assemble(cfg, s, slots, _obstacle_features(cfg, s, local=True), out)
@@ -175,26 +176,27 @@ def _others(n: int, m: int) -> np.ndarray:
     return out
 
 
-def agent_specific_state(cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None,
-                         out: np.ndarray | None = None) -> np.ndarray:
+def agent_specific_state(
+    cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None, out: np.ndarray | None = None
+) -> np.ndarray:
     """[E, n, obs_dim]: own features, then every other UAV (seen or not) in a fixed order with
     alive flags, then every obstacle, all relative to agent i (paper section 4.5)."""
     n, m = cfg.n_per_team, cfg.n_agents
     pairs = pair_features(cfg, s) if pairs is None else pairs
     others = _others(n, m)
     # A dead UAV's slot points at the zero row: its stale pose is not information.
-    slot_uav = np.where(s.alive[:, others], others, m)                                  # [E, n, M-1]
-    return _assemble(cfg, s, _gather_slots(pairs, slot_uav),
-                     _obstacle_features(cfg, s, local=False), out)
+    slot_uav = np.where(s.alive[:, others], others, m)  # [E, n, M-1]
+    return _assemble(cfg, s, _gather_slots(pairs, slot_uav), _obstacle_features(cfg, s, local=False), out)
 
 
-def _assemble(cfg: SwarmConfig, s: SwarmState, slots: np.ndarray, obstacles: np.ndarray,
-              out: np.ndarray | None) -> np.ndarray:
+def _assemble(
+    cfg: SwarmConfig, s: SwarmState, slots: np.ndarray, obstacles: np.ndarray, out: np.ndarray | None
+) -> np.ndarray:
     """own | slots | obstacles along the last axis, written into `out` when given."""
     e, n = slots.shape[:2]
     if out is None:
         out = np.empty((e, n, obs_dim(cfg)), np.float32)
-    a, b = OWN, OWN + slots.shape[2] * slots.shape[3]   # slots [E, n, M-1, PAIR]
+    a, b = OWN, OWN + slots.shape[2] * slots.shape[3]  # slots [E, n, M-1, PAIR]
     out[..., :a] = _own_features(cfg, s)
     out[..., a:b] = slots.reshape(e, n, -1)
     out[..., b:] = obstacles
@@ -227,10 +229,18 @@ def arena_block(s: SwarmState, lo: int, hi: int) -> SwarmState:
     """Arenas lo..hi-1 of a state, as views (no copy)."""
     g = s.geometry
     return SwarmState(
-        pos=s.pos[lo:hi], heading=s.heading[lo:hi], speed=s.speed[lo:hi], alive=s.alive[lo:hi],
-        ammo=s.ammo[lo:hi], obstacles=s.obstacles[lo:hi], t=s.t[lo:hi], episode=s.episode[lo:hi],
-        arena=s.arena[lo:hi], seed=s.seed,
-        geometry=type(g)(**{k: v[lo:hi] for k, v in vars(g).items()}))
+        pos=s.pos[lo:hi],
+        heading=s.heading[lo:hi],
+        speed=s.speed[lo:hi],
+        alive=s.alive[lo:hi],
+        ammo=s.ammo[lo:hi],
+        obstacles=s.obstacles[lo:hi],
+        t=s.t[lo:hi],
+        episode=s.episode[lo:hi],
+        arena=s.arena[lo:hi],
+        seed=s.seed,
+        geometry=type(g)(**{k: v[lo:hi] for k, v in vars(g).items()}),
+    )
 
 
 def red_view(cfg: SwarmConfig, s: SwarmState) -> RedView:
@@ -240,9 +250,9 @@ def red_view(cfg: SwarmConfig, s: SwarmState) -> RedView:
     for lo in range(0, e, BLOCK):
         block = arena_block(s, lo, min(lo + BLOCK, e))
         pairs = pair_features(cfg, block)
-        local_observation(cfg, block, pairs, out=obs[lo:lo + BLOCK])
+        local_observation(cfg, block, pairs, out=obs[lo : lo + BLOCK])
         if cfg.state_mode == "concat":
-            state[lo:lo + BLOCK] = concat_state(obs[lo:lo + BLOCK])
+            state[lo : lo + BLOCK] = concat_state(obs[lo : lo + BLOCK])
         else:
-            agent_specific_state(cfg, block, pairs, out=state[lo:lo + BLOCK])
+            agent_specific_state(cfg, block, pairs, out=state[lo : lo + BLOCK])
     return RedView(obs=obs, state=state, action_mask=action_mask(cfg, s), alive=s.alive[:, :n].copy())

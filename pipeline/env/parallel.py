@@ -60,17 +60,26 @@ class SwarmParallelEnv(ParallelEnv):
     """PettingZoo ParallelEnv: the red team acts, blue flies `cfg.enemy`."""
 
     # One frame is one simulated second (dt = 1 s); 10 fps plays an episode at ten times speed.
-    metadata: dict[str, Any] = {"name": "uav_swarm_v0", "render_modes": ["human", "rgb_array"], "render_fps": 10,
-                "is_parallelizable": True}
+    metadata: dict[str, Any] = {
+        "name": "uav_swarm_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 10,
+        "is_parallelizable": True,
+    }
 
-    def __init__(self, cfg: SwarmConfig | None = None, render_mode: str | None = None,
-                 seed: int = 0, obs_format: str = "dict", dead_agents: str = "remove"):
+    def __init__(
+        self,
+        cfg: SwarmConfig | None = None,
+        render_mode: str | None = None,
+        seed: int = 0,
+        obs_format: str = "dict",
+        dead_agents: str = "remove",
+    ):
         cfg = SwarmConfig() if cfg is None else cfg
         if not isinstance(cfg, SwarmConfig):
             raise TypeError(f"cfg must be a SwarmConfig, got {type(cfg).__name__}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
-                             f"got {render_mode!r}")
+            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         if obs_format not in OBS_FORMATS:
             raise ValueError(f"obs_format must be one of {OBS_FORMATS}, got {obs_format!r}")
         if dead_agents not in DEAD_AGENTS:
@@ -89,7 +98,7 @@ class SwarmParallelEnv(ParallelEnv):
         self._seed_rng = np.random.default_rng(seed)
         self.batch: SwarmBatch | None = None
         self._view: RedView | None = None
-        self._gone: set[str] = set()        # "keep": destroyed UAVs still listed in `agents`
+        self._gone: set[str] = set()  # "keep": destroyed UAVs still listed in `agents`
         self._window: LiveWindow | None = None  # "human": the live view
         self.last_step: StepOut | None = None
         """The simulator's full result of the latest step (events for recorders), None after reset."""
@@ -116,8 +125,7 @@ class SwarmParallelEnv(ParallelEnv):
             self.batch = SwarmBatch(self.cfg, num_envs=1, seed=seed, autoreset=False)
             self._view = self.batch.reset()
         elif self.batch is None:
-            self.batch = SwarmBatch(self.cfg, num_envs=1, seed=int(self._seed_rng.integers(2**31)),
-                                    autoreset=False)
+            self.batch = SwarmBatch(self.cfg, num_envs=1, seed=int(self._seed_rng.integers(2**31)), autoreset=False)
             self._view = self.batch.reset()
         else:
             self._view = self.batch.reset(mask=np.ones(1, bool))
@@ -160,14 +168,18 @@ class SwarmParallelEnv(ParallelEnv):
             rew[agent] = 0.0 if was_gone else float(out.reward[0, i])
             leaves = died and self.dead_agents == "remove"
             term[agent] = leaves or (done and (not truncated or not alive[i]))
-            trunc[agent] = done and truncated      # dead ones too: the time limit ends it for all
+            trunc[agent] = done and truncated  # dead ones too: the time limit ends it for all
             infos[agent] = self._info(agent)
             if died:
                 infos[agent]["death"] = "shot" if tr.shot_down[0, i] else "crash"
             if done:
-                infos[agent].update(outcome=int(out.outcome[0]), red_win=bool(out.outcome[0] > 0),
-                                    red_lost=int(out.red_lost[0]), blue_lost=int(out.blue_lost[0]),
-                                    length=int(out.length[0]))
+                infos[agent].update(
+                    outcome=int(out.outcome[0]),
+                    red_win=bool(out.outcome[0] > 0),
+                    red_lost=int(out.red_lost[0]),
+                    blue_lost=int(out.blue_lost[0]),
+                    length=int(out.length[0]),
+                )
         if done:
             self.agents = []
         elif self.dead_agents == "keep":
@@ -243,8 +255,9 @@ def _check_action(agent: str, action: Any) -> int:
     if a.ndim != 0 or a.dtype.kind not in "iu":
         raise ValueError(f"action for agent {agent!r} must be an integer in 0..{NUM_ACTIONS - 1}, got {action!r}")
     if not 0 <= int(a) < NUM_ACTIONS:
-        raise ValueError(f"action for agent {agent!r} must be in 0..{NUM_ACTIONS - 1} "
-                         f"({', '.join(ACTION_NAMES)}), got {int(a)}")
+        raise ValueError(
+            f"action for agent {agent!r} must be in 0..{NUM_ACTIONS - 1} ({', '.join(ACTION_NAMES)}), got {int(a)}"
+        )
     return int(a)
 
 

@@ -21,9 +21,11 @@ TeamPolicy = Callable[[SwarmConfig, SwarmState, int], np.ndarray]
 
 def register_enemy(name: str, fn: TeamPolicy | None = None):
     """Register a team policy under `name` (usable as a decorator)."""
+
     def add(f: TeamPolicy) -> TeamPolicy:
         ENEMY_POLICIES[name] = f
         return f
+
     return add(fn) if fn is not None else add
 
 
@@ -58,15 +60,16 @@ def bearing_to_point(state: SwarmState, members: slice, point: np.ndarray) -> np
     return np.arctan2(np.sin(ang), np.cos(ang))
 
 
-def would_hit_obstacle(cfg: SwarmConfig, state: SwarmState, members: slice,
-                       actions: np.ndarray | None = None) -> np.ndarray:
+def would_hit_obstacle(
+    cfg: SwarmConfig, state: SwarmState, members: slice, actions: np.ndarray | None = None
+) -> np.ndarray:
     """[E, n] the course flown after `actions` (default: hold course) meets an obstacle within
     `enemy_lookahead_steps` steps. By eq. 1 the next move still follows the current heading;
     a turn chosen now bends only the moves after it."""
     if state.obstacles.shape[1] == 0 or cfg.enemy_lookahead_steps == 0:
         return np.zeros(state.pos[:, members, 0].shape, bool)
-    k = np.arange(cfg.enemy_lookahead_steps)                                      # [L]
-    v = (state.speed[:, members] * cfg.dt)[..., None]                              # [E, n, 1]
+    k = np.arange(cfg.enemy_lookahead_steps)  # [L]
+    v = (state.speed[:, members] * cfg.dt)[..., None]  # [E, n, 1]
     h = state.heading[:, members, None]
     if actions is not None:
         h2 = h + (np.where(actions == LEFT, 1.0, np.where(actions == RIGHT, -1.0, 0.0)) * cfg.phi_max)[..., None]
@@ -74,7 +77,7 @@ def would_hit_obstacle(cfg: SwarmConfig, state: SwarmState, members: slice,
         h2 = h
     px = state.pos[:, members, 0, None] + v * np.cos(h) + v * k * np.cos(h2)
     py = state.pos[:, members, 1, None] + v * np.sin(h) + v * k * np.sin(h2)
-    ox = state.obstacles[:, None, None, :, 0] - px[..., None]                      # [E, n, L, K]
+    ox = state.obstacles[:, None, None, :, 0] - px[..., None]  # [E, n, L, K]
     oy = state.obstacles[:, None, None, :, 1] - py[..., None]
     reach = (state.obstacles[:, None, None, :, 2] + cfg.uav_radius) ** 2
     return (ox * ox + oy * oy < reach).any(axis=(2, 3))
@@ -82,11 +85,11 @@ def would_hit_obstacle(cfg: SwarmConfig, state: SwarmState, members: slice,
 
 def away_from_obstacle(state: SwarmState, members: slice) -> np.ndarray:
     """[E, n] LEFT when the nearest obstacle's centre lies to the right of the heading, else RIGHT."""
-    d = state.obstacles[:, None, :, :2] - state.pos[:, members, None, :]             # [E, n, K, 2]
+    d = state.obstacles[:, None, :, :2] - state.pos[:, members, None, :]  # [E, n, K, 2]
     nearest = np.argmin((d * d).sum(-1), axis=2)[..., None, None]
     d = np.take_along_axis(d, nearest, 2)[:, :, 0]
     h = state.heading[:, members]
-    side = d[..., 1] * np.cos(h) - d[..., 0] * np.sin(h)        # > 0: centre on my left
+    side = d[..., 1] * np.cos(h) - d[..., 0] * np.sin(h)  # > 0: centre on my left
     return np.where(side > 0, RIGHT, LEFT)
 
 
@@ -96,7 +99,7 @@ def pursue(cfg: SwarmConfig, state: SwarmState, side: int, engage_range: float) 
     own, other = _sides(cfg, side)
     geo = state.geometry
     can_fire = geo.in_sector[:, own, other].any(axis=2) & (state.ammo[:, own] > 0)
-    d = np.where(state.alive[:, None, other], geo.dist[:, own, other], np.inf)     # [E, n, n]
+    d = np.where(state.alive[:, None, other], geo.dist[:, own, other], np.inf)  # [E, n, n]
     nearest = np.argmin(d, axis=2)
     engaged = np.take_along_axis(d, nearest[..., None], 2)[..., 0] < engage_range
     to_enemy = np.take_along_axis(geo.bearing[:, own, other], nearest[..., None], 2)[..., 0]
@@ -131,6 +134,12 @@ def uniform_random(cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray
     """Uniform primitive actions, from the arena's own stream so runs stay reproducible."""
     own, _ = _sides(cfg, side)
     m = state.alive[:, own].shape[1]
-    u = rng.uniform(state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None],
-                    np.arange(m)[None, :], rng.TEAM_POLICY + side)
+    u = rng.uniform(
+        state.seed,
+        state.arena[:, None],
+        state.episode[:, None],
+        state.t[:, None],
+        np.arange(m)[None, :],
+        rng.TEAM_POLICY + side,
+    )
     return np.minimum((u * NUM_ACTIONS).astype(np.int64), NUM_ACTIONS - 1)

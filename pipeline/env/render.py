@@ -21,9 +21,9 @@ from matplotlib.patches import Circle, Wedge
 
 from pipeline.env.config import SwarmConfig
 
-TEAM_COLORS = ("#d62728", "#1f77b4")   # red, blue
+TEAM_COLORS = ("#d62728", "#1f77b4")  # red, blue
 OBSTACLE_COLOR = "0.55"
-HEADING_FRACTION = 0.04                 # arrow length as a fraction of the arena width
+HEADING_FRACTION = 0.04  # arrow length as a fraction of the arena width
 
 
 def draw_arena(ax, snapshot: Mapping[str, Any], cfg: SwarmConfig, labels: Any = None) -> None:
@@ -41,9 +41,15 @@ def draw_arena(ax, snapshot: Mapping[str, Any], cfg: SwarmConfig, labels: Any = 
     obstacles = np.asarray(snapshot["obstacles"], float).reshape(-1, 3)
 
     if len(obstacles):
-        ax.add_collection(PatchCollection(
-            [Circle((x, y), r) for x, y, r in obstacles],
-            facecolor=OBSTACLE_COLOR, edgecolor="0.35", linewidth=0.8, zorder=1))
+        ax.add_collection(
+            PatchCollection(
+                [Circle((x, y), r) for x, y, r in obstacles],
+                facecolor=OBSTACLE_COLOR,
+                edgecolor="0.35",
+                linewidth=0.8,
+                zorder=1,
+            )
+        )
 
     half_deg = cfg.attack_angle_deg / 2
     arrow = HEADING_FRACTION * 2 * cfg.arena_half
@@ -52,24 +58,39 @@ def draw_arena(ax, snapshot: Mapping[str, Any], cfg: SwarmConfig, labels: Any = 
         dead = (team == side) & ~alive
         if live.any():
             h_deg = np.degrees(heading[live])
-            ax.add_collection(PatchCollection(
-                [Wedge(tuple(p), cfg.attack_range, h - half_deg, h + half_deg)
-                 for p, h in zip(pos[live], h_deg)],
-                facecolor=color, edgecolor=color, alpha=0.15, linewidth=0.5, zorder=2))
+            ax.add_collection(
+                PatchCollection(
+                    [Wedge(tuple(p), cfg.attack_range, h - half_deg, h + half_deg) for p, h in zip(pos[live], h_deg)],
+                    facecolor=color,
+                    edgecolor=color,
+                    alpha=0.15,
+                    linewidth=0.5,
+                    zorder=2,
+                )
+            )
             ax.scatter(pos[live, 0], pos[live, 1], s=18, color=color, zorder=4)
-            ax.quiver(pos[live, 0], pos[live, 1], arrow * np.cos(heading[live]),
-                      arrow * np.sin(heading[live]), color=color, angles="xy", scale_units="xy",
-                      scale=1, width=0.006, zorder=4)
+            ax.quiver(
+                pos[live, 0],
+                pos[live, 1],
+                arrow * np.cos(heading[live]),
+                arrow * np.sin(heading[live]),
+                color=color,
+                angles="xy",
+                scale_units="xy",
+                scale=1,
+                width=0.006,
+                zorder=4,
+            )
         if dead.any():
-            ax.scatter(pos[dead, 0], pos[dead, 1], marker="x", s=30, color=color, alpha=0.35,
-                       linewidths=1.2, zorder=3)
+            ax.scatter(pos[dead, 0], pos[dead, 1], marker="x", s=30, color=color, alpha=0.35, linewidths=1.2, zorder=3)
 
     red = np.flatnonzero(team == 0)
     for i, text in _label_items(labels, len(red)):
         k = red[i]
         if alive[k]:
-            ax.annotate(text, pos[k], xytext=(5, 5), textcoords="offset points", fontsize=7,
-                        color=TEAM_COLORS[0], zorder=5)
+            ax.annotate(
+                text, pos[k], xytext=(5, 5), textcoords="offset points", fontsize=7, color=TEAM_COLORS[0], zorder=5
+            )
 
     a = cfg.arena_half
     ax.set_xlim(-a, a)
@@ -78,8 +99,14 @@ def draw_arena(ax, snapshot: Mapping[str, Any], cfg: SwarmConfig, labels: Any = 
     ax.tick_params(labelsize=6)
 
 
-def render_arena(snapshot: Mapping[str, Any], cfg: SwarmConfig, size_px: int = 512,
-                 labels: Any = None, title: str | None = None, extent: float | None = None) -> np.ndarray:
+def render_arena(
+    snapshot: Mapping[str, Any],
+    cfg: SwarmConfig,
+    size_px: int = 512,
+    labels: Any = None,
+    title: str | None = None,
+    extent: float | None = None,
+) -> np.ndarray:
     """-> (size_px, size_px, 3) uint8 picture of the arena, titled with the step t.
 
     extent: half-width of the square shown around the origin, m (default: the whole arena;
@@ -124,16 +151,20 @@ class LiveWindow:
         self.interval = 1.0 / fps
         self._plt = None
         self._image = None
-        display = sys.platform in ("darwin", "win32") or bool(os.environ.get("DISPLAY") or
-                                                               os.environ.get("WAYLAND_DISPLAY"))
+        display = sys.platform in ("darwin", "win32") or bool(
+            os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")
+        )
         backend = matplotlib.get_backend().lower()
         if not display or backend in NON_INTERACTIVE:
-            warnings.warn(f"render_mode='human': no display to show a window on (DISPLAY unset or matplotlib "
-                          f"backend {backend!r}); nothing is shown. Use render_mode='rgb_array', or record the "
-                          f"episode (python -m pipeline record) and open it with `rerun FILE --web-viewer`",
-                          stacklevel=3)
+            warnings.warn(
+                f"render_mode='human': no display to show a window on (DISPLAY unset or matplotlib "
+                f"backend {backend!r}); nothing is shown. Use render_mode='rgb_array', or record the "
+                f"episode (python -m pipeline record) and open it with `rerun FILE --web-viewer`",
+                stacklevel=3,
+            )
             return
         import matplotlib.pyplot as plt  # only for a window: pyplot holds global state
+
         self._plt = plt
         plt.ion()
 

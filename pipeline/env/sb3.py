@@ -46,7 +46,7 @@ from supersuit.vector.sb3_vector_wrapper import SB3VecEnvWrapper
 
 from pipeline.env import uav_swarm_v0
 
-MASK_METHOD = "action_masks"   # the name sb3-contrib's get_action_masks looks up
+MASK_METHOD = "action_masks"  # the name sb3-contrib's get_action_masks looks up
 
 
 class MaskedVecEnv(VecEnvWrapper):
@@ -62,9 +62,11 @@ class MaskedVecEnv(VecEnvWrapper):
         if isinstance(venv, gymnasium.vector.VectorEnv):
             venv = SB3VecEnvWrapper(venv)
         if not isinstance(venv, SB3VecEnvWrapper):
-            raise TypeError("MaskedVecEnv wraps SuperSuit's vector env (concat_vec_envs_v1(..., "
-                            "base_class='stable_baselines3') or a gymnasium VectorEnv from SuperSuit), "
-                            f"got {type(venv).__name__}; put VecMonitor/VecNormalize outside it")
+            raise TypeError(
+                "MaskedVecEnv wraps SuperSuit's vector env (concat_vec_envs_v1(..., "
+                "base_class='stable_baselines3') or a gymnasium VectorEnv from SuperSuit), "
+                f"got {type(venv).__name__}; put VecMonitor/VecNormalize outside it"
+            )
         # Step and reset go to the gymnasium vector env underneath: it still tells termination
         # from truncation, and its reset takes the seed.
         self._vector = venv.venv
@@ -115,13 +117,14 @@ class MaskedVecEnv(VecEnvWrapper):
         if all("action_mask" in info for info in infos):
             self._masks = np.stack([info["action_mask"] for info in infos]).astype(bool)
             self._mask_source = "infos"
-        elif isinstance(obs, dict) and "action_mask" in obs:      # obs_format="dict"
+        elif isinstance(obs, dict) and "action_mask" in obs:  # obs_format="dict"
             self._masks = np.asarray(obs["action_mask"]).astype(bool)
             self._mask_source = "observations"
         else:
             self._masks = None
-            self._mask_source = ("no action_mask in the infos or observations: build the env with "
-                                 "obs_format='flat' (or 'dict')")
+            self._mask_source = (
+                "no action_mask in the infos or observations: build the env with obs_format='flat' (or 'dict')"
+            )
 
     def action_masks(self) -> np.ndarray:
         """(num_envs, 6) bool, True = available, of the observation the agents act on now."""
@@ -132,16 +135,14 @@ class MaskedVecEnv(VecEnvWrapper):
     def has_attr(self, attr_name: str) -> bool:
         return attr_name == MASK_METHOD or self.venv.has_attr(attr_name)
 
-    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None,
-                   **method_kwargs) -> list[Any]:
+    def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
         if method_name == MASK_METHOD:
             masks = self.action_masks()
             return [masks[i] for i in self._get_indices(indices)]
         return self.venv.env_method(method_name, *method_args, indices=indices, **method_kwargs)
 
 
-def make_vec_env(num_vec_envs: int = 1, seed: int | None = 0, num_cpus: int = 0,
-                 **kw: Any) -> MaskedVecEnv:
+def make_vec_env(num_vec_envs: int = 1, seed: int | None = 0, num_cpus: int = 0, **kw: Any) -> MaskedVecEnv:
     """The SB3-ready vector env of `num_vec_envs` arenas, one row per red UAV.
 
     kw: `uav_swarm_v0.parallel_env`'s keywords; obs_format defaults to "flat" (SB3's
@@ -150,16 +151,17 @@ def make_vec_env(num_vec_envs: int = 1, seed: int | None = 0, num_cpus: int = 0,
     """
     kw.setdefault("obs_format", "flat")
     if kw.setdefault("dead_agents", "keep") != "keep":
-        raise ValueError(f"dead_agents must be 'keep' for SuperSuit's vector env (a fixed set of "
-                         f"agents), got {kw['dead_agents']!r}")
+        raise ValueError(
+            f"dead_agents must be 'keep' for SuperSuit's vector env (a fixed set of agents), got {kw['dead_agents']!r}"
+        )
     if kw["obs_format"] == "rllib":
         raise ValueError("obs_format='rllib' is RLlib's layout; use 'flat' (or 'dict') with SB3")
     env = uav_swarm_v0.parallel_env(**kw)
-    venv = ss.concat_vec_envs_v1(ss.pettingzoo_env_to_vec_env_v1(env), num_vec_envs,
-                                 num_cpus=num_cpus, base_class="stable_baselines3")
+    venv = ss.concat_vec_envs_v1(
+        ss.pettingzoo_env_to_vec_env_v1(env), num_vec_envs, num_cpus=num_cpus, base_class="stable_baselines3"
+    )
     return MaskedVecEnv(venv, seed=seed)
 
 
 def _draw_seed() -> int:
     return int(np.random.randint(0, 2**31 - 1))
-

@@ -20,10 +20,10 @@ RED, BLUE = 0, 1
 class Geometry:
     """Pairwise relations; entry [e, i, j] is UAV j seen from UAV i."""
 
-    rel_x: np.ndarray      # [E, M, M] f32, j's position in i's body frame (ahead), m
-    rel_y: np.ndarray      # [E, M, M] f32, j's position in i's body frame (to the left), m
-    dist: np.ndarray       # [E, M, M] f32, m
-    bearing: np.ndarray    # [E, M, M] f32, angle of j off i's heading in [-pi, pi], rad
+    rel_x: np.ndarray  # [E, M, M] f32, j's position in i's body frame (ahead), m
+    rel_y: np.ndarray  # [E, M, M] f32, j's position in i's body frame (to the left), m
+    dist: np.ndarray  # [E, M, M] f32, m
+    bearing: np.ndarray  # [E, M, M] f32, angle of j off i's heading in [-pi, pi], rad
     in_sector: np.ndarray  # [E, M, M] bool, i alive, j an alive enemy inside i's attack sector
     obstacle_clearance: np.ndarray  # [E, M, K] f64, distance to each obstacle's edge, m
 
@@ -32,16 +32,16 @@ class Geometry:
 class SwarmState:
     """Physical state of E arenas. Dead UAVs keep the pose they died in."""
 
-    pos: np.ndarray        # [E, M, 2] f64, m
-    heading: np.ndarray    # [E, M] f64, rad in [-pi, pi)
-    speed: np.ndarray      # [E, M] f64, m/s
-    alive: np.ndarray      # [E, M] bool
-    ammo: np.ndarray       # [E, M] i32
+    pos: np.ndarray  # [E, M, 2] f64, m
+    heading: np.ndarray  # [E, M] f64, rad in [-pi, pi)
+    speed: np.ndarray  # [E, M] f64, m/s
+    alive: np.ndarray  # [E, M] bool
+    ammo: np.ndarray  # [E, M] i32
     obstacles: np.ndarray  # [E, K, 3] f64, (x, y, radius); K = cfg.obstacle_slots
-    t: np.ndarray          # [E] i32, steps taken in the current episode
-    episode: np.ndarray    # [E] i64, index of the current episode of each arena
-    arena: np.ndarray      # [E] i64, the arena's id in its stream: draws depend on (seed, arena, episode)
-    seed: int              # the stream's seed
+    t: np.ndarray  # [E] i32, steps taken in the current episode
+    episode: np.ndarray  # [E] i64, index of the current episode of each arena
+    arena: np.ndarray  # [E] i64, the arena's id in its stream: draws depend on (seed, arena, episode)
+    seed: int  # the stream's seed
     geometry: Geometry
 
     @property
@@ -61,13 +61,14 @@ def wrap_angle(a: np.ndarray) -> np.ndarray:
     return np.where(w >= np.pi, -np.pi, w)
 
 
-def compute_geometry(cfg: SwarmConfig, pos: np.ndarray, heading: np.ndarray, alive: np.ndarray,
-                     obstacles: np.ndarray) -> Geometry:
+def compute_geometry(
+    cfg: SwarmConfig, pos: np.ndarray, heading: np.ndarray, alive: np.ndarray, obstacles: np.ndarray
+) -> Geometry:
     """Pairwise relations in float32 (0.5 mm resolution in this arena), which halves the
     memory traffic of the step's largest arrays; the kinematics stay float64."""
     n = cfg.n_per_team
     p32 = pos.astype(np.float32)
-    dx = p32[:, None, :, 0] - p32[:, :, None, 0]          # [E, M(i), M(j)]
+    dx = p32[:, None, :, 0] - p32[:, :, None, 0]  # [E, M(i), M(j)]
     dy = p32[:, None, :, 1] - p32[:, :, None, 1]
     c = np.cos(heading).astype(np.float32)[:, :, None]
     s = np.sin(heading).astype(np.float32)[:, :, None]
@@ -80,7 +81,7 @@ def compute_geometry(cfg: SwarmConfig, pos: np.ndarray, heading: np.ndarray, ali
     in_sector &= alive[:, :, None] & alive[:, None, :]
     in_sector[:, :n, :n] = False
     in_sector[:, n:, n:] = False
-    ox = obstacles[:, None, :, 0] - pos[:, :, None, 0]    # [E, M, K]
+    ox = obstacles[:, None, :, 0] - pos[:, :, None, 0]  # [E, M, K]
     oy = obstacles[:, None, :, 1] - pos[:, :, None, 1]
     clearance = np.sqrt(ox * ox + oy * oy) - obstacles[:, None, :, 2]
     return Geometry(rel_x, rel_y, dist, bearing, in_sector, clearance)

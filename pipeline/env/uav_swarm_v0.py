@@ -31,8 +31,10 @@ def config_of(**kw: Any) -> tuple[SwarmConfig, dict[str, Any]]:
     max_cycles = kw.pop("max_cycles", None)
     if max_cycles is not None:
         if "max_steps" in kw and kw["max_steps"] != max_cycles:
-            raise ConfigError(f"max_cycles={max_cycles!r} and max_steps={kw['max_steps']!r} disagree: "
-                              f"both are the episode length; give one")
+            raise ConfigError(
+                f"max_cycles={max_cycles!r} and max_steps={kw['max_steps']!r} disagree: "
+                f"both are the episode length; give one"
+            )
         kw["max_steps"] = max_cycles
     return SwarmConfig(**kw), own
 

@@ -46,19 +46,39 @@ from pipeline.env.state import SwarmState
 from pipeline.hierarchy.macros import NUM_MACROS, Targets, target_point, target_uav
 
 FEATURES = (
-    "alive", "speed", "ammo",
-    "macro_cruise", "macro_chase", "macro_escape", "macro_fire", "macro_support",
-    "tgt_present", "tgt_x", "tgt_y", "tgt_dist", "tgt_cos", "tgt_sin",
-    "tgt_in_my_sector", "tgt_bearing_to_me", "me_in_tgt_sector", "tgt_rel_cos", "tgt_rel_sin",
-    "tgt_speed", "threatened",
-    "obst_present", "obst_x", "obst_y", "obst_clearance", "obst_on_course",
+    "alive",
+    "speed",
+    "ammo",
+    "macro_cruise",
+    "macro_chase",
+    "macro_escape",
+    "macro_fire",
+    "macro_support",
+    "tgt_present",
+    "tgt_x",
+    "tgt_y",
+    "tgt_dist",
+    "tgt_cos",
+    "tgt_sin",
+    "tgt_in_my_sector",
+    "tgt_bearing_to_me",
+    "me_in_tgt_sector",
+    "tgt_rel_cos",
+    "tgt_rel_sin",
+    "tgt_speed",
+    "threatened",
+    "obst_present",
+    "obst_x",
+    "obst_y",
+    "obst_clearance",
+    "obst_on_course",
     "wall_ahead",
 )
 INTRINSIC_DIM = len(FEATURES)
 F = {name: k for k, name in enumerate(FEATURES)}
 
 TARGET_CLIP = 2.0  # target position and distance are clipped at 2 D: beyond that only the
-                   # direction matters (Cruise's destination can be 11 km away)
+# direction matters (Cruise's destination can be 11 km away)
 
 
 def wall_distance(cfg: SwarmConfig, pos: np.ndarray, heading: np.ndarray) -> np.ndarray:
@@ -71,8 +91,7 @@ def wall_distance(cfg: SwarmConfig, pos: np.ndarray, heading: np.ndarray) -> np.
     return np.maximum(np.minimum(tx, ty), 0.0)
 
 
-def intrinsic_observation(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray,
-                          targets: Targets) -> np.ndarray:
+def intrinsic_observation(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray, targets: Targets) -> np.ndarray:
     """[E, n, INTRINSIC_DIM] f32 (module docstring), for macros [E, n] and their targets."""
     n = cfg.n_per_team
     g = state.geometry
@@ -88,7 +107,7 @@ def intrinsic_observation(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray
     out[..., F["alive"]] = 1.0
     out[..., F["speed"]] = (state.speed[:, :n] - cfg.speed_min) / (cfg.speed_max - cfg.speed_min)
     out[..., F["ammo"]] = state.ammo[:, :n] / max(cfg.ammo, 1)
-    out[..., F["macro_cruise"]:F["macro_cruise"] + NUM_MACROS] = np.eye(NUM_MACROS, dtype=np.float32)[macro]
+    out[..., F["macro_cruise"] : F["macro_cruise"] + NUM_MACROS] = np.eye(NUM_MACROS, dtype=np.float32)[macro]
 
     # The target, point or UAV.
     point, present = target_point(state, targets, macro)
@@ -106,10 +125,10 @@ def intrinsic_observation(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray
 
     uav = target_uav(targets, macro)
     is_uav = uav >= 0
-    k = np.maximum(uav, 0)[..., None]                                        # [E, n, 1]
-    take = lambda a: np.take_along_axis(a, k, axis=2)[..., 0]                # noqa: E731  [E, n, M] -> [E, n]
-    mine = g.in_sector[:, :n]                                                # i's sector holds j
-    theirs = np.swapaxes(g.in_sector[:, :, :n], 1, 2)                        # j's sector holds i
+    k = np.maximum(uav, 0)[..., None]  # [E, n, 1]
+    take = lambda a: np.take_along_axis(a, k, axis=2)[..., 0]  # noqa: E731  [E, n, M] -> [E, n]
+    mine = g.in_sector[:, :n]  # i's sector holds j
+    theirs = np.swapaxes(g.in_sector[:, :, :n], 1, 2)  # j's sector holds i
     out[..., F["tgt_in_my_sector"]] = is_uav & take(mine)
     out[..., F["tgt_bearing_to_me"]] = np.where(is_uav, take(np.swapaxes(g.bearing[:, :, :n], 1, 2)) / np.pi, 0.0)
     out[..., F["me_in_tgt_sector"]] = is_uav & take(theirs)
@@ -122,10 +141,10 @@ def intrinsic_observation(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray
 
     # The nearest obstacle (by clearance), if within detection range.
     if state.obstacles.shape[1]:
-        clearance = g.obstacle_clearance[:, :n]                              # [E, n, K]
+        clearance = g.obstacle_clearance[:, :n]  # [E, n, K]
         j = np.argmin(clearance, axis=2)[..., None]
         cl = np.take_along_axis(clearance, j, 2)[..., 0]
-        centre = np.take_along_axis(state.obstacles[:, None, :, :2], j[..., None], 2)[:, :, 0]   # [E, n, 2]
+        centre = np.take_along_axis(state.obstacles[:, None, :, :2], j[..., None], 2)[:, :, 0]  # [E, n, 2]
         od = centre - pos
         near = cl < cfg.detect_range
         out[..., F["obst_present"]] = near

@@ -50,11 +50,11 @@ class Targets:
     """What each red UAV's macros aim at. UAV indices are into the M = 2n UAVs, -1 = none."""
 
     destination: np.ndarray  # [E, n, 2] f64, Cruise's preset point, m
-    chase: np.ndarray        # [E, n] i64, nearest detected enemy
-    escape: np.ndarray       # [E, n] i64, nearest detected enemy that has me in its sector,
-                             #   else nearest detected enemy
-    fire: np.ndarray         # [E, n] i64, nearest enemy inside my attack sector (the one a shot hits)
-    support: np.ndarray      # [E, n] i64, nearest ally (not me) in danger
+    chase: np.ndarray  # [E, n] i64, nearest detected enemy
+    escape: np.ndarray  # [E, n] i64, nearest detected enemy that has me in its sector,
+    #   else nearest detected enemy
+    fire: np.ndarray  # [E, n] i64, nearest enemy inside my attack sector (the one a shot hits)
+    support: np.ndarray  # [E, n] i64, nearest ally (not me) in danger
 
 
 def cruise_destination(cfg: SwarmConfig) -> np.ndarray:
@@ -64,16 +64,16 @@ def cruise_destination(cfg: SwarmConfig) -> np.ndarray:
 
 # ---- situation predicates --------------------------------------------------------------------
 
+
 def _red_alive(cfg: SwarmConfig, state: SwarmState) -> np.ndarray:
-    return state.alive[:, :cfg.n_per_team]
+    return state.alive[:, : cfg.n_per_team]
 
 
 def detected(cfg: SwarmConfig, state: SwarmState) -> np.ndarray:
     """[E, n, n] bool: blue j (column j = UAV n + j) is detected by red i."""
     n = cfg.n_per_team
     alive = state.alive
-    return ((state.geometry.dist[:, :n, n:] < np.float32(cfg.detect_range))
-            & alive[:, :n, None] & alive[:, None, n:])
+    return (state.geometry.dist[:, :n, n:] < np.float32(cfg.detect_range)) & alive[:, :n, None] & alive[:, None, n:]
 
 
 def threatened_by(cfg: SwarmConfig, state: SwarmState) -> np.ndarray:
@@ -81,7 +81,7 @@ def threatened_by(cfg: SwarmConfig, state: SwarmState) -> np.ndarray:
     within attack range R of it."""
     n = cfg.n_per_team
     g = state.geometry
-    sector = np.swapaxes(g.in_sector[:, n:, :n], 1, 2)                       # j's sector holds a
+    sector = np.swapaxes(g.in_sector[:, n:, :n], 1, 2)  # j's sector holds a
     near = np.swapaxes(g.dist[:, n:, :n], 1, 2) < np.float32(cfg.attack_range)
     return (sector | near) & state.alive[:, :n, None] & state.alive[:, None, n:]
 
@@ -128,6 +128,7 @@ def low_level_mask(macro: np.ndarray, action_mask: np.ndarray) -> np.ndarray:
 
 # ---- targets ---------------------------------------------------------------------------------
 
+
 def _nearest(dist: np.ndarray, ok: np.ndarray, offset: int) -> np.ndarray:
     """[E, n] index (plus offset) of the nearest column where `ok`, -1 where none."""
     d = np.where(ok, dist, np.inf)
@@ -146,10 +147,10 @@ def macro_targets(cfg: SwarmConfig, state: SwarmState) -> Targets:
     """
     n = cfg.n_per_team
     g = state.geometry
-    d_blue = g.dist[:, :n, n:]                                               # [E, n, n]
+    d_blue = g.dist[:, :n, n:]  # [E, n, n]
     seen = detected(cfg, state)
     chase = _nearest(d_blue, seen, n)
-    aimed = seen & np.swapaxes(g.in_sector[:, n:, :n], 1, 2)                 # j's sector holds i
+    aimed = seen & np.swapaxes(g.in_sector[:, n:, :n], 1, 2)  # j's sector holds i
     escape = np.where(aimed.any(axis=2), _nearest(d_blue, aimed, n), chase)
     fire = _nearest(d_blue, g.in_sector[:, :n, n:], n)
     support = _nearest(g.dist[:, :n, :n], _endangered_allies(cfg, state), 0)
@@ -160,8 +161,11 @@ def macro_targets(cfg: SwarmConfig, state: SwarmState) -> Targets:
 
 def target_uav(targets: Targets, macro: np.ndarray) -> np.ndarray:
     """[E, n] i64 the UAV the current macro aims at (-1 for Cruise and for none)."""
-    return np.select([macro == CHASE, macro == ESCAPE, macro == FIRE, macro == SUPPORT],
-                     [targets.chase, targets.escape, targets.fire, targets.support], -1)
+    return np.select(
+        [macro == CHASE, macro == ESCAPE, macro == FIRE, macro == SUPPORT],
+        [targets.chase, targets.escape, targets.fire, targets.support],
+        -1,
+    )
 
 
 def target_point(state: SwarmState, targets: Targets, macro: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -178,9 +182,17 @@ def target_point(state: SwarmState, targets: Targets, macro: np.ndarray) -> tupl
 
 # ---- intrinsic rewards -----------------------------------------------------------------------
 
-def intrinsic_reward(cfg: SwarmConfig, before: SwarmState, after: SwarmState, macro: np.ndarray,
-                     targets: Targets, transition: Transition, form: str = "distance",
-                     death_penalty: float = 0.0) -> np.ndarray:
+
+def intrinsic_reward(
+    cfg: SwarmConfig,
+    before: SwarmState,
+    after: SwarmState,
+    macro: np.ndarray,
+    targets: Targets,
+    transition: Transition,
+    form: str = "distance",
+    death_penalty: float = 0.0,
+) -> np.ndarray:
     """[E, n] f32 intrinsic reward of one primitive step taken under `macro` [E, n].
 
     `targets` are those of `before` (the state the action was chosen in); distances are taken

@@ -56,17 +56,18 @@ def _avail(mask: np.ndarray, macro: int) -> np.ndarray:
 
 # ---- situation assessment ----------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Situation:
     """Red i against its nearest detected enemy (zeros where none is detected)."""
 
-    seen: np.ndarray       # [E, n] bool an enemy is detected
-    target: np.ndarray     # [E, n] i64 that enemy's UAV index, -1 where none
-    distance: np.ndarray   # [E, n] f64 m, to it
-    my_turns: np.ndarray   # [E, n] i64 turns I need to have it in my sector
+    seen: np.ndarray  # [E, n] bool an enemy is detected
+    target: np.ndarray  # [E, n] i64 that enemy's UAV index, -1 where none
+    distance: np.ndarray  # [E, n] f64 m, to it
+    my_turns: np.ndarray  # [E, n] i64 turns I need to have it in my sector
     its_turns: np.ndarray  # [E, n] i64 turns it needs to have me in its sector
-    allies: np.ndarray     # [E, n] i64 alive reds within D of me, me included
-    enemies: np.ndarray    # [E, n] i64 alive blues within D of me
+    allies: np.ndarray  # [E, n] i64 alive reds within D of me, me included
+    enemies: np.ndarray  # [E, n] i64 alive blues within D of me
     loitering: np.ndarray  # [E, n] bool it is within loiter_radius of our start line's centre
 
 
@@ -82,15 +83,22 @@ def assess(cfg: SwarmConfig, state: SwarmState, loiter_radius: float = 300.0) ->
     turns = lambda a: np.ceil(np.maximum(a - cfg.half_beta, 0.0) / cfg.phi_max - 1e-4).astype(np.int64)  # noqa: E731
     near = g.dist[:, :n, :n] < np.float32(cfg.detect_range)
     near &= state.alive[:, None, :n] & state.alive[:, :n, None]
-    allies = near.sum(2)                                                       # me included (d = 0)
+    allies = near.sum(2)  # me included (d = 0)
     enemies = detected(cfg, state).sum(2)
-    tpos = np.take_along_axis(state.pos, k, axis=1)                            # [E, n, 2]
+    tpos = np.take_along_axis(state.pos, k, axis=1)  # [E, n, 2]
     loitering = np.linalg.norm(tpos - home_of_enemy(cfg, BLUE), axis=-1) < loiter_radius
     distance = np.take_along_axis(g.dist[:, :n], k, 2)[..., 0].astype(np.float64)
-    zero = lambda a: np.where(seen, a, 0).astype(a.dtype)                      # noqa: E731
-    return Situation(seen=seen, target=target, distance=zero(distance), my_turns=zero(turns(alpha)),
-                     its_turns=zero(turns(psi)), allies=allies, enemies=zero(enemies),
-                     loitering=seen & loitering)
+    zero = lambda a: np.where(seen, a, 0).astype(a.dtype)  # noqa: E731
+    return Situation(
+        seen=seen,
+        target=target,
+        distance=zero(distance),
+        my_turns=zero(turns(alpha)),
+        its_turns=zero(turns(psi)),
+        allies=allies,
+        enemies=zero(enemies),
+        loitering=seen & loitering,
+    )
 
 
 def favourable(cfg: SwarmConfig, state: SwarmState, sit: Situation, commit_step: int) -> np.ndarray:
@@ -101,6 +109,7 @@ def favourable(cfg: SwarmConfig, state: SwarmState, sit: Situation, commit_step:
 
 
 # ---- the policies ------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class ExpertRules:
@@ -137,12 +146,14 @@ def escape_then_chase(switch_step: int = 90) -> MacroPolicy:
     """DESIGN.md's macro script: Fire whenever a target is in the sector; otherwise Escape from
     the nearest detected enemy before step `switch_step` and Chase it from then on; Cruise when
     no enemy is detected."""
+
     def policy(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> np.ndarray:
         late = (state.t >= switch_step)[:, None]
         out = np.where(late, CHASE, ESCAPE)
-        out = np.where(_avail(mask, CHASE), out, CRUISE)                       # Chase and Escape go together
+        out = np.where(_avail(mask, CHASE), out, CRUISE)  # Chase and Escape go together
         out = np.where(_avail(mask, FIRE), FIRE, out)
         return _checked(out, mask)
+
     policy.__name__ = f"escape_then_chase_{switch_step}"
     return policy
 
@@ -158,14 +169,22 @@ def random_policy(salt: int = 0) -> MacroPolicy:
     """Uniform over the available macros, drawn from the arena's counter-based stream
     (seed, arena, episode, step, agent), so a run is reproducible whatever the batch size.
     Different `salt`s give independent random policies."""
+
     def policy(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> np.ndarray:
         n = mask.shape[1]
-        u = rng.uniform(state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None],
-                        np.arange(n)[None, :], rng.MACRO_POLICY + 100 * salt)
+        u = rng.uniform(
+            state.seed,
+            state.arena[:, None],
+            state.episode[:, None],
+            state.t[:, None],
+            np.arange(n)[None, :],
+            rng.MACRO_POLICY + 100 * salt,
+        )
         count = mask.sum(2)
-        pick = np.minimum((u * count).astype(np.int64), count - 1)             # k-th available
+        pick = np.minimum((u * count).astype(np.int64), count - 1)  # k-th available
         out = np.argmax(np.cumsum(mask, axis=2) > pick[..., None], axis=2)
         return _checked(out, mask)
+
     policy.__name__ = f"random_{salt}"
     return policy
 

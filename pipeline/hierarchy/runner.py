@@ -71,12 +71,12 @@ LowLevel = Callable[..., np.ndarray]
 class MacroView:
     """The red team's inputs for one macro decision, batch first."""
 
-    obs: np.ndarray          # [E, n, obs_dim] f32 local observation o_i
-    state: np.ndarray        # [E, n, state_dim] f32 critic input s_i
-    macro_mask: np.ndarray   # [E, n, 5] i8 macro availability
+    obs: np.ndarray  # [E, n, obs_dim] f32 local observation o_i
+    state: np.ndarray  # [E, n, state_dim] f32 critic input s_i
+    macro_mask: np.ndarray  # [E, n, 5] i8 macro availability
     action_mask: np.ndarray  # [E, n, 6] i8 primitive availability
-    alive: np.ndarray        # [E, n] bool death mask
-    swarm: SwarmState        # the physical state (for scripted policies and recorders)
+    alive: np.ndarray  # [E, n] bool death mask
+    swarm: SwarmState  # the physical state (for scripted policies and recorders)
 
 
 @dataclass(frozen=True)
@@ -84,45 +84,55 @@ class PrimitiveStep:
     """One primitive step inside an interval, handed to `step`'s `on_step` callback: what a
     recorder or a skill learner (x_t, macro, a_t, r_t, x_{t+1}) needs."""
 
-    k: int                        # 0 .. interval-1, the step within the interval
-    before: SwarmState            # the state the actions were chosen in
-    macro: np.ndarray             # [E, n] i64 macros executed in this step (see fire_interrupt)
-    targets: Targets              # their targets in `before`
-    intrinsic_obs: np.ndarray     # [E, n, X] f32 x_t
-    low_mask: np.ndarray          # [E, n, 6] i8 subset AND action mask
-    actions: np.ndarray           # [E, n] i64 primitive actions
-    out: StepOut                  # the simulator's step (rewards, events, transition)
+    k: int  # 0 .. interval-1, the step within the interval
+    before: SwarmState  # the state the actions were chosen in
+    macro: np.ndarray  # [E, n] i64 macros executed in this step (see fire_interrupt)
+    targets: Targets  # their targets in `before`
+    intrinsic_obs: np.ndarray  # [E, n, X] f32 x_t
+    low_mask: np.ndarray  # [E, n, 6] i8 subset AND action mask
+    actions: np.ndarray  # [E, n] i64 primitive actions
+    out: StepOut  # the simulator's step (rewards, events, transition)
     intrinsic_reward: np.ndarray  # [E, n] f32
     next_intrinsic_obs: np.ndarray  # [E, n, X] f32 x_{t+1}: same macros, state after the step
-    active: np.ndarray            # [E] bool the arena moved (its episode was not over before)
+    active: np.ndarray  # [E] bool the arena moved (its episode was not over before)
 
 
 @dataclass(frozen=True)
 class MacroStepOut:
     """The result of one `MacroBatch.step` (one macro interval). Per arena [E], per red UAV [E, n]."""
 
-    view: MacroView               # next decision's inputs (finished arenas restarted if autoreset)
-    final: MacroView              # where the interval ended, before restarts (bootstrap s_{t+n})
-    macro: np.ndarray             # [E, n] i64 macros that ran (unavailable choices -> Cruise)
-    fallback: np.ndarray          # [E, n] bool the chosen macro was unavailable
-    reward: np.ndarray            # [E, n] f32 extrinsic reward summed over the interval
+    view: MacroView  # next decision's inputs (finished arenas restarted if autoreset)
+    final: MacroView  # where the interval ended, before restarts (bootstrap s_{t+n})
+    macro: np.ndarray  # [E, n] i64 macros that ran (unavailable choices -> Cruise)
+    fallback: np.ndarray  # [E, n] bool the chosen macro was unavailable
+    reward: np.ndarray  # [E, n] f32 extrinsic reward summed over the interval
     reward_discounted: np.ndarray  # [E, n] f32 sum_k gamma^k r_k over the interval
-    intrinsic: np.ndarray         # [E, n] f32 intrinsic reward summed over the interval
-    steps: np.ndarray             # [E] i32 primitive steps the arena actually took
-    done: np.ndarray              # [E] bool the episode ended within the interval
-    truncated: np.ndarray         # [E] bool it ended at the time limit with both teams standing
-    outcome: np.ndarray           # [E] i8 +1 red win, 0 draw, -1 loss (meaningful where done)
-    red_lost: np.ndarray          # [E] i32 red UAVs destroyed in the episode so far
-    blue_lost: np.ndarray         # [E] i32
-    length: np.ndarray            # [E] i32 steps of the episode so far (at the interval's end)
+    intrinsic: np.ndarray  # [E, n] f32 intrinsic reward summed over the interval
+    steps: np.ndarray  # [E] i32 primitive steps the arena actually took
+    done: np.ndarray  # [E] bool the episode ended within the interval
+    truncated: np.ndarray  # [E] bool it ended at the time limit with both teams standing
+    outcome: np.ndarray  # [E] i8 +1 red win, 0 draw, -1 loss (meaningful where done)
+    red_lost: np.ndarray  # [E] i32 red UAVs destroyed in the episode so far
+    blue_lost: np.ndarray  # [E] i32
+    length: np.ndarray  # [E] i32 steps of the episode so far (at the interval's end)
 
 
 class MacroBatch:
     """E arenas driven by macros. `interval` primitive steps per decision."""
 
-    def __init__(self, cfg: SwarmConfig, num_envs: int = 1, seed: int = 0, interval: int = 5,
-                 autoreset: bool = True, first_arena: int = 0, gamma: float = 0.95,
-                 reward_form: str = "distance", death_penalty: float = 0.0, fire_interrupt: bool = False):
+    def __init__(
+        self,
+        cfg: SwarmConfig,
+        num_envs: int = 1,
+        seed: int = 0,
+        interval: int = 5,
+        autoreset: bool = True,
+        first_arena: int = 0,
+        gamma: float = 0.95,
+        reward_form: str = "distance",
+        death_penalty: float = 0.0,
+        fire_interrupt: bool = False,
+    ):
         self.timing = MacroTiming(cfg, interval, fire_interrupt)
         if reward_form not in REWARD_FORMS:
             raise ValueError(f"reward_form must be one of {REWARD_FORMS}, got {reward_form!r}")
@@ -150,14 +160,19 @@ class MacroBatch:
         return self.view
 
     def _view(self, red: RedView, state: SwarmState) -> MacroView:
-        return MacroView(obs=red.obs, state=red.state, macro_mask=macro_mask(self.cfg, state),
-                         action_mask=red.action_mask, alive=red.alive, swarm=state)
+        return MacroView(
+            obs=red.obs,
+            state=red.state,
+            macro_mask=macro_mask(self.cfg, state),
+            action_mask=red.action_mask,
+            alive=red.alive,
+            swarm=state,
+        )
 
     def _check_macros(self, macros) -> np.ndarray:
         return check_choices(macros, (self.num_envs, self.cfg.n_per_team), NUM_MACROS, "macros")
 
-    def step(self, macros, low_level: LowLevel,
-             on_step: Callable[[PrimitiveStep], None] | None = None) -> MacroStepOut:
+    def step(self, macros, low_level: LowLevel, on_step: Callable[[PrimitiveStep], None] | None = None) -> MacroStepOut:
         """Run one macro interval (module docstring)."""
         if self.view is None:
             raise RuntimeError("MacroBatch.step called before reset")
@@ -182,10 +197,18 @@ class MacroBatch:
             low = low_level_mask(running, action_mask(cfg, state))
             actions = np.asarray(low_level(cfg, state, running, targets, x, low))
             self._check_subset(running, actions)
-            out = self.sim.step(actions, observe=False)   # the view is needed only at the end
+            out = self.sim.step(actions, observe=False)  # the view is needed only at the end
             after = self.sim.state
-            r_int = intrinsic_reward(cfg, state, after, running, targets, out.transition,
-                                     form=self.reward_form, death_penalty=self.death_penalty)
+            r_int = intrinsic_reward(
+                cfg,
+                state,
+                after,
+                running,
+                targets,
+                out.transition,
+                form=self.reward_form,
+                death_penalty=self.death_penalty,
+            )
             # x_{t+1} is under the same macros (the skill's bootstrap); the next step's running
             # macros differ from them only under fire_interrupt.
             targets_after = macro_targets(cfg, after)
@@ -197,9 +220,21 @@ class MacroBatch:
             done |= out.done
             truncated |= out.truncated
             if on_step is not None:
-                on_step(PrimitiveStep(k=k, before=state, macro=running, targets=targets, intrinsic_obs=x,
-                                      low_mask=low, actions=actions.astype(np.int64), out=out,
-                                      intrinsic_reward=r_int, next_intrinsic_obs=x_after, active=active))
+                on_step(
+                    PrimitiveStep(
+                        k=k,
+                        before=state,
+                        macro=running,
+                        targets=targets,
+                        intrinsic_obs=x,
+                        low_mask=low,
+                        actions=actions.astype(np.int64),
+                        out=out,
+                        intrinsic_reward=r_int,
+                        next_intrinsic_obs=x_after,
+                        active=active,
+                    )
+                )
             state, targets = after, targets_after
             new_running = self.timing.running(macro, state)
             changed = (new_running != running).any()
@@ -211,23 +246,38 @@ class MacroBatch:
         if self.autoreset and done.any():
             view = self._view(self.sim.reset(done), self.sim.state)
         self.view = view
-        return MacroStepOut(view=view, final=final, macro=macro, fallback=fallback, reward=reward,
-                            reward_discounted=discounted.astype(np.float32), intrinsic=intrinsic,
-                            steps=steps, done=done, truncated=truncated, outcome=out.outcome,
-                            red_lost=out.red_lost, blue_lost=out.blue_lost, length=out.length)
+        return MacroStepOut(
+            view=view,
+            final=final,
+            macro=macro,
+            fallback=fallback,
+            reward=reward,
+            reward_discounted=discounted.astype(np.float32),
+            intrinsic=intrinsic,
+            steps=steps,
+            done=done,
+            truncated=truncated,
+            outcome=out.outcome,
+            red_lost=out.red_lost,
+            blue_lost=out.blue_lost,
+            length=out.length,
+        )
 
     def _check_subset(self, macro: np.ndarray, actions: np.ndarray) -> None:
         shape = (self.num_envs, self.cfg.n_per_team)
         if actions.shape != shape or actions.dtype.kind not in "iu":
-            raise ValueError(f"low-level actions must be integers of shape {shape}, got "
-                             f"{actions.dtype} {actions.shape}")
+            raise ValueError(
+                f"low-level actions must be integers of shape {shape}, got {actions.dtype} {actions.shape}"
+            )
         if actions.min() < 0 or actions.max() >= SUBSETS.shape[1]:
             raise ValueError(f"low-level actions must be in 0..{SUBSETS.shape[1] - 1}")
         bad = SUBSETS[macro, actions] == 0
         if bad.any():
             e, i = map(int, np.argwhere(bad)[0])
-            raise ValueError(f"low-level action {int(actions[e, i])} is outside macro "
-                             f"{int(macro[e, i])}'s primitive subset (arena {e}, agent {i})")
+            raise ValueError(
+                f"low-level action {int(actions[e, i])} is outside macro "
+                f"{int(macro[e, i])}'s primitive subset (arena {e}, agent {i})"
+            )
 
 
 class MacroTiming:
@@ -244,8 +294,9 @@ class MacroTiming:
         """[E] bool: the arena's episode time is a decision point (t = 0, n, 2n, ...)."""
         return state.t % self.interval == 0
 
-    def decide(self, chosen: np.ndarray, mask: np.ndarray, held: np.ndarray | None = None,
-               due: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def decide(
+        self, chosen: np.ndarray, mask: np.ndarray, held: np.ndarray | None = None, due: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(macro, fallback) [E, n]: the chosen macros, Cruise where unavailable in `mask`
         [E, n, 5] (`fallback` marks those); arenas not `due` [E] keep `held`."""
         ok = np.take_along_axis(mask, chosen[..., None], 2)[..., 0] > 0
@@ -259,7 +310,7 @@ class MacroTiming:
         under `fire_interrupt`."""
         if not self.fire_interrupt:
             return macro
-        return np.where(can_fire(self.cfg, state) & state.alive[:, :self.cfg.n_per_team], FIRE, macro)
+        return np.where(can_fire(self.cfg, state) & state.alive[:, : self.cfg.n_per_team], FIRE, macro)
 
 
 class MacroTeam:
@@ -276,13 +327,19 @@ class MacroTeam:
     the recorder's `policy(view, state)`.
     """
 
-    def __init__(self, cfg: SwarmConfig, macro_policy: Callable, low_level: LowLevel,
-                 interval: int = 5, fire_interrupt: bool = False):
+    def __init__(
+        self,
+        cfg: SwarmConfig,
+        macro_policy: Callable,
+        low_level: LowLevel,
+        interval: int = 5,
+        fire_interrupt: bool = False,
+    ):
         self.cfg, self.macro_policy, self.low_level = cfg, macro_policy, low_level
         self.timing = MacroTiming(cfg, interval, fire_interrupt)
-        self.macro: np.ndarray | None = None      # [E, n] held macros (after the fallback)
-        self._clock: np.ndarray | None = None     # [2, E] (episode, t) `_running` belongs to
-        self._running: np.ndarray | None = None   # [E, n] macros running at `_clock`
+        self.macro: np.ndarray | None = None  # [E, n] held macros (after the fallback)
+        self._clock: np.ndarray | None = None  # [2, E] (episode, t) `_running` belongs to
+        self._running: np.ndarray | None = None  # [E, n] macros running at `_clock`
         self.__name__ = f"macro:{getattr(macro_policy, '__name__', type(macro_policy).__name__)}"
 
     def running(self, state: SwarmState) -> np.ndarray:
@@ -315,7 +372,9 @@ class MacroTeam:
 
     def red_policy(self) -> Callable[[RedView, SwarmState], np.ndarray]:
         """The team flying red as the recorder's `policy(view, state)`, under the team's name."""
+
         def policy(view: RedView, state: SwarmState) -> np.ndarray:
             return self(self.cfg, state, 0)
+
         policy.__name__ = self.__name__
         return policy

@@ -57,14 +57,19 @@ def obstacle_swerve(cfg: SwarmConfig, state: SwarmState) -> np.ndarray:
     j = np.argmin(clearance, axis=2)[..., None]
     near = np.take_along_axis(clearance, j, 2)[..., 0] < NEAR_STEPS * state.speed[:, :n] * cfg.dt
     centre = np.take_along_axis(state.obstacles[:, None, :, :2], j[..., None], 2)[:, :, 0]
-    side = _bearing_to(state, n, centre)                                     # > 0: obstacle on the left
+    side = _bearing_to(state, n, centre)  # > 0: obstacle on the left
     swerve = hit | (near & (np.abs(side) < np.pi / 2))
     return np.where(swerve, np.where(side > 0, RIGHT, LEFT), -1).astype(np.int64)
 
 
-def scripted_low_level(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray, targets: Targets,
-                       intrinsic_obs: np.ndarray | None = None,
-                       low_mask: np.ndarray | None = None) -> np.ndarray:
+def scripted_low_level(
+    cfg: SwarmConfig,
+    state: SwarmState,
+    macro: np.ndarray,
+    targets: Targets,
+    intrinsic_obs: np.ndarray | None = None,
+    low_mask: np.ndarray | None = None,
+) -> np.ndarray:
     """[E, n] i64 primitive actions for macros [E, n] (module docstring).
 
     Fits `MacroBatch.step`'s low-level signature; `intrinsic_obs` is unused, and `low_mask`
@@ -108,12 +113,21 @@ def with_obstacle_guard(low_level):
     """`low_level` with the obstacle swerve of the rules above on top: wherever `obstacle_swerve`
     turns and the low-level mask allows that turn, the turn replaces the low level's action
     (`HierarchyConfig.obstacle_guard`). Same signature as the low level it wraps."""
-    def guarded(cfg: SwarmConfig, state: SwarmState, macro: np.ndarray, targets: Targets,
-                intrinsic_obs: np.ndarray | None = None, low_mask: np.ndarray | None = None, **options) -> np.ndarray:
+
+    def guarded(
+        cfg: SwarmConfig,
+        state: SwarmState,
+        macro: np.ndarray,
+        targets: Targets,
+        intrinsic_obs: np.ndarray | None = None,
+        low_mask: np.ndarray | None = None,
+        **options,
+    ) -> np.ndarray:
         actions = np.asarray(low_level(cfg, state, macro, targets, intrinsic_obs, low_mask, **options), np.int64)
         swerve = obstacle_swerve(cfg, state)
         allowed = _allowed(cfg, state, np.asarray(macro, np.int64), low_mask)
         ok = (swerve >= 0) & (np.take_along_axis(allowed, np.maximum(swerve, 0)[..., None], 2)[..., 0] > 0)
         return np.where(ok, swerve, actions)
+
     guarded.__name__ = f"{getattr(low_level, '__name__', 'low_level')}+obstacle_guard"
     return guarded

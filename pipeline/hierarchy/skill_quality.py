@@ -27,8 +27,15 @@ def target_in_sector(cfg: SwarmConfig, state, target: np.ndarray) -> np.ndarray:
     return inside & (target >= 0)
 
 
-def skill_quality(cfg: SwarmConfig, low_levels: dict, episodes: int = 100, seed: int | None = None,
-                  interval: int = 5, horizon: int = 10, probe_every: int = 2) -> pd.DataFrame:
+def skill_quality(
+    cfg: SwarmConfig,
+    low_levels: dict,
+    episodes: int = 100,
+    seed: int | None = None,
+    interval: int = 5,
+    horizon: int = 10,
+    probe_every: int = 2,
+) -> pd.DataFrame:
     """Each low level of `low_levels` (name -> LowLevel) flying each macro from the same states.
 
     One row per (low level, macro): `decisions` (UAV-probes where the macro was available),
@@ -56,8 +63,9 @@ def skill_quality(cfg: SwarmConfig, low_levels: dict, episodes: int = 100, seed:
                 p0, present = target_point(snap, targets, macro)
                 d0 = np.linalg.norm(p0 - snap.pos[:, :n], axis=-1)
                 for name, low in low_levels.items():
-                    probe = MacroBatch(cfg, num_envs=episodes, seed=seed, interval=horizon, autoreset=False,
-                                       reward_form="delta")
+                    probe = MacroBatch(
+                        cfg, num_envs=episodes, seed=seed, interval=horizon, autoreset=False, reward_form="delta"
+                    )
                     probe.reset()
                     probe.sim.state = snap
                     probe.observe()
@@ -75,9 +83,16 @@ def skill_quality(cfg: SwarmConfig, low_levels: dict, episodes: int = 100, seed:
                     d1 = np.linalg.norm(p1 - end.pos[:, :n], axis=-1)
                     shots = snap.ammo[:, :n] - end.ammo[:, :n]
                     near = ok & present
-                    acc[name, m] += [ok.sum(), res.intrinsic[ok].sum(), (d1 - d0)[near].sum(), near.sum(),
-                                     hits[ok].sum(), shots[ok].sum(), (~end.alive[:, :n])[ok].sum(),
-                                     reached[ok].sum()]
+                    acc[name, m] += [
+                        ok.sum(),
+                        res.intrinsic[ok].sum(),
+                        (d1 - d0)[near].sum(),
+                        near.sum(),
+                        hits[ok].sum(),
+                        shots[ok].sum(),
+                        (~end.alive[:, :n])[ok].sum(),
+                        reached[ok].sum(),
+                    ]
         out = driver.step(expert(cfg, view.swarm, view.macro_mask), scripted_low_level)
         view = out.view
         if ~(view.alive & ~episode_over(cfg, driver.state)[:, None]).any():
@@ -85,9 +100,23 @@ def skill_quality(cfg: SwarmConfig, low_levels: dict, episodes: int = 100, seed:
     rows = []
     for (name, m), a in acc.items():
         dec = max(a[0], 1)
-        rows.append({"low_level": name, "macro": MACRO_NAMES[m], "decisions": int(a[0]), "r_int": a[1] / dec,
-                     "dist_change_m": a[2] / max(a[3], 1), "hits": a[4] / dec, "shots": a[5] / dec,
-                     "died": a[6] / dec, "reached": a[7] / dec, "horizon": horizon, "n_per_team": n, "obstacles": cfg.obstacles,
-                     "enemy": cfg.enemy, "seed": seed, "episodes": episodes})
+        rows.append(
+            {
+                "low_level": name,
+                "macro": MACRO_NAMES[m],
+                "decisions": int(a[0]),
+                "r_int": a[1] / dec,
+                "dist_change_m": a[2] / max(a[3], 1),
+                "hits": a[4] / dec,
+                "shots": a[5] / dec,
+                "died": a[6] / dec,
+                "reached": a[7] / dec,
+                "horizon": horizon,
+                "n_per_team": n,
+                "obstacles": cfg.obstacles,
+                "enemy": cfg.enemy,
+                "seed": seed,
+                "episodes": episodes,
+            }
+        )
     return pd.DataFrame(rows)
-

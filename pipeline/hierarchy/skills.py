@@ -52,8 +52,14 @@ class SkillNet(nn.Module):
     as `nn.Linear` initialises its own layer (uniform in +-1/sqrt(fan_in)).
     """
 
-    def __init__(self, hidden: Sequence[int] = (128, 128), seed: int = 0, in_dim: int = INTRINSIC_DIM,
-                 n_actions: int = NUM_ACTIONS, n_macros: int = NUM_MACROS):
+    def __init__(
+        self,
+        hidden: Sequence[int] = (128, 128),
+        seed: int = 0,
+        in_dim: int = INTRINSIC_DIM,
+        n_actions: int = NUM_ACTIONS,
+        n_macros: int = NUM_MACROS,
+    ):
         super().__init__()
         widths = [in_dim, *hidden, n_actions]
         g = torch.Generator().manual_seed(seed)
@@ -75,8 +81,7 @@ class SkillNet(nn.Module):
 
     def numpy_layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
         """Copies of the layers as float32 numpy arrays (for fast small-batch acting)."""
-        return [(w.detach().numpy().copy(), b.detach().numpy()[:, 0].copy())
-                for w, b in zip(self.weights, self.biases)]
+        return [(w.detach().numpy().copy(), b.detach().numpy()[:, 0].copy()) for w, b in zip(self.weights, self.biases)]
 
 
 def mixed_q(layers: list[tuple[np.ndarray, np.ndarray]], x: np.ndarray, macro: np.ndarray) -> np.ndarray:
@@ -118,12 +123,21 @@ class Skills:
     def q(self, x: np.ndarray, macro: np.ndarray) -> np.ndarray:
         """Q [..., A] of intrinsic observations x [..., X] under macros [...]."""
         lead = macro.shape
-        return mixed_q(self.layers, x.reshape(-1, x.shape[-1]).astype(np.float32, copy=False),
-                       macro.reshape(-1)).reshape(*lead, -1)
+        return mixed_q(
+            self.layers, x.reshape(-1, x.shape[-1]).astype(np.float32, copy=False), macro.reshape(-1)
+        ).reshape(*lead, -1)
 
-    def __call__(self, cfg: SwarmConfig, state: SwarmState, macro: np.ndarray, targets: Targets,
-                 intrinsic_obs: np.ndarray, low_mask: np.ndarray, epsilon: float = 0.0,
-                 explore_rng: np.random.Generator | None = None) -> np.ndarray:
+    def __call__(
+        self,
+        cfg: SwarmConfig,
+        state: SwarmState,
+        macro: np.ndarray,
+        targets: Targets,
+        intrinsic_obs: np.ndarray,
+        low_mask: np.ndarray,
+        epsilon: float = 0.0,
+        explore_rng: np.random.Generator | None = None,
+    ) -> np.ndarray:
         actions = masked_argmax(self.q(intrinsic_obs, np.asarray(macro, np.int64)), low_mask)
         if epsilon > 0:
             assert explore_rng is not None, "exploring (epsilon > 0) needs explore_rng"
@@ -142,28 +156,48 @@ def _uniform_in(mask: np.ndarray, u: np.ndarray) -> np.ndarray:
 def random_low_level(salt: int = 0):
     """A low level uniform over each UAV's low-level mask (its macro's subset AND the action
     mask), drawn from the arena's counter-based stream (seed, arena, episode, step, agent)."""
+
     def low_level(cfg, state, macro, targets, intrinsic_obs, low_mask):
         n = low_mask.shape[1]
-        u = rng.uniform(state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None],
-                        np.arange(n)[None, :], rng.RANDOM_LOW_LEVEL + 100 * salt)
+        u = rng.uniform(
+            state.seed,
+            state.arena[:, None],
+            state.episode[:, None],
+            state.t[:, None],
+            np.arange(n)[None, :],
+            rng.RANDOM_LOW_LEVEL + 100 * salt,
+        )
         return _uniform_in(np.asarray(low_mask), u).astype(np.int64)
+
     low_level.__name__ = "random"
     return low_level
 
 
 # ---- the file ------------------------------------------------------------------------------
 
+
 def skills_header(**fields) -> dict:
     """The identifying part of a skills file's header, plus `fields` (JSON-able)."""
-    return {"format": SKILLS_FORMAT, "macros": list(MACRO_NAMES), "actions": list(ACTION_NAMES),
-            "features": list(INTRINSIC_FEATURES), "subsets": SUBSETS.tolist(), **fields}
+    return {
+        "format": SKILLS_FORMAT,
+        "macros": list(MACRO_NAMES),
+        "actions": list(ACTION_NAMES),
+        "features": list(INTRINSIC_FEATURES),
+        "subsets": SUBSETS.tolist(),
+        **fields,
+    }
 
 
 def save_skills(net: SkillNet, header: dict, path: str | os.PathLike) -> Path:
     """Write `skills.pt` atomically (module docstring)."""
     path = Path(path)
-    ckpt.save({"header": {**skills_header(), **header, "hidden": list(net.hidden)},
-               "state": {k: v.detach().clone() for k, v in net.state_dict().items()}}, path)
+    ckpt.save(
+        {
+            "header": {**skills_header(), **header, "hidden": list(net.hidden)},
+            "state": {k: v.detach().clone() for k, v in net.state_dict().items()},
+        },
+        path,
+    )
     return path
 
 
@@ -182,8 +216,10 @@ def load_skills(path: str | os.PathLike) -> Skills:
     expected = skills_header()
     for key in ("format", "macros", "actions", "features", "subsets"):
         if h.get(key) != expected[key]:
-            raise SkillsError(f"skills file {path} was made for another {key} "
-                              f"({h.get(key)!r}, this version has {expected[key]!r}); pretrain again")
+            raise SkillsError(
+                f"skills file {path} was made for another {key} "
+                f"({h.get(key)!r}, this version has {expected[key]!r}); pretrain again"
+            )
     try:
         net = SkillNet(hidden=h["hidden"])
         net.load_state_dict(d["state"])

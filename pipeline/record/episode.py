@@ -56,8 +56,8 @@ CRASHES = "arena/events/crashes"
 EVENT_LOG = "events"
 OUTCOME = "outcome"
 CONFIG = "config"
-LABELS = "labels"          # one TextLog per red agent: f"labels/red_{i}"
-ALIVE = "stats/alive"      # f"stats/alive/{team}" scalars
+LABELS = "labels"  # one TextLog per red agent: f"labels/red_{i}"
+ALIVE = "stats/alive"  # f"stats/alive/{team}" scalars
 
 COLORS = {"red": (220, 50, 47), "blue": (38, 110, 220)}
 SECTOR_COLORS = {"red": (220, 50, 47, 140), "blue": (38, 110, 220, 140)}
@@ -65,9 +65,9 @@ DETECT_COLORS = {"red": (220, 50, 47, 50), "blue": (38, 110, 220, 50)}
 DEAD = (130, 130, 130)
 OBSTACLE_COLOR = (90, 90, 90)
 
-UAV_RADIUS_DRAWN = 45.0    # m: the true 10 m would be invisible in an 8 km arena
-HEADING_SECONDS = 10.0     # an arrow shows 10 s of flight, so its length shows the speed
-ARC_POINTS = 13            # points on a sector's arc
+UAV_RADIUS_DRAWN = 45.0  # m: the true 10 m would be invisible in an 8 km arena
+HEADING_SECONDS = 10.0  # an arrow shows 10 s of flight, so its length shows the speed
+ARC_POINTS = 13  # points on a sector's arc
 
 
 def team_path(team: str, kind: str) -> str:
@@ -81,11 +81,17 @@ def label_path(agent: int) -> str:
 # Labels drawn in the arena: only the red agents' (name and current label: the macro, for the
 # hierarchy). Blue names, obstacle names and the kill/crash texts stay in the data (hovering a
 # point shows them) and in the event log; drawn, they would pile up in an 8 km arena.
-SHOWN_LABELS = {team_path("red", "uavs"): True, team_path("blue", "uavs"): False,
-                OBSTACLES: False, KILLS: False, CRASHES: False}
+SHOWN_LABELS = {
+    team_path("red", "uavs"): True,
+    team_path("blue", "uavs"): False,
+    OBSTACLES: False,
+    KILLS: False,
+    CRASHES: False,
+}
 
 
 # ---- the episode ------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class EpisodeTrace:
@@ -95,20 +101,20 @@ class EpisodeTrace:
     seed: int
     arena: int
     n: int
-    pos: np.ndarray        # [F, M, 2] f64 m
-    heading: np.ndarray    # [F, M] rad
-    speed: np.ndarray      # [F, M] m/s
-    alive: np.ndarray      # [F, M] bool
-    ammo: np.ndarray       # [F, M] i32
+    pos: np.ndarray  # [F, M, 2] f64 m
+    heading: np.ndarray  # [F, M] rad
+    speed: np.ndarray  # [F, M] m/s
+    alive: np.ndarray  # [F, M] bool
+    ammo: np.ndarray  # [F, M] i32
     obstacles: np.ndarray  # [K, 3] x, y, radius
-    actions: np.ndarray    # [L, n] red primitive actions
-    fired: np.ndarray      # [L, M] bool, events of step k+1 in row k
-    hit: np.ndarray        # [L, M] bool
+    actions: np.ndarray  # [L, n] red primitive actions
+    fired: np.ndarray  # [L, M] bool, events of step k+1 in row k
+    hit: np.ndarray  # [L, M] bool
     shot_down: np.ndarray  # [L, M] bool
-    crashed: np.ndarray    # [L, M] bool
-    target: np.ndarray     # [L, M] i64, whom a hitting shooter destroyed, -1 otherwise
+    crashed: np.ndarray  # [L, M] bool
+    target: np.ndarray  # [L, M] i64, whom a hitting shooter destroyed, -1 otherwise
     labels: tuple[tuple[str, ...], ...]  # [L][n] per red agent, chosen in frame k
-    outcome: int           # +1 red win, 0 draw, -1 red loss
+    outcome: int  # +1 red win, 0 draw, -1 red loss
     red_lost: int
     blue_lost: int
 
@@ -124,8 +130,9 @@ class EpisodeTrace:
         return self.name("red", m) if m < self.n else self.name("blue", m - self.n)
 
 
-def play_episode(cfg: SwarmConfig, policy: Policy, seed: int, arena: int = 0,
-                 labels_fn: LabelsFn | None = None) -> EpisodeTrace:
+def play_episode(
+    cfg: SwarmConfig, policy: Policy, seed: int, arena: int = 0, labels_fn: LabelsFn | None = None
+) -> EpisodeTrace:
     """Run episode 0 of arena `arena` under `seed` with `policy(view, state) -> [1, n]` flying
     red. `labels_fn(view, state)` names each red agent's current macro; without it the label is
     the primitive action the agent took."""
@@ -140,13 +147,27 @@ def play_episode(cfg: SwarmConfig, policy: Policy, seed: int, arena: int = 0,
         return np.stack([r[key] for r in rows])
 
     return EpisodeTrace(
-        policy=getattr(policy, "__name__", "policy"), seed=int(seed), arena=int(arena), n=cfg.n_per_team,
-        pos=stack("pos", frames), heading=stack("heading", frames), speed=stack("speed", frames),
-        alive=stack("alive", frames), ammo=stack("ammo", frames),
-        obstacles=end.obstacles[0].copy(), actions=stack("actions", steps),
-        fired=stack("fired", steps), hit=stack("hit", steps), shot_down=stack("shot_down", steps),
-        crashed=stack("crashed", steps), target=stack("target", steps), labels=tuple(tracer.labels),
-        outcome=int(tr.outcome[0]), red_lost=int(tr.red_lost[0]), blue_lost=int(tr.blue_lost[0]))
+        policy=getattr(policy, "__name__", "policy"),
+        seed=int(seed),
+        arena=int(arena),
+        n=cfg.n_per_team,
+        pos=stack("pos", frames),
+        heading=stack("heading", frames),
+        speed=stack("speed", frames),
+        alive=stack("alive", frames),
+        ammo=stack("ammo", frames),
+        obstacles=end.obstacles[0].copy(),
+        actions=stack("actions", steps),
+        fired=stack("fired", steps),
+        hit=stack("hit", steps),
+        shot_down=stack("shot_down", steps),
+        crashed=stack("crashed", steps),
+        target=stack("target", steps),
+        labels=tuple(tracer.labels),
+        outcome=int(tr.outcome[0]),
+        red_lost=int(tr.red_lost[0]),
+        blue_lost=int(tr.blue_lost[0]),
+    )
 
 
 class _Tracer:
@@ -182,9 +203,14 @@ def _frame(state: SwarmState) -> dict[str, np.ndarray]:
 
 def _events(tr, before: SwarmState, actions: np.ndarray) -> dict[str, np.ndarray]:
     """Step events of arena 0."""
-    return {"actions": actions.astype(np.int64), "fired": tr.fired[0].copy(), "hit": tr.hit[0].copy(),
-            "shot_down": tr.shot_down[0].copy(), "crashed": tr.crashed[0].copy(),
-            "target": tr.target[0].astype(np.int64)}
+    return {
+        "actions": actions.astype(np.int64),
+        "fired": tr.fired[0].copy(),
+        "hit": tr.hit[0].copy(),
+        "shot_down": tr.shot_down[0].copy(),
+        "crashed": tr.crashed[0].copy(),
+        "target": tr.target[0].astype(np.int64),
+    }
 
 
 def _check_labels(labels: Sequence[str], n: int) -> tuple[str, ...]:
@@ -199,6 +225,7 @@ def _action_labels(actions: np.ndarray, alive: np.ndarray) -> tuple[str, ...]:
 
 
 # ---- ready policies ---------------------------------------------------------------------
+
 
 def scripted_policy(cfg: SwarmConfig, name: str) -> Policy:
     """A registered team policy (`pipeline.env.policies`) flying red."""
@@ -237,16 +264,23 @@ def make_policy(cfg: SwarmConfig, name: str, seed: int = 0) -> Policy:
 
 # ---- writing .rrd files -----------------------------------------------------------------
 
+
 def default_recording_id(cfg: SwarmConfig, trace: EpisodeTrace) -> str:
     """Same scenario, seed, arena and policy -> the same id, so rewrites compare equal."""
-    key = json.dumps({"cfg": cfg.to_dict(), "seed": trace.seed, "arena": trace.arena,
-                      "policy": trace.policy}, sort_keys=True)
+    key = json.dumps(
+        {"cfg": cfg.to_dict(), "seed": trace.seed, "arena": trace.arena, "policy": trace.policy}, sort_keys=True
+    )
     return str(uuid.uuid5(uuid.NAMESPACE_URL, "h_maddpg/episode/" + key))
 
 
-def write_recording(trace: EpisodeTrace, cfg: SwarmConfig, path: str | os.PathLike,
-                    recording_id: str | None = None, application_id: str = "h_maddpg",
-                    detection: bool = True) -> Path:
+def write_recording(
+    trace: EpisodeTrace,
+    cfg: SwarmConfig,
+    path: str | os.PathLike,
+    recording_id: str | None = None,
+    application_id: str = "h_maddpg",
+    detection: bool = True,
+) -> Path:
     """Write the episode to `path` atomically; returns the path."""
     if trace.n != cfg.n_per_team:
         raise ValueError(f"trace has {trace.n} UAVs per team, cfg {cfg.n_per_team}")
@@ -254,8 +288,7 @@ def write_recording(trace: EpisodeTrace, cfg: SwarmConfig, path: str | os.PathLi
     with _atomic_rrd(path, application_id, rid) as rec:
         _send_blueprint(rec, application_id, episode_blueprint(cfg, rid))
         obstacles = " obstacles" if cfg.obstacles else ""
-        rec.send_recording_name(f"{trace.policy} {trace.n}v{trace.n}{obstacles} "
-                                f"seed {trace.seed} arena {trace.arena}")
+        rec.send_recording_name(f"{trace.policy} {trace.n}v{trace.n}{obstacles} seed {trace.seed} arena {trace.arena}")
         _send_static(rec, cfg, trace)
         for team in TEAMS:
             _send_team(rec, cfg, trace, team, detection)
@@ -280,13 +313,13 @@ def _atomic_rrd(path: str | os.PathLike, application_id: str, recording_id: str)
     try:
         try:
             rec.save(tmp)
-        except RuntimeError as err:          # rerun's own "Failed to create file: ..."
+        except RuntimeError as err:  # rerun's own "Failed to create file: ..."
             raise UserError(f"cannot write {path}: {err}") from None
         # Strict: rerun otherwise turns misuse into a warning and writes a partial file.
         with catch_and_log_exceptions(context="write .rrd", strict=True):
             yield rec
         rec.flush()
-        rec.disconnect()   # closes the file and writes its footer
+        rec.disconnect()  # closes the file and writes its footer
         os.replace(tmp, path)
     except BaseException:
         rec.disconnect()
@@ -295,6 +328,7 @@ def _atomic_rrd(path: str | os.PathLike, application_id: str, recording_id: str)
 
 
 # ---- the blueprint ----------------------------------------------------------------------
+
 
 def episode_blueprint(cfg: SwarmConfig, recording_id: str):
     """The layout an episode recording opens in (the viewer shows its last frame):
@@ -313,33 +347,59 @@ def episode_blueprint(cfg: SwarmConfig, recording_id: str):
     collapsed; no view is added automatically. Every view and container id is derived from
     `recording_id` (rerun would draw random ones), so a rewrite carries the same blueprint."""
 
-    h = cfg.arena_half * 1.03          # a margin, so the UAVs on the border stay whole
+    h = cfg.arena_half * 1.03  # a margin, so the UAVs on the border stay whole
     n = cfg.n_per_team
     arena = rrb.Spatial2DView(
-        name="arena", origin="/arena", contents="$origin/**",
-        visual_bounds=rrb.VisualBounds2D(x_range=[-h, h], y_range=[-h, h]))
+        name="arena",
+        origin="/arena",
+        contents="$origin/**",
+        visual_bounds=rrb.VisualBounds2D(x_range=[-h, h], y_range=[-h, h]),
+    )
     outcome = rrb.TextDocumentView(name="outcome", origin=f"/{OUTCOME}")
     alive = rrb.TimeSeriesView(
-        name="alive", origin=f"/{ALIVE}", axis_y=rrb.ScalarAxis(range=[0.0, n + 0.5]),
-        plot_legend=rrb.PlotLegend(rrb.Corner2D.LeftBottom))
+        name="alive",
+        origin=f"/{ALIVE}",
+        axis_y=rrb.ScalarAxis(range=[0.0, n + 0.5]),
+        plot_legend=rrb.PlotLegend(rrb.Corner2D.LeftBottom),
+    )
     # The event log is one entity: its path column would only take room from the text.
-    events = rrb.TextLogView(name="events", origin=f"/{EVENT_LOG}", columns=rrb.TextLogColumns(
-        text_log_columns=[rrb.components.TextLogColumn("entitypath", visible=False),
-                          rrb.components.TextLogColumn("loglevel"),
-                          rrb.components.TextLogColumn("body")]))
+    events = rrb.TextLogView(
+        name="events",
+        origin=f"/{EVENT_LOG}",
+        columns=rrb.TextLogColumns(
+            text_log_columns=[
+                rrb.components.TextLogColumn("entitypath", visible=False),
+                rrb.components.TextLogColumn("loglevel"),
+                rrb.components.TextLogColumn("body"),
+            ]
+        ),
+    )
     labels = rrb.TextLogView(name="labels", origin=f"/{LABELS}")
     config = rrb.TextDocumentView(name="config", origin=f"/{CONFIG}")
     logs = rrb.Tabs(events, labels, config, active_tab=0, name="log")
     side = rrb.Vertical(outcome, alive, logs, row_shares=[1.2, 1.3, 2.0], name="summary")
     root = rrb.Horizontal(arena, side, column_shares=[2.0, 1.0], name="episode")
-    parts = {"arena": arena, "outcome": outcome, "alive": alive, "events": events,
-             "labels": labels, "config": config, "logs": logs, "side": side, "root": root}
+    parts = {
+        "arena": arena,
+        "outcome": outcome,
+        "alive": alive,
+        "events": events,
+        "labels": labels,
+        "config": config,
+        "logs": logs,
+        "side": side,
+        "root": root,
+    }
     for role, part in parts.items():
         part.id = _blueprint_uuid(recording_id, role)
-    return rrb.Blueprint(root, rrb.BlueprintPanel(state="collapsed"),
-                         rrb.SelectionPanel(state="collapsed"),
-                         rrb.TimePanel(state="collapsed", timeline=STEP),
-                         auto_layout=False, auto_views=False)
+    return rrb.Blueprint(
+        root,
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=STEP),
+        auto_layout=False,
+        auto_views=False,
+    )
 
 
 def _blueprint_uuid(recording_id: str, role: str) -> uuid.UUID:
@@ -354,9 +414,11 @@ def _send_blueprint(rec, application_id: str, blueprint, make_active: bool = Tru
     still names the blueprint store with a random id of its own, which `rerun rrd compare`
     does not look at; see `read.blueprint_rows`.)"""
 
-    stream = rr.RecordingStream._from_native(bindings.new_blueprint(
-        application_id=application_id, make_default=False, make_thread_default=False,
-        default_enabled=True))
+    stream = rr.RecordingStream._from_native(
+        bindings.new_blueprint(
+            application_id=application_id, make_default=False, make_thread_default=False, default_enabled=True
+        )
+    )
     stream.set_log_time_enabled(False)
     stream.set_log_tick_enabled(False)
     stream.set_time("blueprint", sequence=0)
@@ -397,19 +459,26 @@ def _rgba(color, count: int) -> np.ndarray:
 def _send_static(rec, cfg: SwarmConfig, trace: EpisodeTrace) -> None:
     h = cfg.arena_half
     square = _screen([[-h, -h], [h, -h], [h, h], [-h, h], [-h, -h]])
-    rec.send_columns(BOUNDS, [], rr.LineStrips2D.columns(
-        strips=[square], colors=_rgba(OBSTACLE_COLOR, 1)).partition([1]))
+    rec.send_columns(
+        BOUNDS, [], rr.LineStrips2D.columns(strips=[square], colors=_rgba(OBSTACLE_COLOR, 1)).partition([1])
+    )
     k = len(trace.obstacles)
     if k:
         r = trace.obstacles[:, 2]
-        rec.send_columns(OBSTACLES, [], rr.Ellipses2D.columns(
-            centers=_screen(trace.obstacles[:, :2]), half_sizes=np.stack([r, r], 1),
-            colors=_rgba(OBSTACLE_COLOR, k), line_radii=np.full(k, 8.0),
-            labels=[f"obstacle_{i}" for i in range(k)]).partition([k]))
+        rec.send_columns(
+            OBSTACLES,
+            [],
+            rr.Ellipses2D.columns(
+                centers=_screen(trace.obstacles[:, :2]),
+                half_sizes=np.stack([r, r], 1),
+                colors=_rgba(OBSTACLE_COLOR, k),
+                line_radii=np.full(k, 8.0),
+                labels=[f"obstacle_{i}" for i in range(k)],
+            ).partition([k]),
+        )
         _show_labels(rec, OBSTACLES, rr.Ellipses2D)
     text = "```json\n" + json.dumps(cfg.to_dict(), indent=1, sort_keys=True) + "\n```"
-    rec.send_columns(CONFIG, [], rr.TextDocument.columns(
-        text=[text], media_type=["text/markdown"]).partition([1]))
+    rec.send_columns(CONFIG, [], rr.TextDocument.columns(text=[text], media_type=["text/markdown"]).partition([1]))
 
 
 def _send_team(rec, cfg: SwarmConfig, trace: EpisodeTrace, team: str, detection: bool) -> None:
@@ -418,10 +487,16 @@ def _send_team(rec, cfg: SwarmConfig, trace: EpisodeTrace, team: str, detection:
     pos, alive = trace.pos[:, own], trace.alive[:, own]
     frames = len(pos)
     colors = np.where(alive[..., None], _rgba(COLORS[team], 1), _rgba(DEAD, 1))
-    rec.send_columns(team_path(team, "uavs"), _steps(frames), rr.Points2D.columns(
-        positions=_screen(pos.reshape(-1, 2)), colors=colors.reshape(-1, 4),
-        radii=np.where(alive, UAV_RADIUS_DRAWN, UAV_RADIUS_DRAWN * 0.6).reshape(-1),
-        labels=_point_labels(trace, team)).partition(np.full(frames, n)))
+    rec.send_columns(
+        team_path(team, "uavs"),
+        _steps(frames),
+        rr.Points2D.columns(
+            positions=_screen(pos.reshape(-1, 2)),
+            colors=colors.reshape(-1, 4),
+            radii=np.where(alive, UAV_RADIUS_DRAWN, UAV_RADIUS_DRAWN * 0.6).reshape(-1),
+            labels=_point_labels(trace, team),
+        ).partition(np.full(frames, n)),
+    )
     _show_labels(rec, team_path(team, "uavs"), rr.Points2D)
     # Headings, sectors and detection ranges only for the UAVs still flying: a ragged batch
     # per frame, with an empty batch once the whole team is down.
@@ -429,21 +504,38 @@ def _send_team(rec, cfg: SwarmConfig, trace: EpisodeTrace, team: str, detection:
     p, h = pos[alive], trace.heading[:, own][alive]
     v = trace.speed[:, own][alive] * HEADING_SECONDS
     a = len(p)
-    rec.send_columns(team_path(team, "headings"), _steps(frames), rr.Arrows2D.columns(
-        origins=_screen(p), vectors=_screen(np.stack([v * np.cos(h), v * np.sin(h)], 1)),
-        colors=_rgba(COLORS[team], a), radii=np.full(a, 12.0)).partition(per_frame))
-    rec.send_columns(team_path(team, "sectors"), _steps(frames), rr.LineStrips2D.columns(
-        strips=_screen(_wedges(p, h, cfg.attack_range, cfg.half_beta)),
-        colors=_rgba(SECTOR_COLORS[team], a), radii=np.full(a, 5.0)).partition(per_frame))
+    rec.send_columns(
+        team_path(team, "headings"),
+        _steps(frames),
+        rr.Arrows2D.columns(
+            origins=_screen(p),
+            vectors=_screen(np.stack([v * np.cos(h), v * np.sin(h)], 1)),
+            colors=_rgba(COLORS[team], a),
+            radii=np.full(a, 12.0),
+        ).partition(per_frame),
+    )
+    rec.send_columns(
+        team_path(team, "sectors"),
+        _steps(frames),
+        rr.LineStrips2D.columns(
+            strips=_screen(_wedges(p, h, cfg.attack_range, cfg.half_beta)),
+            colors=_rgba(SECTOR_COLORS[team], a),
+            radii=np.full(a, 5.0),
+        ).partition(per_frame),
+    )
     if detection:
         d = np.full((a, 2), cfg.detect_range)
-        rec.send_columns(team_path(team, "detection"), _steps(frames), rr.Ellipses2D.columns(
-            centers=_screen(p), half_sizes=d, colors=_rgba(DETECT_COLORS[team], a),
-            line_radii=np.full(a, 4.0)).partition(per_frame))
-    rec.send_columns(f"{ALIVE}/{team}", _steps(frames), rr.Scalars.columns(
-        scalars=per_frame.astype(np.float64)))
-    rec.log(f"{ALIVE}/{team}", rr.SeriesLines(colors=[COLORS[team]], names=[f"{team} alive"],
-                                              widths=[2.0]), static=True)
+        rec.send_columns(
+            team_path(team, "detection"),
+            _steps(frames),
+            rr.Ellipses2D.columns(
+                centers=_screen(p), half_sizes=d, colors=_rgba(DETECT_COLORS[team], a), line_radii=np.full(a, 4.0)
+            ).partition(per_frame),
+        )
+    rec.send_columns(f"{ALIVE}/{team}", _steps(frames), rr.Scalars.columns(scalars=per_frame.astype(np.float64)))
+    rec.log(
+        f"{ALIVE}/{team}", rr.SeriesLines(colors=[COLORS[team]], names=[f"{team} alive"], widths=[2.0]), static=True
+    )
 
 
 def _show_labels(rec, path: str, archetype) -> None:
@@ -477,31 +569,50 @@ def _point_labels(trace: EpisodeTrace, team: str) -> list[str]:
 def _send_events(rec, trace: EpisodeTrace) -> None:
     """Kills and crashes as markers at the victims' positions and as one text line each,
     followed by the outcome line."""
-    lines = []   # (step, level, text)
+    lines = []  # (step, level, text)
     for kind, path, mask in (("kill", KILLS, trace.shot_down), ("crash", CRASHES, trace.crashed)):
-        rows, victims = np.nonzero(mask)   # sorted by step
+        rows, victims = np.nonzero(mask)  # sorted by step
         if len(rows):
-            _send_markers(rec, trace, path, rows + 1, victims,
-                          [_event_text(trace, kind, k, m, short=True) for k, m in zip(rows, victims)])
-            lines += [(k + 1, "WARN" if m < trace.n else "INFO", _event_text(trace, kind, k, m))
-                      for k, m in zip(rows, victims)]
+            _send_markers(
+                rec,
+                trace,
+                path,
+                rows + 1,
+                victims,
+                [_event_text(trace, kind, k, m, short=True) for k, m in zip(rows, victims)],
+            )
+            lines += [
+                (k + 1, "WARN" if m < trace.n else "INFO", _event_text(trace, kind, k, m))
+                for k, m in zip(rows, victims)
+            ]
     lines.append((trace.length, "INFO", _outcome_text(trace)))
     lines.sort(key=lambda line: line[0])
-    rec.send_columns(EVENT_LOG, [rr.TimeColumn(STEP, sequence=[s for s, _, _ in lines])],
-                     rr.TextLog.columns(text=[t for _, _, t in lines], level=[lv for _, lv, _ in lines]))
+    rec.send_columns(
+        EVENT_LOG,
+        [rr.TimeColumn(STEP, sequence=[s for s, _, _ in lines])],
+        rr.TextLog.columns(text=[t for _, _, t in lines], level=[lv for _, lv, _ in lines]),
+    )
 
 
-def _send_markers(rec, trace: EpisodeTrace, path: str, steps: np.ndarray, victims: np.ndarray,
-                  labels: list[str]) -> None:
+def _send_markers(
+    rec, trace: EpisodeTrace, path: str, steps: np.ndarray, victims: np.ndarray, labels: list[str]
+) -> None:
     """Cumulative markers: each event step shows every site so far, because the viewer shows
     the latest row of an entity, not the union of its rows."""
     event_steps = np.unique(steps)
     counts = np.searchsorted(steps, event_steps, side="right")
     sites = np.concatenate([np.arange(c) for c in counts])
     colors = np.array([COLORS["red" if m < trace.n else "blue"] for m in victims[sites]], np.uint8)
-    rec.send_columns(path, [rr.TimeColumn(STEP, sequence=event_steps)], rr.Points2D.columns(
-        positions=_screen(trace.pos[steps[sites], victims[sites]]), colors=colors,
-        radii=np.full(len(sites), 70.0), labels=[labels[i] for i in sites]).partition(counts))
+    rec.send_columns(
+        path,
+        [rr.TimeColumn(STEP, sequence=event_steps)],
+        rr.Points2D.columns(
+            positions=_screen(trace.pos[steps[sites], victims[sites]]),
+            colors=colors,
+            radii=np.full(len(sites), 70.0),
+            labels=[labels[i] for i in sites],
+        ).partition(counts),
+    )
     _show_labels(rec, path, rr.Points2D)
 
 
@@ -515,8 +626,7 @@ def _event_text(trace: EpisodeTrace, kind: str, row: int, victim: int, short: bo
 
 def _outcome_text(trace: EpisodeTrace) -> str:
     verdict = {1: "red wins", 0: "draw", -1: "blue wins"}[trace.outcome]
-    return (f"step {trace.length}: {verdict} (red lost {trace.red_lost}, "
-            f"blue lost {trace.blue_lost})")
+    return f"step {trace.length}: {verdict} (red lost {trace.red_lost}, blue lost {trace.blue_lost})"
 
 
 def _send_labels(rec, trace: EpisodeTrace) -> None:
@@ -529,31 +639,39 @@ def _send_labels(rec, trace: EpisodeTrace) -> None:
                 text.append(chosen)
             prev = chosen
         if steps:
-            rec.send_columns(label_path(i), [rr.TimeColumn(STEP, sequence=steps)],
-                             rr.TextLog.columns(text=text))
+            rec.send_columns(label_path(i), [rr.TimeColumn(STEP, sequence=steps)], rr.TextLog.columns(text=text))
 
 
 def _send_outcome(rec, cfg: SwarmConfig, trace: EpisodeTrace) -> None:
     n = trace.n
-    doc = "\n".join([
-        f"## {_outcome_text(trace).split(': ', 1)[1]}",
-        "",
-        f"- policy `{trace.policy}` vs enemy `{cfg.enemy}`, {n}v{n}, "
-        f"obstacles {'on' if cfg.obstacles else 'off'}",
-        f"- seed {trace.seed}, arena {trace.arena}, {trace.length} steps",
-        f"- shots: red {int(trace.fired[:, :n].sum())} ({int(trace.hit[:, :n].sum())} hits), "
-        f"blue {int(trace.fired[:, n:].sum())} ({int(trace.hit[:, n:].sum())} hits)",
-        f"- crashes: red {int(trace.crashed[:, :n].sum())}, blue {int(trace.crashed[:, n:].sum())}",
-    ])
-    rec.send_columns(OUTCOME, _steps(1, start=trace.length), rr.TextDocument.columns(
-        text=[doc], media_type=["text/markdown"]))
+    doc = "\n".join(
+        [
+            f"## {_outcome_text(trace).split(': ', 1)[1]}",
+            "",
+            f"- policy `{trace.policy}` vs enemy `{cfg.enemy}`, {n}v{n}, obstacles {'on' if cfg.obstacles else 'off'}",
+            f"- seed {trace.seed}, arena {trace.arena}, {trace.length} steps",
+            f"- shots: red {int(trace.fired[:, :n].sum())} ({int(trace.hit[:, :n].sum())} hits), "
+            f"blue {int(trace.fired[:, n:].sum())} ({int(trace.hit[:, n:].sum())} hits)",
+            f"- crashes: red {int(trace.crashed[:, :n].sum())}, blue {int(trace.crashed[:, n:].sum())}",
+        ]
+    )
+    rec.send_columns(
+        OUTCOME, _steps(1, start=trace.length), rr.TextDocument.columns(text=[doc], media_type=["text/markdown"])
+    )
 
 
 # ---- training curves --------------------------------------------------------------------
 
-def write_curves(table, path: str | os.PathLike, recording_id: str | None = None,
-                 application_id: str = "h_maddpg", x: str = ENV_STEPS,
-                 group_by: str | Sequence[str] | None = None, prefix: str = "curves") -> Path:
+
+def write_curves(
+    table,
+    path: str | os.PathLike,
+    recording_id: str | None = None,
+    application_id: str = "h_maddpg",
+    x: str = ENV_STEPS,
+    group_by: str | Sequence[str] | None = None,
+    prefix: str = "curves",
+) -> Path:
     """Every numeric column of `table` (a DataFrame) as scalars on the `x` timeline, one entity
     per metric (and per group of `group_by`): f"{prefix}/[{col}_{value}/...]{metric}". A
     metric's missing values (NaN) are left out, so metrics logged at different rates mix.
@@ -587,8 +705,11 @@ def _send_curve(rec, entity: str, xs, ys, timeline: str) -> None:
     steps = xs.to_numpy()[keep][order]
     if not np.all(np.equal(np.mod(steps, 1), 0)):
         raise ValueError(f"{timeline} must hold whole numbers, got {steps[:5]}")
-    rec.send_columns(entity, [rr.TimeColumn(timeline, sequence=steps.astype(np.int64))],
-                     rr.Scalars.columns(scalars=ys.to_numpy(np.float64)[keep][order]))
+    rec.send_columns(
+        entity,
+        [rr.TimeColumn(timeline, sequence=steps.astype(np.int64))],
+        rr.Scalars.columns(scalars=ys.to_numpy(np.float64)[keep][order]),
+    )
 
 
 def _group_path(prefix: str, groups: list[str], key) -> str:
@@ -607,8 +728,32 @@ def _table_recording_id(table) -> str:
     return str(uuid.uuid5(uuid.NAMESPACE_URL, "h_maddpg/curves/" + digest.hexdigest()))
 
 
-__all__ = ["ALIVE", "BOUNDS", "CONFIG", "CRASHES", "ENV_STEPS", "EVENT_LOG", "EpisodeTrace", "KILLS",
-           "LABELS", "OBSTACLES", "OUTCOME", "SHOWN_LABELS", "STEP", "TEAMS", "TEAM_KINDS",
-           "default_recording_id", "episode_blueprint", "label_path", "make_policy", "play_episode",
-           "policy_names", "random_policy", "scripted_policy", "team_path", "timing_columns",
-           "write_curves", "write_recording"]
+__all__ = [
+    "ALIVE",
+    "BOUNDS",
+    "CONFIG",
+    "CRASHES",
+    "ENV_STEPS",
+    "EVENT_LOG",
+    "EpisodeTrace",
+    "KILLS",
+    "LABELS",
+    "OBSTACLES",
+    "OUTCOME",
+    "SHOWN_LABELS",
+    "STEP",
+    "TEAMS",
+    "TEAM_KINDS",
+    "default_recording_id",
+    "episode_blueprint",
+    "label_path",
+    "make_policy",
+    "play_episode",
+    "policy_names",
+    "random_policy",
+    "scripted_policy",
+    "team_path",
+    "timing_columns",
+    "write_curves",
+    "write_recording",
+]

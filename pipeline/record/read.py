@@ -40,8 +40,9 @@ def rows_per_entity(path: str | os.PathLike, timeline: str = "step") -> dict[str
     return dict(rows)
 
 
-def column(path: str | os.PathLike, entity: str, component: str,
-           timeline: str | None = "step") -> list[tuple[int | None, Any]]:
+def column(
+    path: str | os.PathLike, entity: str, component: str, timeline: str | None = "step"
+) -> list[tuple[int | None, Any]]:
     """(time, value) of every row of `entity` that has `component` (e.g. "Points2D:labels"),
     sorted by `timeline`; the time is None for static rows or with timeline=None. The value is
     what pyarrow's `to_pylist` gives for the component (a list, a string, ...)."""
@@ -53,8 +54,9 @@ def column(path: str | os.PathLike, entity: str, component: str,
         if component not in batch.schema.names:
             continue
         values = batch.column(component).to_pylist()
-        times = (batch.column(timeline).to_pylist() if timeline and timeline in batch.schema.names
-                 else [None] * len(values))
+        times = (
+            batch.column(timeline).to_pylist() if timeline and timeline in batch.schema.names else [None] * len(values)
+        )
         out += [(t, v) for t, v in zip(times, values) if v is not None]
     return sorted(out, key=lambda tv: (tv[0] is not None, tv[0] if tv[0] is not None else 0))
 

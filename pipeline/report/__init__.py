@@ -13,19 +13,31 @@ them back (`python -m pipeline figures`, `pipeline/cli/figures.py`).
 """
 
 from pipeline.report.table import (
-                    ALGORITHMS,
-                    REFERENCE_POLICIES,
-                    ReportError,
-                    RunLabels,
-                    SchemaError,
-                    collect,
-                    collect_tables,
-                    labels_from_spec,
-                    load_references,
-                    load_runs,
-                    validate,
-                    validate_references,
+    ALGORITHMS,
+    REFERENCE_POLICIES,
+    ReportError,
+    RunLabels,
+    SchemaError,
+    collect,
+    collect_tables,
+    labels_from_spec,
+    load_references,
+    load_runs,
+    validate,
+    validate_references,
 )
 
-__all__ = ["ALGORITHMS", "REFERENCE_POLICIES", "ReportError", "RunLabels", "SchemaError", "collect", "collect_tables",
-           "labels_from_spec", "load_references", "load_runs", "validate", "validate_references"]
+__all__ = [
+    "ALGORITHMS",
+    "REFERENCE_POLICIES",
+    "ReportError",
+    "RunLabels",
+    "SchemaError",
+    "collect",
+    "collect_tables",
+    "labels_from_spec",
+    "load_references",
+    "load_runs",
+    "validate",
+    "validate_references",
+]

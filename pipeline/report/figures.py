@@ -33,19 +33,18 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import FuncFormatter
 
-from pipeline.env import SwarmBatch, SwarmConfig
+from pipeline.env import SCALES, SwarmBatch, SwarmConfig
 from pipeline.env.render import TEAM_COLORS, draw_arena
 from pipeline.report import stats
 from pipeline.report.io import save_png, write_csv
 from pipeline.report.recording import EpisodeFrames, find_fig4_recording, read_episode
 from pipeline.report.table import interval_of
 
-SCALES = (3, 5, 10)
 FIG4_TIMES = (7, 21, 35)
 FIG5_SEED = 0
 INTERVALS = (1, 3, 5, 7, 10)
-PANEL_SIZE = (4.0, 3.3)      # inches per panel
-ALGORITHMS = {"hmaddpg": ("h-MADDPG", "#d62728"), "maddpg": ("MADDPG", "#1f77b4"), "iddpg": ("i-DDPG", "#2ca02c")}
+PANEL_SIZE = (4.0, 3.3)  # inches per panel
+ALGORITHM_STYLE = {"hmaddpg": ("h-MADDPG", "#d62728"), "maddpg": ("MADDPG", "#1f77b4"), "iddpg": ("i-DDPG", "#2ca02c")}
 REFERENCES = {"expert": ("expert macro rules", "black"), "random": ("random macros", "0.45")}
 CURVE_CSV = ["algorithm", "scale", "env_steps", "mean", "ci_low", "ci_high", "seeds"]
 VARIANT_CSV = ["algorithm", "variant", "scale", "env_steps", "mean", "ci_low", "ci_high", "seeds"]
@@ -58,7 +57,7 @@ class Series:
     label: str
     color: str
     algorithm: str
-    variant: str            # the variant as written to the CSV
+    variant: str  # the variant as written to the CSV
     select: Callable[[pd.DataFrame], pd.DataFrame]
 
 
@@ -73,24 +72,29 @@ class Built:
 def _variant_rows(algorithm: str, variants: tuple[str, ...]) -> Callable[[pd.DataFrame], pd.DataFrame]:
     def select(df: pd.DataFrame) -> pd.DataFrame:
         return df[(df["algorithm"] == algorithm) & df["variant"].isin(variants)]
+
     return select
 
 
 def _interval_rows(n: int) -> Callable[[pd.DataFrame], pd.DataFrame]:
     """h-MADDPG rows of macro interval n: variant interval_n, or default when n is 5 (an
     explicit interval_5 wins over default for a seed that has both)."""
+
     def select(df: pd.DataFrame) -> pd.DataFrame:
         part = df[(df["algorithm"] == "hmaddpg") & (df["variant"].map(interval_of) == n)]
         if part.empty:
             return part
         explicit = part[part["variant"] != "default"]
         return pd.concat([explicit, part[(part["variant"] == "default") & ~part["seed"].isin(explicit["seed"])]])
+
     return select
 
 
 def fig3_series() -> list[Series]:
-    return [Series(label, color, algo, "default", _variant_rows(algo, ("default",)))
-            for algo, (label, color) in ALGORITHMS.items()]
+    return [
+        Series(label, color, algo, "default", _variant_rows(algo, ("default",)))
+        for algo, (label, color) in ALGORITHM_STYLE.items()
+    ]
 
 
 def _hmaddpg(label: str, color: str, variant: str) -> Series:
@@ -98,14 +102,18 @@ def _hmaddpg(label: str, color: str, variant: str) -> Series:
 
 
 def fig7_series() -> list[Series]:
-    return [_hmaddpg("h-MADDPG (both masks)", "#d62728", "default"),
-            _hmaddpg("no action masking", "#9467bd", "no_action_mask"),
-            _hmaddpg("no death masking", "#8c564b", "no_death_mask")]
+    return [
+        _hmaddpg("h-MADDPG (both masks)", "#d62728", "default"),
+        _hmaddpg("no action masking", "#9467bd", "no_action_mask"),
+        _hmaddpg("no death masking", "#8c564b", "no_death_mask"),
+    ]
 
 
 def fig8_series() -> list[Series]:
-    return [_hmaddpg("agent-specific global state", "#d62728", "default"),
-            _hmaddpg("concatenated observations", "#17becf", "concat_obs")]
+    return [
+        _hmaddpg("agent-specific global state", "#d62728", "default"),
+        _hmaddpg("concatenated observations", "#17becf", "concat_obs"),
+    ]
 
 
 def fig9_series(runs: pd.DataFrame) -> list[Series]:
@@ -117,11 +125,14 @@ def fig9_series(runs: pd.DataFrame) -> list[Series]:
 
 def _viridis(k: int) -> list[str]:
     cmap = colormaps["viridis"]
-    return ["#%02x%02x%02x" % tuple(int(round(255 * c)) for c in cmap(x)[:3])
-            for x in (np.linspace(0.0, 0.85, k) if k > 1 else [0.0])]
+    return [
+        "#%02x%02x%02x" % tuple(int(round(255 * c)) for c in cmap(x)[:3])
+        for x in (np.linspace(0.0, 0.85, k) if k > 1 else [0.0])
+    ]
 
 
 # ---- the curve figures -------------------------------------------------------------------
+
 
 def _figure(ncols: int, nrows: int = 1, bottom: float = 0.28, top: float = 0.84) -> tuple[Figure, list]:
     fig = Figure(figsize=(PANEL_SIZE[0] * ncols, PANEL_SIZE[1] * nrows + 0.6))
@@ -150,13 +161,22 @@ def _reference_levels(refs: pd.DataFrame | None, obstacles: bool) -> pd.DataFram
     if refs is None or refs.empty:
         return pd.DataFrame(columns=cols)
     part = refs[refs["obstacles"] == obstacles]
-    rows = [(a, int(s), *stats.t_interval(p["win_rate"].to_numpy()))
-            for (a, s), p in part.groupby(["algorithm", "scale"], sort=True)]
+    rows = [
+        (a, int(s), *stats.t_interval(p["win_rate"].to_numpy()))
+        for (a, s), p in part.groupby(["algorithm", "scale"], sort=True)
+    ]
     return pd.DataFrame(rows, columns=cols)
 
 
-def curve_figure(name: str, title: str, runs: pd.DataFrame, refs: pd.DataFrame | None, obstacles: bool,
-                 series: list[Series], variant_csv: bool) -> tuple[Figure, pd.DataFrame, list[str]]:
+def curve_figure(
+    name: str,
+    title: str,
+    runs: pd.DataFrame,
+    refs: pd.DataFrame | None,
+    obstacles: bool,
+    series: list[Series],
+    variant_csv: bool,
+) -> tuple[Figure, pd.DataFrame, list[str]]:
     """Win rate vs env steps, one panel per scale, one curve per series, reference lines."""
     subset = runs[runs["obstacles"] == obstacles]
     scales = sorted(set(SCALES) | set(int(s) for s in subset["scale"].unique()))
@@ -175,16 +195,43 @@ def curve_figure(name: str, title: str, runs: pd.DataFrame, refs: pd.DataFrame |
             x = c["env_steps"].to_numpy(float)
             xmax = max(xmax, x.max())
             ax.plot(x, c["mean"], color=s.color, linewidth=1.4, label=s.label, zorder=3)
-            ax.fill_between(x, c["ci_low"].to_numpy(float), c["ci_high"].to_numpy(float), color=s.color,
-                            alpha=0.2, linewidth=0, zorder=2)
+            ax.fill_between(
+                x,
+                c["ci_low"].to_numpy(float),
+                c["ci_high"].to_numpy(float),
+                color=s.color,
+                alpha=0.2,
+                linewidth=0,
+                zorder=2,
+            )
             for r in c.itertuples(index=False):
-                rows.append({"algorithm": s.algorithm, "variant": s.variant, "scale": scale, "env_steps": r.env_steps,
-                             "mean": r.mean, "ci_low": r.ci_low, "ci_high": r.ci_high, "seeds": r.seeds})
+                rows.append(
+                    {
+                        "algorithm": s.algorithm,
+                        "variant": s.variant,
+                        "scale": scale,
+                        "env_steps": r.env_steps,
+                        "mean": r.mean,
+                        "ci_low": r.ci_low,
+                        "ci_high": r.ci_high,
+                        "seeds": r.seeds,
+                    }
+                )
         for r in levels[levels["scale"] == scale].itertuples(index=False):
             label, color = REFERENCES[r.algorithm]
             ax.axhline(r.mean, color=color, linestyle="--", linewidth=1.0, label=label, zorder=2.5)
-            rows.append({"algorithm": r.algorithm, "variant": "", "scale": scale, "env_steps": pd.NA,
-                         "mean": r.mean, "ci_low": r.ci_low, "ci_high": r.ci_high, "seeds": r.seeds})
+            rows.append(
+                {
+                    "algorithm": r.algorithm,
+                    "variant": "",
+                    "scale": scale,
+                    "env_steps": pd.NA,
+                    "mean": r.mean,
+                    "ci_low": r.ci_low,
+                    "ci_high": r.ci_high,
+                    "seeds": r.seeds,
+                }
+            )
         if xmax == 0:
             _no_data(ax, f"no {scale}v{scale} runs {setting} yet")
             ax.set_xticks([])
@@ -210,13 +257,19 @@ def curve_figure(name: str, title: str, runs: pd.DataFrame, refs: pd.DataFrame |
     if not variant_csv:
         table = table[CURVE_CSV]
     absent = [s.label for s in series if s.label not in drawn]
-    warnings = [f"{name}: no runs {setting} for {', '.join(absent)} in runs.parquet"
-                + ("; the figure says so" if len(absent) == len(series) else "; the figure leaves them out")] \
-        if absent else []
+    warnings = (
+        [
+            f"{name}: no runs {setting} for {', '.join(absent)} in runs.parquet"
+            + ("; the figure says so" if len(absent) == len(series) else "; the figure leaves them out")
+        ]
+        if absent
+        else []
+    )
     return fig, table, warnings
 
 
 # ---- arena figures -----------------------------------------------------------------------
+
 
 def _zoom(points: np.ndarray, arena_half: float, margin: float = 700.0, least: float = 1200.0):
     """A square view (cx, cy, half) around `points` [P, 2], inside the arena."""
@@ -228,12 +281,20 @@ def _zoom(points: np.ndarray, arena_half: float, margin: float = 700.0, least: f
 
 
 def _team_legend(fig: Figure) -> None:
-    handles = [Line2D([], [], marker="o", linestyle="", color=TEAM_COLORS[0]),
-               Line2D([], [], marker="o", linestyle="", color=TEAM_COLORS[1]),
-               Line2D([], [], marker="x", linestyle="", color="0.4"),
-               Line2D([], [], marker="o", linestyle="", markersize=10, color="0.55")]
-    fig.legend(handles, ["red team", "blue team (heuristic)", "destroyed", "obstacle"], loc="lower center",
-               ncol=4, fontsize=8, frameon=False)
+    handles = [
+        Line2D([], [], marker="o", linestyle="", color=TEAM_COLORS[0]),
+        Line2D([], [], marker="o", linestyle="", color=TEAM_COLORS[1]),
+        Line2D([], [], marker="x", linestyle="", color="0.4"),
+        Line2D([], [], marker="o", linestyle="", markersize=10, color="0.55"),
+    ]
+    fig.legend(
+        handles,
+        ["red team", "blue team (heuristic)", "destroyed", "obstacle"],
+        loc="lower center",
+        ncol=4,
+        fontsize=8,
+        frameon=False,
+    )
 
 
 def fig4(episode: EpisodeFrames | None, source: str = "") -> tuple[Figure, pd.DataFrame, list[str]]:
@@ -245,14 +306,24 @@ def fig4(episode: EpisodeFrames | None, source: str = "") -> tuple[Figure, pd.Da
     rows = []
     if episode is None:
         for ax, t in zip(axes, FIG4_TIMES):
-            _no_data(ax, f"cannot read the recording\n{Path(source).name}" if source
-                     else "no 3v3 h-MADDPG episode\nrecording under results/ yet")
+            _no_data(
+                ax,
+                f"cannot read the recording\n{Path(source).name}"
+                if source
+                else "no 3v3 h-MADDPG episode\nrecording under results/ yet",
+            )
             ax.set_title(f"({'abc'[FIG4_TIMES.index(t)]}) t = {t}", fontsize=10)
             ax.set_xticks([])
             ax.set_yticks([])
         fig.suptitle("Fig. 4: macro actions selected in one 3 vs. 3 episode", fontsize=11)
-        why = ([] if source else ["fig4: no 3v3 h-MADDPG episode recording found under results/ "
-                                  "(see pipeline/report/recording.py); the figure says so"])
+        why = (
+            []
+            if source
+            else [
+                "fig4: no 3v3 h-MADDPG episode recording found under results/ "
+                "(see pipeline/report/recording.py); the figure says so"
+            ]
+        )
         return fig, pd.DataFrame(columns=cols), why
     cfg, n = episode.cfg, episode.cfg.n_per_team
     frames = [min(t, episode.frames - 1) for t in FIG4_TIMES]
@@ -266,12 +337,23 @@ def fig4(episode: EpisodeFrames | None, source: str = "") -> tuple[Figure, pd.Da
         ax.set_title(f"({'abc'[k]}) t = {t}{note}", fontsize=10)
         for m in range(2 * n):
             team, i = ("red", m) if m < n else ("blue", m - n)
-            rows.append({"t": t, "frame": f, "team": team, "index": i, "x": snap["pos"][m, 0], "y": snap["pos"][m, 1],
-                         "heading_deg": float(np.degrees(snap["heading"][m])), "alive": bool(snap["alive"][m]),
-                         "label": episode.labels[f][i] if team == "red" else ""})
+            rows.append(
+                {
+                    "t": t,
+                    "frame": f,
+                    "team": team,
+                    "index": i,
+                    "x": snap["pos"][m, 0],
+                    "y": snap["pos"][m, 1],
+                    "heading_deg": float(np.degrees(snap["heading"][m])),
+                    "alive": bool(snap["alive"][m]),
+                    "label": episode.labels[f][i] if team == "red" else "",
+                }
+            )
     _team_legend(fig)
-    fig.suptitle(f"Fig. 4: macro actions selected in one 3 vs. 3 episode ({episode.name or Path(source).name})",
-                 fontsize=11)
+    fig.suptitle(
+        f"Fig. 4: macro actions selected in one 3 vs. 3 episode ({episode.name or Path(source).name})", fontsize=11
+    )
     return fig, pd.DataFrame(rows, columns=cols), []
 
 
@@ -294,19 +376,35 @@ def fig5(seed: int = FIG5_SEED) -> tuple[Figure, pd.DataFrame, list[str]]:
     ax.set_ylabel("y (m)", fontsize=8)
     ax.set_title(f"Fig. 5: initial 3 vs. 3 scene with obstacles (seed {seed}, t = 0)", fontsize=10)
     _team_legend(fig)
-    rows = [{"kind": "uav", "team": "red" if m < cfg.n_per_team else "blue", "index": m % cfg.n_per_team,
-             "x": snap["pos"][m, 0], "y": snap["pos"][m, 1], "heading_deg": float(np.degrees(snap["heading"][m])),
-             "radius": cfg.uav_radius} for m in range(cfg.n_agents)]
-    rows += [{"kind": "obstacle", "team": "", "index": k, "x": x, "y": y, "heading_deg": np.nan, "radius": r}
-             for k, (x, y, r) in enumerate(obst)]
+    rows = [
+        {
+            "kind": "uav",
+            "team": "red" if m < cfg.n_per_team else "blue",
+            "index": m % cfg.n_per_team,
+            "x": snap["pos"][m, 0],
+            "y": snap["pos"][m, 1],
+            "heading_deg": float(np.degrees(snap["heading"][m])),
+            "radius": cfg.uav_radius,
+        }
+        for m in range(cfg.n_agents)
+    ]
+    rows += [
+        {"kind": "obstacle", "team": "", "index": k, "x": x, "y": y, "heading_deg": np.nan, "radius": r}
+        for k, (x, y, r) in enumerate(obst)
+    ]
     return fig, pd.DataFrame(rows), []
 
 
 # ---- all of them -------------------------------------------------------------------------
 
-def build_figures(runs: pd.DataFrame, refs: pd.DataFrame | None, out_dir: str | os.PathLike,
-                  results: str | os.PathLike | None = None,
-                  fig4_recording: str | os.PathLike | None = None) -> Built:
+
+def build_figures(
+    runs: pd.DataFrame,
+    refs: pd.DataFrame | None,
+    out_dir: str | os.PathLike,
+    results: str | os.PathLike | None = None,
+    fig4_recording: str | os.PathLike | None = None,
+) -> Built:
     """Write fig3 .. fig9 (.png + .csv) into `out_dir`. `results` is where Fig. 4 looks for
     its recording (recording.py), unless `fig4_recording` names one."""
     out_dir = Path(out_dir)
@@ -320,24 +418,74 @@ def build_figures(runs: pd.DataFrame, refs: pd.DataFrame | None, out_dir: str | 
         built.paths.append(write_csv(out_dir / f"{name}.csv", table))
         built.warnings.extend(warnings)
 
-    save("fig3", curve_figure("fig3", "Fig. 3: win rate vs. environment steps, no obstacles", runs, refs, False,
-                              fig3_series(), variant_csv=False))
+    save(
+        "fig3",
+        curve_figure(
+            "fig3",
+            "Fig. 3: win rate vs. environment steps, no obstacles",
+            runs,
+            refs,
+            False,
+            fig3_series(),
+            variant_csv=False,
+        ),
+    )
     if fig4_recording is None and results is not None:
         fig4_recording = find_fig4_recording(results, runs)
     episode = None
     if fig4_recording is not None:
         try:
             episode = read_episode(fig4_recording)
-        except Exception as err:   # a damaged recording costs Fig. 4 its panels, not the report
+        except Exception as err:  # a damaged recording costs Fig. 4 its panels, not the report
             built.warnings.append(f"fig4: cannot read {fig4_recording} ({type(err).__name__}: {err})")
     save("fig4", fig4(episode, str(fig4_recording or "")))
     save("fig5", fig5())
-    save("fig6", curve_figure("fig6", "Fig. 6: win rate vs. environment steps, with obstacles", runs, refs, True,
-                              fig3_series(), variant_csv=False))
-    save("fig7", curve_figure("fig7", "Fig. 7: action masking and death masking (h-MADDPG, no obstacles)", runs,
-                              refs, False, fig7_series(), variant_csv=True))
-    save("fig8", curve_figure("fig8", "Fig. 8: agent-specific global state vs. concatenated observations "
-                              "(h-MADDPG, no obstacles)", runs, refs, False, fig8_series(), variant_csv=True))
-    save("fig9", curve_figure("fig9", "Fig. 9: macro action interval n (h-MADDPG, no obstacles)", runs, refs,
-                              False, fig9_series(runs), variant_csv=True))
+    save(
+        "fig6",
+        curve_figure(
+            "fig6",
+            "Fig. 6: win rate vs. environment steps, with obstacles",
+            runs,
+            refs,
+            True,
+            fig3_series(),
+            variant_csv=False,
+        ),
+    )
+    save(
+        "fig7",
+        curve_figure(
+            "fig7",
+            "Fig. 7: action masking and death masking (h-MADDPG, no obstacles)",
+            runs,
+            refs,
+            False,
+            fig7_series(),
+            variant_csv=True,
+        ),
+    )
+    save(
+        "fig8",
+        curve_figure(
+            "fig8",
+            "Fig. 8: agent-specific global state vs. concatenated observations (h-MADDPG, no obstacles)",
+            runs,
+            refs,
+            False,
+            fig8_series(),
+            variant_csv=True,
+        ),
+    )
+    save(
+        "fig9",
+        curve_figure(
+            "fig9",
+            "Fig. 9: macro action interval n (h-MADDPG, no obstacles)",
+            runs,
+            refs,
+            False,
+            fig9_series(runs),
+            variant_csv=True,
+        ),
+    )
     return built

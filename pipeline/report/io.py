@@ -16,8 +16,8 @@ import pandas as pd
 
 from pipeline.core.io import atomic_write
 
-PNG_DPI = 150                       # fixed, so regenerated figures are byte-identical
-PNG_METADATA = {"Software": None}   # matplotlib writes its version here otherwise
+PNG_DPI = 150  # fixed, so regenerated figures are byte-identical
+PNG_METADATA = {"Software": None}  # matplotlib writes its version here otherwise
 CSV_FLOAT = "%.6g"
 
 

@@ -32,6 +32,7 @@ from typing import Any, Callable
 import numpy as np
 import pandas as pd
 
+from pipeline.env import SCALES
 from pipeline.report.io import write_text
 from pipeline.report.stats import final_scores, t_interval
 from pipeline.report.table import ReportError
@@ -49,7 +50,6 @@ PROSE_NUMBER_RE = re.compile(r"\d%|\d\.\d|\d+ points?\b|\b\d+ of (?:the |its |th
 DOCUMENTS = ("REPORT.md", "TABLES.md", "../README.md")
 PROSE_CHECKED = ("REPORT.md",)
 
-SCALES = (3, 5, 10)
 LEARNERS = ("hmaddpg", "maddpg", "iddpg")
 NAMES = {
     "hmaddpg": "h-MADDPG",

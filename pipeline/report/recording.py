@@ -41,12 +41,12 @@ class EpisodeFrames:
     """Frames 0 .. F-1 of a recorded episode, both teams, red first (M = 2n)."""
 
     cfg: SwarmConfig
-    pos: np.ndarray        # [F, M, 2] m, arena frame (y up)
-    heading: np.ndarray    # [F, M] rad (0 where the UAV is down: no arrow is recorded)
-    alive: np.ndarray      # [F, M] bool
+    pos: np.ndarray  # [F, M, 2] m, arena frame (y up)
+    heading: np.ndarray  # [F, M] rad (0 where the UAV is down: no arrow is recorded)
+    alive: np.ndarray  # [F, M] bool
     obstacles: np.ndarray  # [K, 3] x, y, radius
     labels: tuple[tuple[str, ...], ...]  # [F][n] each red agent's label in force at frame t
-    name: str              # the recording's name ("hmaddpg 3v3 seed ...")
+    name: str  # the recording's name ("hmaddpg 3v3 seed ...")
 
     @property
     def frames(self) -> int:
@@ -56,8 +56,14 @@ class EpisodeFrames:
         """The arena at frame t (clamped to the last frame), as `draw_arena` takes it."""
         t = min(max(int(t), 0), self.frames - 1)
         n = self.cfg.n_per_team
-        return {"team": np.repeat(np.array([0, 1], np.int8), n), "pos": self.pos[t],
-                "heading": self.heading[t], "alive": self.alive[t], "obstacles": self.obstacles, "t": t}
+        return {
+            "team": np.repeat(np.array([0, 1], np.int8), n),
+            "pos": self.pos[t],
+            "heading": self.heading[t],
+            "alive": self.alive[t],
+            "obstacles": self.obstacles,
+            "t": t,
+        }
 
 
 def recording_name(path: str | os.PathLike) -> str:
@@ -81,7 +87,7 @@ def recording_config(path: str | os.PathLike) -> SwarmConfig | None:
 def is_episode(path: str | os.PathLike) -> bool:
     try:
         return ep.team_path("red", "uavs") in read.entity_paths(path)
-    except Exception:   # an unreadable file is not an episode
+    except Exception:  # an unreadable file is not an episode
         return False
 
 
@@ -118,8 +124,9 @@ def read_episode(path: str | os.PathLike) -> EpisodeFrames:
         for t in steps:
             v = np.asarray(arrows.get(t) or np.zeros((0, 2)), np.float64).reshape(-1, 2)
             if len(v) != alive[t].sum():
-                raise ValueError(f"{path}: frame {t} has {len(v)} {team} heading arrows for "
-                                 f"{int(alive[t].sum())} alive UAVs")
+                raise ValueError(
+                    f"{path}: frame {t} has {len(v)} {team} heading arrows for {int(alive[t].sum())} alive UAVs"
+                )
             heading[t, alive[t]] = np.arctan2(-v[:, 1], v[:, 0])
         team_pos.append(p)
         team_alive.append(alive)
@@ -137,11 +144,16 @@ def read_episode(path: str | os.PathLike) -> EpisodeFrames:
     for i in range(n):
         changes = _timed(read.column(path, ep.label_path(i), "TextLog:text"))
         for t, text in changes:
-            labels[int(t):, i] = text[0] if isinstance(text, list) else str(text)
-    return EpisodeFrames(cfg=cfg, pos=np.concatenate(team_pos, 1), heading=np.concatenate(team_heading, 1),
-                         alive=np.concatenate(team_alive, 1), obstacles=obstacles,
-                         labels=tuple(tuple(str(s) for s in row) for row in labels),
-                         name=recording_name(path))
+            labels[int(t) :, i] = text[0] if isinstance(text, list) else str(text)
+    return EpisodeFrames(
+        cfg=cfg,
+        pos=np.concatenate(team_pos, 1),
+        heading=np.concatenate(team_heading, 1),
+        alive=np.concatenate(team_alive, 1),
+        obstacles=obstacles,
+        labels=tuple(tuple(str(s) for s in row) for row in labels),
+        name=recording_name(path),
+    )
 
 
 def _matches(path: Path, name_check: bool) -> bool:
@@ -161,8 +173,12 @@ def _matches(path: Path, name_check: bool) -> bool:
 def fig4_candidates(results: str | os.PathLike, runs: pd.DataFrame) -> Iterable[tuple[Path, bool]]:
     """(path, whether its name must say hmaddpg) in the order of the module docstring."""
     results = Path(results)
-    sel = runs[(runs["algorithm"] == "hmaddpg") & (runs["scale"] == 3) & ~runs["obstacles"].astype(bool)
-               & (runs["variant"] == "default")]
+    sel = runs[
+        (runs["algorithm"] == "hmaddpg")
+        & (runs["scale"] == 3)
+        & ~runs["obstacles"].astype(bool)
+        & (runs["variant"] == "default")
+    ]
     keyed = sel[["seed", "run_key", "stage"]].drop_duplicates().sort_values(["seed", "run_key"], kind="stable")
     for _, row in keyed.iterrows():
         yield from ((p, False) for p in sorted((results / "cache" / row["run_key"]).glob("*.rrd")))

@@ -58,8 +58,9 @@ def moving_average(values: Sequence[float], window: int = WINDOW) -> np.ndarray:
     return (c[k] - c[lo]) / (k - lo)
 
 
-def t_interval(values: Sequence[float], confidence: float = CONFIDENCE,
-               bounds: Bounds = RATE_BOUNDS) -> tuple[float, float, float, int]:
+def t_interval(
+    values: Sequence[float], confidence: float = CONFIDENCE, bounds: Bounds = RATE_BOUNDS
+) -> tuple[float, float, float, int]:
     """(mean, low, high, n) of the Student-t interval of the mean; n = 1 -> low = high = mean;
     n = 0 -> NaNs."""
     x = np.asarray(values, np.float64)
@@ -86,8 +87,14 @@ def smooth(df: pd.DataFrame, keys: Sequence[str], value: str = "win_rate", windo
     return out
 
 
-def curves(df: pd.DataFrame, keys: Sequence[str], value: str = "win_rate", window: int = WINDOW,
-           confidence: float = CONFIDENCE, bounds: Bounds = RATE_BOUNDS) -> pd.DataFrame:
+def curves(
+    df: pd.DataFrame,
+    keys: Sequence[str],
+    value: str = "win_rate",
+    window: int = WINDOW,
+    confidence: float = CONFIDENCE,
+    bounds: Bounds = RATE_BOUNDS,
+) -> pd.DataFrame:
     """keys + env_steps, mean, ci_low, ci_high, seeds: the smoothed curve's mean over seeds
     and its t band at every evaluation point (see the module docstring)."""
     keys = list(keys)
@@ -115,16 +122,24 @@ def final_scores(df: pd.DataFrame, keys: Sequence[str], value: str = "win_rate",
     return tail.groupby(cols, sort=True)[value].mean().rename("score").reset_index()
 
 
-def final_rates(df: pd.DataFrame, keys: Sequence[str], value: str = "win_rate", last_k: int = LAST_K,
-                confidence: float = CONFIDENCE, bounds: Bounds = RATE_BOUNDS) -> pd.DataFrame:
+def final_rates(
+    df: pd.DataFrame,
+    keys: Sequence[str],
+    value: str = "win_rate",
+    last_k: int = LAST_K,
+    confidence: float = CONFIDENCE,
+    bounds: Bounds = RATE_BOUNDS,
+) -> pd.DataFrame:
     """keys + mean, ci_low, ci_high, seeds: the final rate over seeds with its t interval."""
     keys = list(keys)
     columns = keys + ["mean", "ci_low", "ci_high", "seeds"]
     scores = final_scores(df, keys, value, last_k)
     if scores.empty:
         return pd.DataFrame(columns=columns)
-    rows = [(*(g if isinstance(g, tuple) else (g,)), *t_interval(p["score"].to_numpy(), confidence, bounds))
-            for g, p in scores.groupby(keys, sort=True)]
+    rows = [
+        (*(g if isinstance(g, tuple) else (g,)), *t_interval(p["score"].to_numpy(), confidence, bounds))
+        for g, p in scores.groupby(keys, sort=True)
+    ]
     out = pd.DataFrame(rows, columns=columns)
     out["seeds"] = out["seeds"].astype(np.int64)
     return out
@@ -132,7 +147,7 @@ def final_rates(df: pd.DataFrame, keys: Sequence[str], value: str = "win_rate", 
 
 # ---- aggregates across tasks -------------------------------------------------------------
 
-TaskScores = Mapping[object, Sequence[float]]   # task -> per-seed scores
+TaskScores = Mapping[object, Sequence[float]]  # task -> per-seed scores
 
 
 def iqm(scores: Sequence[float] | np.ndarray) -> float:
@@ -151,8 +166,9 @@ def _percentiles(reps: np.ndarray, confidence: float) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
-def iqm_bootstrap(scores: TaskScores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
-                  confidence: float = CONFIDENCE) -> tuple[float, float, float]:
+def iqm_bootstrap(
+    scores: TaskScores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, confidence: float = CONFIDENCE
+) -> tuple[float, float, float]:
     """(IQM, low, high) of the pooled scores with a stratified bootstrap interval."""
     tasks = _tasks(scores)
     if not tasks:
@@ -179,8 +195,9 @@ def probability_of_improvement(x: TaskScores, y: TaskScores) -> float:
     return float(np.mean([_poi(np.asarray(x[t], float), np.asarray(y[t], float)) for t in tasks]))
 
 
-def poi_bootstrap(x: TaskScores, y: TaskScores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED,
-                  confidence: float = CONFIDENCE) -> tuple[float, float, float]:
+def poi_bootstrap(
+    x: TaskScores, y: TaskScores, reps: int = BOOTSTRAP_REPS, seed: int = BOOTSTRAP_SEED, confidence: float = CONFIDENCE
+) -> tuple[float, float, float]:
     """(P(X > Y), low, high) with a stratified bootstrap interval (X's and Y's seeds resampled
     independently within each task)."""
     tasks = [t for t in _tasks(x) if len(y.get(t, ()))]

@@ -55,18 +55,23 @@ from pipeline.report.io import write_parquet
 
 RUNS_FILE = "runs.parquet"
 REFERENCES_FILE = "references.parquet"
-METRICS_FILES = ("metrics.parquet", "eval.parquet")   # first found in a run directory wins
+METRICS_FILES = ("metrics.parquet", "eval.parquet")  # first found in a run directory wins
 SPEC_FILE = "spec.json"
 
 ALGORITHMS = ("hmaddpg", "maddpg", "iddpg")
 REFERENCE_POLICIES = ("expert", "random")
-DEFAULT_INTERVAL = 5          # the macro interval of the "default" h-MADDPG runs (DESIGN.md 5)
+DEFAULT_INTERVAL = 5  # the macro interval of the "default" h-MADDPG runs (DESIGN.md 5)
 METRICS = ("win_rate", "draw_rate", "loss_rate", "mean_return", "kills", "losses")
 RATES = ("win_rate", "draw_rate", "loss_rate")
 
 RUN_COLUMNS: dict[str, str] = {
-    "stage": "str", "algorithm": "str", "scale": "int64", "obstacles": "bool", "variant": "str",
-    "seed": "int64", "env_steps": "int64",
+    "stage": "str",
+    "algorithm": "str",
+    "scale": "int64",
+    "obstacles": "bool",
+    "variant": "str",
+    "seed": "int64",
+    "env_steps": "int64",
     **{m: "float64" for m in METRICS},
     "run_key": "str",
 }
@@ -97,6 +102,7 @@ def interval_of(variant: str) -> int | None:
 
 # ---- validation -------------------------------------------------------------------------
 
+
 def validate(df: pd.DataFrame) -> pd.DataFrame:
     """Check the runs table and return it with exactly the schema's dtypes (extra columns
     are kept as they are). Raises SchemaError naming the first missing column or bad value."""
@@ -108,15 +114,18 @@ def validate_references(df: pd.DataFrame) -> pd.DataFrame:
     return _validate(df, REFERENCE_COLUMNS, REFERENCE_POLICIES, REFERENCE_IDENTITY, "references table")
 
 
-def _validate(df: pd.DataFrame, columns: Mapping[str, str], algorithms: tuple[str, ...],
-              identity: tuple[str, ...], what: str) -> pd.DataFrame:
+def _validate(
+    df: pd.DataFrame, columns: Mapping[str, str], algorithms: tuple[str, ...], identity: tuple[str, ...], what: str
+) -> pd.DataFrame:
     if not isinstance(df, pd.DataFrame):
         raise SchemaError(f"{what}: expected a pandas DataFrame, got {type(df).__name__}")
     missing = [c for c in columns if c not in df.columns]
     if missing:
-        raise SchemaError(f"{what}: missing column {missing[0]!r}"
-                          + (f" (and {', '.join(map(repr, missing[1:]))})" if len(missing) > 1 else "")
-                          + f"; the schema is {', '.join(columns)}")
+        raise SchemaError(
+            f"{what}: missing column {missing[0]!r}"
+            + (f" (and {', '.join(map(repr, missing[1:]))})" if len(missing) > 1 else "")
+            + f"; the schema is {', '.join(columns)}"
+        )
     out = df.reset_index(drop=True).copy()
 
     def bad(col: str, row: int, why: str):
@@ -136,8 +145,13 @@ def _validate(df: pd.DataFrame, columns: Mapping[str, str], algorithms: tuple[st
             out[col] = values.astype(bool)
         elif dtype == "int64":
             for i, v in enumerate(values):
-                if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer, float, np.floating)) \
-                        or not math.isfinite(v) or v != int(v) or v < 0:
+                if (
+                    isinstance(v, (bool, np.bool_))
+                    or not isinstance(v, (int, np.integer, float, np.floating))
+                    or not math.isfinite(v)
+                    or v != int(v)
+                    or v < 0
+                ):
                     bad(col, i, "expected a whole number >= 0")
             out[col] = values.astype(np.int64)
         else:
@@ -154,8 +168,12 @@ def _validate(df: pd.DataFrame, columns: Mapping[str, str], algorithms: tuple[st
     if "variant" in columns:
         for i, v in enumerate(out["variant"]):
             if not _VARIANT.match(v) or (v.startswith("interval_") and not interval_of(v)):
-                bad("variant", i, "expected a lower-case name such as default, no_action_mask, "
-                                  "no_death_mask, concat_obs or interval_<n> with n >= 1")
+                bad(
+                    "variant",
+                    i,
+                    "expected a lower-case name such as default, no_action_mask, "
+                    "no_death_mask, concat_obs or interval_<n> with n >= 1",
+                )
     for col in RATES:
         arr = out[col].to_numpy()
         for row in np.flatnonzero((arr < 0) | (arr > 1)):
@@ -171,8 +189,10 @@ def _validate(df: pd.DataFrame, columns: Mapping[str, str], algorithms: tuple[st
     if dup.any():
         i = int(np.flatnonzero(dup)[0])
         key = ", ".join(f"{k}={out[k].iloc[i]!r}" for k in identity)
-        raise SchemaError(f"{what}: row {i} repeats an earlier row's {key} "
-                          f"(two runs claim the same configuration, seed and evaluation point)")
+        raise SchemaError(
+            f"{what}: row {i} repeats an earlier row's {key} "
+            f"(two runs claim the same configuration, seed and evaluation point)"
+        )
     return out
 
 
@@ -181,11 +201,13 @@ def empty_runs() -> pd.DataFrame:
 
 
 def empty_references() -> pd.DataFrame:
-    return validate_references(pd.DataFrame(
-        {c: pd.Series(dtype=object if d == "str" else d) for c, d in REFERENCE_COLUMNS.items()}))
+    return validate_references(
+        pd.DataFrame({c: pd.Series(dtype=object if d == "str" else d) for c, d in REFERENCE_COLUMNS.items()})
+    )
 
 
 # ---- what the report needs to know about a run -------------------------------------------
+
 
 @dataclass(frozen=True)
 class RunLabels:
@@ -236,12 +258,20 @@ def labels_from_spec(spec: Mapping[str, Any]) -> RunLabels:
         if interval is not None and int(interval) != DEFAULT_INTERVAL:
             changed.append(f"interval_{int(interval)}")
         if len(changed) > 1:
-            raise ValueError(f"{where}: the config changes {', '.join(changed)} at once; "
-                             f"pass RunLabels with a variant name to collect()")
+            raise ValueError(
+                f"{where}: the config changes {', '.join(changed)} at once; "
+                f"pass RunLabels with a variant name to collect()"
+            )
         variant = changed[0] if changed else "default"
-    return RunLabels(stage=str(spec["stage"]), algorithm=str(algorithm), scale=int(scale),
-                     obstacles=bool(obstacles), seed=int(spec["seed"]), run_key=str(spec["key"]),
-                     variant=str(variant))
+    return RunLabels(
+        stage=str(spec["stage"]),
+        algorithm=str(algorithm),
+        scale=int(scale),
+        obstacles=bool(obstacles),
+        seed=int(spec["seed"]),
+        run_key=str(spec["key"]),
+        variant=str(variant),
+    )
 
 
 def _find(config: Mapping[str, Any], names: tuple[str, ...], where: str, required: bool = True) -> Any:
@@ -269,8 +299,10 @@ def read_metrics(run_dir: str | os.PathLike) -> pd.DataFrame:
 
 # ---- collecting ------------------------------------------------------------------------
 
-def collect_tables(run_dirs: Iterable[str | os.PathLike | tuple[str | os.PathLike, RunLabels | Mapping]]
-                   ) -> tuple[pd.DataFrame, pd.DataFrame]:
+
+def collect_tables(
+    run_dirs: Iterable[str | os.PathLike | tuple[str | os.PathLike, RunLabels | Mapping]],
+) -> tuple[pd.DataFrame, pd.DataFrame]:
     """(runs, references) from run directories, validated and sorted.
 
     Each item is a run directory (labels from its spec.json by `labels_from_spec`) or a
@@ -282,7 +314,7 @@ def collect_tables(run_dirs: Iterable[str | os.PathLike | tuple[str | os.PathLik
     refs: list[pd.DataFrame] = []
     seen: set[tuple[str, str]] = set()
     for item in run_dirs:
-        run_dir, labels = (item if isinstance(item, tuple) else (item, None))
+        run_dir, labels = item if isinstance(item, tuple) else (item, None)
         run_dir = Path(run_dir)
         config = None
         if labels is None:
@@ -354,8 +386,11 @@ def merge_tables(published: pd.DataFrame, fresh: pd.DataFrame, references: bool 
     sorted as `collect_tables` sorts: how runs finished in different caches (sessions) add up
     to one table."""
     kept = published[~published["run_key"].isin(set(fresh["run_key"]))]
-    columns, check, empty = ((REFERENCE_COLUMNS, validate_references, empty_references) if references
-                             else (RUN_COLUMNS, validate, empty_runs))
+    columns, check, empty = (
+        (REFERENCE_COLUMNS, validate_references, empty_references)
+        if references
+        else (RUN_COLUMNS, validate, empty_runs)
+    )
     return _tidy([part for part in (kept, fresh) if not part.empty], columns, check, empty)
 
 
@@ -372,12 +407,12 @@ def collect(run_dirs: Iterable, results: str | os.PathLike | None = "results") -
 
 # ---- loading ---------------------------------------------------------------------------
 
+
 def load_runs(results: str | os.PathLike = "results") -> pd.DataFrame:
     """results/runs.parquet, validated. ReportError when it is missing, unreadable or invalid."""
     path = Path(results) / RUNS_FILE
     if not path.exists():
-        raise ReportError(f"{path} does not exist: run `python -m pipeline reproduce` first "
-                          f"(or pass --results DIR)")
+        raise ReportError(f"{path} does not exist: run `python -m pipeline reproduce` first (or pass --results DIR)")
     return _load(path, validate)
 
 
@@ -390,9 +425,10 @@ def load_references(results: str | os.PathLike = "results") -> pd.DataFrame | No
 def _load(path: Path, check) -> pd.DataFrame:
     try:
         df = pd.read_parquet(path)
-    except Exception as err:   # pyarrow raises several types for a damaged file
-        raise ReportError(f"{path} is corrupt ({type(err).__name__}: {err}); "
-                          f"rebuild it with `python -m pipeline reproduce`") from None
+    except Exception as err:  # pyarrow raises several types for a damaged file
+        raise ReportError(
+            f"{path} is corrupt ({type(err).__name__}: {err}); rebuild it with `python -m pipeline reproduce`"
+        ) from None
     try:
         return check(df)
     except SchemaError as err:

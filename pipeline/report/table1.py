@@ -28,22 +28,41 @@ from typing import NamedTuple
 import numpy as np
 import pandas as pd
 
+from pipeline.env import SCALES
 from pipeline.report import stats
 from pipeline.report.io import write_csv, write_text
 from pipeline.report.table import ALGORITHMS, REFERENCE_POLICIES
 
-TABLE1_COLUMNS = ["scale", "obstacles", "algorithm", "win_rate_mean", "ci95_low", "ci95_high", "seeds",
-                  "paper_win_rate"]
+TABLE1_COLUMNS = [
+    "scale",
+    "obstacles",
+    "algorithm",
+    "win_rate_mean",
+    "ci95_low",
+    "ci95_high",
+    "seeds",
+    "paper_win_rate",
+]
 TABLE1_ALGORITHMS = ALGORITHMS + REFERENCE_POLICIES
-SCALES = (3, 5, 10)
 # Paper section 5.2, without obstacles; the paper gives no numbers with obstacles.
 PAPER_WIN_RATES: dict[tuple[int, bool, str], float] = {
-    (3, False, "hmaddpg"): 0.87, (3, False, "iddpg"): 0.82, (3, False, "maddpg"): 0.66,
-    (5, False, "hmaddpg"): 0.88, (5, False, "iddpg"): 0.70, (5, False, "maddpg"): 0.50,
-    (10, False, "hmaddpg"): 0.91, (10, False, "iddpg"): 0.57, (10, False, "maddpg"): 0.59,
+    (3, False, "hmaddpg"): 0.87,
+    (3, False, "iddpg"): 0.82,
+    (3, False, "maddpg"): 0.66,
+    (5, False, "hmaddpg"): 0.88,
+    (5, False, "iddpg"): 0.70,
+    (5, False, "maddpg"): 0.50,
+    (10, False, "hmaddpg"): 0.91,
+    (10, False, "iddpg"): 0.57,
+    (10, False, "maddpg"): 0.59,
 }
-NAMES = {"hmaddpg": "h-MADDPG", "maddpg": "MADDPG", "iddpg": "i-DDPG", "expert": "expert (macro rules)",
-         "random": "random macros"}
+NAMES = {
+    "hmaddpg": "h-MADDPG",
+    "maddpg": "MADDPG",
+    "iddpg": "i-DDPG",
+    "expert": "expert (macro rules)",
+    "random": "random macros",
+}
 AGGREGATE_COLUMNS = ["setting", "metric", "algorithm", "baseline", "value", "ci95_low", "ci95_high", "tasks", "runs"]
 SETTINGS = {"no_obstacles": (False,), "obstacles": (True,), "all": (False, True)}
 
@@ -61,11 +80,17 @@ _NO_RUNS = _Rate(np.nan, np.nan, np.nan, 0)
 def table1(runs: pd.DataFrame, refs: pd.DataFrame | None) -> pd.DataFrame:
     """The Table 1 frame (module docstring)."""
     keys = ["algorithm", "scale", "obstacles"]
-    found = {(r.algorithm, int(r.scale), bool(r.obstacles)): r for r in
-             stats.final_rates(runs[runs["variant"] == "default"], keys).itertuples(index=False)}
+    found = {
+        (r.algorithm, int(r.scale), bool(r.obstacles)): r
+        for r in stats.final_rates(runs[runs["variant"] == "default"], keys).itertuples(index=False)
+    }
     if refs is not None:
-        found.update({(a, int(s), bool(o)): _Rate(*stats.t_interval(p["win_rate"].to_numpy()))
-                      for (a, s, o), p in refs.groupby(keys, sort=True)})
+        found.update(
+            {
+                (a, int(s), bool(o)): _Rate(*stats.t_interval(p["win_rate"].to_numpy()))
+                for (a, s, o), p in refs.groupby(keys, sort=True)
+            }
+        )
     scales = set(SCALES) | {int(s) for s in runs["scale"]}
     scales = sorted(scales | ({int(s) for s in refs["scale"]} if refs is not None else set()))
     rows = []
@@ -73,12 +98,30 @@ def table1(runs: pd.DataFrame, refs: pd.DataFrame | None) -> pd.DataFrame:
         for scale in scales:
             for algo in TABLE1_ALGORITHMS:
                 r = found.get((algo, scale, obstacles), _NO_RUNS)
-                rows.append({"scale": scale, "obstacles": obstacles, "algorithm": algo, "win_rate_mean": r.mean,
-                             "ci95_low": r.ci_low, "ci95_high": r.ci_high, "seeds": int(r.seeds),
-                             "paper_win_rate": PAPER_WIN_RATES.get((scale, obstacles, algo), np.nan)})
+                rows.append(
+                    {
+                        "scale": scale,
+                        "obstacles": obstacles,
+                        "algorithm": algo,
+                        "win_rate_mean": r.mean,
+                        "ci95_low": r.ci_low,
+                        "ci95_high": r.ci_high,
+                        "seeds": int(r.seeds),
+                        "paper_win_rate": PAPER_WIN_RATES.get((scale, obstacles, algo), np.nan),
+                    }
+                )
     out = pd.DataFrame(rows, columns=TABLE1_COLUMNS)
-    return out.astype({"scale": np.int64, "obstacles": bool, "seeds": np.int64, "win_rate_mean": float,
-                       "ci95_low": float, "ci95_high": float, "paper_win_rate": float})
+    return out.astype(
+        {
+            "scale": np.int64,
+            "obstacles": bool,
+            "seeds": np.int64,
+            "win_rate_mean": float,
+            "ci95_low": float,
+            "ci95_high": float,
+            "paper_win_rate": float,
+        }
+    )
 
 
 def _pct(x: float) -> str:
@@ -86,17 +129,28 @@ def _pct(x: float) -> str:
 
 
 def table1_markdown(t1: pd.DataFrame) -> str:
-    lines = ["# Table 1: final win rates, paper vs. this replication", "",
-             "Ours: mean over seeds of each seed's last 3 evaluations (the right end of the window-3",
-             "curves), with the Student-t 95% interval over seeds in brackets; `n` is the number of seeds.",
-             "The paper gives no numbers with obstacles, nor for the references.", ""]
+    lines = [
+        "# Table 1: final win rates, paper vs. this replication",
+        "",
+        "Ours: mean over seeds of each seed's last 3 evaluations (the right end of the window-3",
+        "curves), with the Student-t 95% interval over seeds in brackets; `n` is the number of seeds.",
+        "The paper gives no numbers with obstacles, nor for the references.",
+        "",
+    ]
     for obstacles in (False, True):
-        lines += [f"## {'With' if obstacles else 'Without'} obstacles", "",
-                  "| scale | algorithm | paper | ours [95% CI] | n |", "| --- | --- | --- | --- | --- |"]
+        lines += [
+            f"## {'With' if obstacles else 'Without'} obstacles",
+            "",
+            "| scale | algorithm | paper | ours [95% CI] | n |",
+            "| --- | --- | --- | --- | --- |",
+        ]
         for r in t1[t1["obstacles"] == obstacles].itertuples(index=False):
             paper = _pct(r.paper_win_rate) if np.isfinite(r.paper_win_rate) else "-"
-            ours = (f"{_pct(r.win_rate_mean)} [{100 * r.ci95_low:.0f}, {100 * r.ci95_high:.0f}]"
-                    if np.isfinite(r.win_rate_mean) else "no runs")
+            ours = (
+                f"{_pct(r.win_rate_mean)} [{100 * r.ci95_low:.0f}, {100 * r.ci95_high:.0f}]"
+                if np.isfinite(r.win_rate_mean)
+                else "no runs"
+            )
             lines.append(f"| {r.scale}v{r.scale} | {NAMES[r.algorithm]} | {paper} | {ours} | {r.seeds} |")
         lines.append("")
     return "\n".join(lines)
@@ -112,15 +166,36 @@ def aggregate(runs: pd.DataFrame, reps: int = stats.BOOTSTRAP_REPS, seed: int = 
         for algo in ALGORITHMS:
             ts = per_algo[algo]
             value, lo, hi = stats.iqm_bootstrap(ts, reps, seed)
-            rows.append({"setting": setting, "metric": "iqm", "algorithm": algo, "baseline": "", "value": value,
-                         "ci95_low": lo, "ci95_high": hi, "tasks": len(ts), "runs": sum(len(v) for v in ts.values())})
+            rows.append(
+                {
+                    "setting": setting,
+                    "metric": "iqm",
+                    "algorithm": algo,
+                    "baseline": "",
+                    "value": value,
+                    "ci95_low": lo,
+                    "ci95_high": hi,
+                    "tasks": len(ts),
+                    "runs": sum(len(v) for v in ts.values()),
+                }
+            )
         for base in ALGORITHMS[1:]:
             x, y = per_algo["hmaddpg"], per_algo[base]
             common = sorted(set(x) & set(y))
             value, lo, hi = stats.poi_bootstrap(x, y, reps, seed)
-            rows.append({"setting": setting, "metric": "prob_improvement", "algorithm": "hmaddpg", "baseline": base,
-                         "value": value, "ci95_low": lo, "ci95_high": hi, "tasks": len(common),
-                         "runs": sum(len(x[t]) + len(y[t]) for t in common)})
+            rows.append(
+                {
+                    "setting": setting,
+                    "metric": "prob_improvement",
+                    "algorithm": "hmaddpg",
+                    "baseline": base,
+                    "value": value,
+                    "ci95_low": lo,
+                    "ci95_high": hi,
+                    "tasks": len(common),
+                    "runs": sum(len(x[t]) + len(y[t]) for t in common),
+                }
+            )
     out = pd.DataFrame(rows, columns=AGGREGATE_COLUMNS)
     return out.astype({"tasks": np.int64, "runs": np.int64})
 
@@ -131,15 +206,19 @@ def aggregate_markdown(agg: pd.DataFrame) -> str:
             return "no runs"
         return f"{r.value:.2f} [{r.ci95_low:.2f}, {r.ci95_high:.2f}]"
 
-    lines = ["# Aggregate over tasks (task = scale x obstacles)", "",
-             "IQM: interquartile mean of the final win rates of every (task, seed) run; P(h-MADDPG > X):",
-             "probability of improvement (Agarwal et al. 2021), per task over seed pairs, averaged over tasks.",
-             f"95% intervals: stratified bootstrap over seeds within tasks, {stats.BOOTSTRAP_REPS} replicates, "
-             f"seed {stats.BOOTSTRAP_SEED}.", "",
-             "| setting | statistic | value [95% CI] | tasks | runs |", "| --- | --- | --- | --- | --- |"]
+    lines = [
+        "# Aggregate over tasks (task = scale x obstacles)",
+        "",
+        "IQM: interquartile mean of the final win rates of every (task, seed) run; P(h-MADDPG > X):",
+        "probability of improvement (Agarwal et al. 2021), per task over seed pairs, averaged over tasks.",
+        f"95% intervals: stratified bootstrap over seeds within tasks, {stats.BOOTSTRAP_REPS} replicates, "
+        f"seed {stats.BOOTSTRAP_SEED}.",
+        "",
+        "| setting | statistic | value [95% CI] | tasks | runs |",
+        "| --- | --- | --- | --- | --- |",
+    ]
     for r in agg.itertuples(index=False):
-        what = (f"IQM {NAMES[r.algorithm]}" if r.metric == "iqm"
-                else f"P({NAMES[r.algorithm]} > {NAMES[r.baseline]})")
+        what = f"IQM {NAMES[r.algorithm]}" if r.metric == "iqm" else f"P({NAMES[r.algorithm]} > {NAMES[r.baseline]})"
         lines.append(f"| {r.setting.replace('_', ' ')} | {what} | {cell(r)} | {r.tasks} | {r.runs} |")
     return "\n".join(lines) + "\n"
 
@@ -149,5 +228,9 @@ def build_tables(runs: pd.DataFrame, refs: pd.DataFrame | None, out_dir: str | o
     out_dir = Path(out_dir)
     t1 = table1(runs, refs)
     agg = aggregate(runs)
-    return [write_csv(out_dir / "table1.csv", t1), write_text(out_dir / "table1.md", table1_markdown(t1)),
-            write_csv(out_dir / "aggregate.csv", agg), write_text(out_dir / "aggregate.md", aggregate_markdown(agg))]
+    return [
+        write_csv(out_dir / "table1.csv", t1),
+        write_text(out_dir / "table1.md", table1_markdown(t1)),
+        write_csv(out_dir / "aggregate.csv", agg),
+        write_text(out_dir / "aggregate.md", aggregate_markdown(agg)),
+    ]

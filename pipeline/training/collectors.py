@@ -51,9 +51,9 @@ from pipeline.training.evaluate import evaluate, evaluate_macro, evaluation_batc
 class Collected:
     """What one collector call took, for the run's counters."""
 
-    steps: int              # environment steps (primitive arena-steps) taken
-    done: np.ndarray        # [E] bool an episode ended
-    outcome: np.ndarray     # [E] i8 +1 red win, 0 draw, -1 loss (meaningful where done)
+    steps: int  # environment steps (primitive arena-steps) taken
+    done: np.ndarray  # [E] bool an episode ended
+    outcome: np.ndarray  # [E] i8 +1 red win, 0 draw, -1 loss (meaningful where done)
 
 
 class PrimitiveCollector:
@@ -86,8 +86,9 @@ class PrimitiveCollector:
         return lambda view: learner.act(view, explore=False)
 
     @staticmethod
-    def replay(cfg: TrainConfig, policy: Callable, on_step: Callable | None = None,
-               on_decision: Callable | None = None) -> dict:
+    def replay(
+        cfg: TrainConfig, policy: Callable, on_step: Callable | None = None, on_decision: Callable | None = None
+    ) -> dict:
         """`policy` on the run's evaluation episodes: the rollout's statistics (`rollout.play`)."""
         return play(evaluation_batch(cfg.env, cfg.eval_episodes), policy, on_step, on_decision=on_decision)
 
@@ -98,8 +99,10 @@ class PrimitiveCollector:
     def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable | None]:
         """(policy, labels_fn) for `pipeline.record.play_episode`: the greedy policy, and
         None (the recorder labels primitive actions)."""
+
         def policy(view: RedView, state) -> np.ndarray:
             return learner.act(view, explore=False)
+
         policy.__name__ = self.cfg.algo
         return policy, None
 
@@ -121,8 +124,14 @@ class MacroCollector:
         self.cfg, self.hcfg = cfg, cfg.hierarchy
         h = self.hcfg
         self.low_level = low_level_of(h.skills, h.obstacle_guard)
-        self.sim = MacroBatch(cfg.env, num_envs=cfg.num_envs, seed=sim_seed, interval=h.interval,
-                              gamma=cfg.learner.gamma, fire_interrupt=h.fire_interrupt)
+        self.sim = MacroBatch(
+            cfg.env,
+            num_envs=cfg.num_envs,
+            seed=sim_seed,
+            interval=h.interval,
+            gamma=cfg.learner.gamma,
+            fire_interrupt=h.fire_interrupt,
+        )
         self.view = self.sim.reset()
 
     @staticmethod
@@ -144,8 +153,9 @@ class MacroCollector:
         return lambda view: learner.act(high_view(view), explore=False)
 
     @staticmethod
-    def replay(cfg: TrainConfig, policy: Callable, on_step: Callable | None = None,
-               on_decision: Callable | None = None) -> dict:
+    def replay(
+        cfg: TrainConfig, policy: Callable, on_step: Callable | None = None, on_decision: Callable | None = None
+    ) -> dict:
         """`policy` (macros) over the run's low level on its evaluation episodes, as
         `evaluate_macro` plays them."""
         h = cfg.hierarchy
@@ -155,8 +165,14 @@ class MacroCollector:
 
     def greedy_evaluation(self, learner: DDPGLearner) -> dict:
         h = self.hcfg
-        return evaluate_macro(self.cfg.env, lambda v: learner.act_macro(v, explore=False), self.low_level,
-                              self.cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt)
+        return evaluate_macro(
+            self.cfg.env,
+            lambda v: learner.act_macro(v, explore=False),
+            self.low_level,
+            self.cfg.eval_episodes,
+            interval=h.interval,
+            fire_interrupt=h.fire_interrupt,
+        )
 
     def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable]:
         """The greedy hierarchy as a primitive policy, labelled with each UAV's running macro."""
@@ -164,12 +180,12 @@ class MacroCollector:
 
         def macro_policy(cfg, state, mask) -> np.ndarray:
             red = red_view(cfg, state)
-            return learner.act(RedView(obs=red.obs, state=red.state, action_mask=mask, alive=red.alive),
-                               explore=False)
+            return learner.act(RedView(obs=red.obs, state=red.state, action_mask=mask, alive=red.alive), explore=False)
 
         macro_policy.__name__ = self.cfg.algo
-        team = MacroTeam(self.cfg.env, macro_policy, self.low_level, interval=h.interval,
-                         fire_interrupt=h.fire_interrupt)
+        team = MacroTeam(
+            self.cfg.env, macro_policy, self.low_level, interval=h.interval, fire_interrupt=h.fire_interrupt
+        )
         return team.red_policy(), team.labels
 
     def state_dict(self) -> dict:

@@ -56,8 +56,9 @@ class TrainConfig(Config):
             raise ConfigError(f"TrainConfig.hierarchy is for {HIERARCHICAL}, not {self.algo!r}")
 
 
-def train_config(algo: str, changes: Mapping[str, Any] | None = None,
-                 labels: Mapping[str, str] | None = None) -> TrainConfig:
+def train_config(
+    algo: str, changes: Mapping[str, Any] | None = None, labels: Mapping[str, str] | None = None
+) -> TrainConfig:
     """The `algo` run's TrainConfig: the defaults (h-MADDPG's high level with its own,
     HIGH_LEVEL_LEARNER), then `changes` by dotted key (`env.n_per_team`, `learner.lr_actor`;
     text is parsed by the field's type). An error names the key's label (`apply_overrides`)."""

@@ -28,6 +28,7 @@ p_kill per shot at a target (the expected hit) and discounts by `gamma_fire`.
 
 The quality report is `skill_quality.py`.
 """
+
 from __future__ import annotations
 
 import json
@@ -166,10 +167,16 @@ class SkillReplay:
         """[M, B] of each field; a macro without data yields weight-0 rows."""
         idx = (g.random((NUM_MACROS, batch)) * np.maximum(self.size, 1)[:, None]).astype(np.int64)
         m = np.arange(NUM_MACROS)[:, None]
-        t = lambda a: torch.from_numpy(np.ascontiguousarray(a[m, idx]))   # noqa: E731
-        return {"x": t(self.x), "x2": t(self.x2), "mask2": t(self.mask2), "action": t(self.action),
-                "reward": t(self.reward), "terminal": t(self.terminal),
-                "weight": torch.from_numpy((self.size > 0).astype(np.float32))[:, None].expand(-1, batch)}
+        t = lambda a: torch.from_numpy(np.ascontiguousarray(a[m, idx]))  # noqa: E731
+        return {
+            "x": t(self.x),
+            "x2": t(self.x2),
+            "mask2": t(self.mask2),
+            "action": t(self.action),
+            "reward": t(self.reward),
+            "terminal": t(self.terminal),
+            "weight": torch.from_numpy((self.size > 0).astype(np.float32))[:, None].expand(-1, batch),
+        }
 
 
 class SkillLearner:
@@ -183,7 +190,7 @@ class SkillLearner:
         self.opt = torch.optim.Adam(self.net.parameters(), lr=cfg.lr)
         gamma = torch.full((NUM_MACROS, 1), cfg.gamma)
         gamma[FIRE] = cfg.gamma_fire
-        self.gamma = gamma                                         # [M, 1] per-macro discount
+        self.gamma = gamma  # [M, 1] per-macro discount
 
     def update(self, b: dict[str, torch.Tensor]) -> dict[str, float]:
         with torch.no_grad():
@@ -203,21 +210,26 @@ class SkillLearner:
         return {"loss": loss.item(), "q": q.mean().item()}
 
 
-def pretrain(cfg: PretrainConfig, out: str | os.PathLike, progress: bool = True,
-             quality: bool = True, on_progress: Callable[[int], None] | None = None
-             ) -> tuple[Path, pd.DataFrame | None]:
+def pretrain(
+    cfg: PretrainConfig,
+    out: str | os.PathLike,
+    progress: bool = True,
+    quality: bool = True,
+    on_progress: Callable[[int], None] | None = None,
+) -> tuple[Path, pd.DataFrame | None]:
     """Collect, learn, freeze: writes out/skills.pt, out/pretrain.parquet (the learning log) and,
     with `quality`, out/skill_quality.parquet. A finished folder of the same config is reused.
     `on_progress(env_steps)` is called after every macro interval. There is no checkpoint: a
     killed pretraining (minutes) starts over."""
     out = Path(out)
-    same = lambda saved: saved == cfg.to_dict()          # noqa: E731 - the engine's spec config has the seed too
+    same = lambda saved: saved == cfg.to_dict()  # noqa: E731 - the engine's spec config has the seed too
     with runfolder.claim(out, same, "pretrain_skills"):
         return _pretrain_claimed(cfg, out, progress, quality, on_progress)
 
 
-def _pretrain_claimed(cfg: PretrainConfig, out: Path, progress: bool, quality: bool,
-                      on_progress: Callable[[int], None] | None) -> tuple[Path, pd.DataFrame | None]:
+def _pretrain_claimed(
+    cfg: PretrainConfig, out: Path, progress: bool, quality: bool, on_progress: Callable[[int], None] | None
+) -> tuple[Path, pd.DataFrame | None]:
     path, qpath = out / "skills.pt", out / "skill_quality.parquet"
     if path.exists() and (not quality or qpath.exists()):
         if load_skills(path).header.get("config") == cfg.to_dict():
@@ -230,8 +242,15 @@ def _pretrain_claimed(cfg: PretrainConfig, out: Path, progress: bool, quality: b
     replay = SkillReplay(cfg.buffer_per_macro)
     g = np.random.default_rng([cfg.seed, 3])
     env = cfg.env
-    sim = MacroBatch(env, num_envs=cfg.num_envs, seed=pretrain_sim_seed(cfg.seed), interval=cfg.interval,
-                     reward_form=cfg.reward_form, death_penalty=cfg.death_penalty, fire_interrupt=cfg.fire_interrupt)
+    sim = MacroBatch(
+        env,
+        num_envs=cfg.num_envs,
+        seed=pretrain_sim_seed(cfg.seed),
+        interval=cfg.interval,
+        reward_form=cfg.reward_form,
+        death_penalty=cfg.death_penalty,
+        fire_interrupt=cfg.fire_interrupt,
+    )
     view = sim.reset()
     draw = random_policy(salt=7)
     n = env.n_per_team
@@ -253,20 +272,37 @@ def _pretrain_claimed(cfg: PretrainConfig, out: Path, progress: bool, quality: b
         mask2 = SUBSETS[p.macro] & action_mask(env, after)
         m = p.macro[live]
         r = p.intrinsic_reward[live]
-        replay.add(m, p.intrinsic_obs[live], p.actions[live], shaped_reward(cfg, p, reached)[live],
-                   p.next_intrinsic_obs[live], mask2[live] > 0, terminal[live].astype(np.float32))
+        replay.add(
+            m,
+            p.intrinsic_obs[live],
+            p.actions[live],
+            shaped_reward(cfg, p, reached)[live],
+            p.next_intrinsic_obs[live],
+            mask2[live] > 0,
+            terminal[live].astype(np.float32),
+        )
         np.add.at(window["r"], m, r)
         np.add.at(window["count"], m, 1)
         counters["env_steps"] += int(p.active.sum())
 
-    bar = tqdm(total=cfg.steps, unit="step", unit_scale=True, disable=not progress, dynamic_ncols=True,
-               desc=f"pretrain skills {n}v{n}")
+    bar = tqdm(
+        total=cfg.steps,
+        unit="step",
+        unit_scale=True,
+        disable=not progress,
+        dynamic_ncols=True,
+        desc=f"pretrain skills {n}v{n}",
+    )
     next_log = 25_000
     while counters["env_steps"] < cfg.steps:
         before = counters["env_steps"]
         view = sim.step(draw(env, view.swarm, view.macro_mask), low_level, on_step=on_step).view
-        due, counters["credit"] = updates_due(counters["credit"], counters["env_steps"] - before,
-                                              cfg.update_every, started=counters["env_steps"] > cfg.learning_starts)
+        due, counters["credit"] = updates_due(
+            counters["credit"],
+            counters["env_steps"] - before,
+            cfg.update_every,
+            started=counters["env_steps"] > cfg.learning_starts,
+        )
         for _ in range(due):
             metrics = learner.update(replay.sample(cfg.batch_per_macro, g))
             counters["updates"] += 1
@@ -281,10 +317,17 @@ def _pretrain_claimed(cfg: PretrainConfig, out: Path, progress: bool, quality: b
         if counters["env_steps"] >= next_log or counters["env_steps"] >= cfg.steps:
             next_log += 25_000
             u = max(window["updates"], 1)
-            row = {"env_steps": counters["env_steps"], "updates": counters["updates"], "epsilon": epsilon(),
-                   "loss": window["loss"] / u, "q": window["q"] / u, "wall_time_s": time.perf_counter() - t0}
-            row.update({f"r_int/{name}": window["r"][k] / max(window["count"][k], 1)
-                        for k, name in enumerate(MACRO_NAMES)})
+            row = {
+                "env_steps": counters["env_steps"],
+                "updates": counters["updates"],
+                "epsilon": epsilon(),
+                "loss": window["loss"] / u,
+                "q": window["q"] / u,
+                "wall_time_s": time.perf_counter() - t0,
+            }
+            row.update(
+                {f"r_int/{name}": window["r"][k] / max(window["count"][k], 1) for k, name in enumerate(MACRO_NAMES)}
+            )
             log.append(row)
             bar.set_postfix(loss=f"{row['loss']:.3f}", eps=f"{row['epsilon']:.2f}")
             window = {"loss": 0.0, "q": 0.0, "updates": 0, "r": np.zeros(NUM_MACROS), "count": np.zeros(NUM_MACROS)}
@@ -294,14 +337,25 @@ def _pretrain_claimed(cfg: PretrainConfig, out: Path, progress: bool, quality: b
     learner.net.requires_grad_(False)
     # no timing in the skills file: a rebuild of the same config gives the same bytes, so the
     # runs that fly it (matched by its SHA-256) resume; the wall time is in pretrain.parquet
-    header = {"config": cfg.to_dict(), "env_steps": counters["env_steps"], "updates": counters["updates"],
-              "transitions": replay.written.tolist()}
+    header = {
+        "config": cfg.to_dict(),
+        "env_steps": counters["env_steps"],
+        "updates": counters["updates"],
+        "transitions": replay.written.tolist(),
+    }
     save_skills(learner.net, header, path)
     table = None
     if quality:
         levels = {"pretrained": load_skills(path), "scripted": scripted_low_level, "random": random_low_level()}
-        table = pd.concat([skill_quality(env.replace(obstacles=obstacles), levels, episodes=cfg.quality_episodes,
-                                         interval=cfg.interval) for obstacles in (False, True)], ignore_index=True)
+        table = pd.concat(
+            [
+                skill_quality(
+                    env.replace(obstacles=obstacles), levels, episodes=cfg.quality_episodes, interval=cfg.interval
+                )
+                for obstacles in (False, True)
+            ],
+            ignore_index=True,
+        )
         table.to_parquet(qpath, index=False)
     return path, table
 

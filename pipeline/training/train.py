@@ -89,12 +89,19 @@ class Run:
         self.cfg, self.out, self.ckpt_dir = cfg, out, out / "ckpt"
         kind = collector_for(cfg.algo)
         self.collector: Collector = kind(cfg, train_sim_seed(cfg.seed))
-        self.learner: DDPGLearner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed,
-                                                 **kind.learner_options(cfg))
+        self.learner: DDPGLearner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **kind.learner_options(cfg))
         state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if self.learner.uses_state else "none"
-        self.buffer = ReplayBuffer(cfg.learner.buffer_size, cfg.num_envs, self.learner.n, self.learner.obs_dim,
-                                   self.learner.state_dim, self.learner.n_actions, state=state,
-                                   steps=kind.keeps_steps, zero_dead_state=cfg.learner.death_mask)
+        self.buffer = ReplayBuffer(
+            cfg.learner.buffer_size,
+            cfg.num_envs,
+            self.learner.n,
+            self.learner.obs_dim,
+            self.learner.state_dim,
+            self.learner.n_actions,
+            state=state,
+            steps=kind.keeps_steps,
+            zero_dead_state=cfg.learner.death_mask,
+        )
         self.sample_rng = np.random.default_rng([cfg.seed, 2])
         self.env_steps = self.credit = self.updates = 0
         self.update_time = 0.0
@@ -108,18 +115,28 @@ class Run:
         oldest = max(0, b.written - b.rows)
         start = max(self.chunks[-1]["stop"] if self.chunks else 0, oldest)
         if b.written > start:
-            entry = ckpt.save_arrays(b.export_rows(start, b.written),
-                                     self.ckpt_dir / f"buffer_{start:010d}_{b.written:010d}.npz")
+            entry = ckpt.save_arrays(
+                b.export_rows(start, b.written), self.ckpt_dir / f"buffer_{start:010d}_{b.written:010d}.npz"
+            )
             self.chunks.append({**entry, "start": start, "stop": b.written})
         self.chunks = [c for c in self.chunks if c["stop"] > oldest]
-        ckpt.save({
-            "config": self.cfg.to_dict(), "skills_sha256": skills_sha256(self.cfg),
-            "env_steps": self.env_steps, "credit": self.credit,
-            "updates": self.updates, "update_time": self.update_time, "window": self.window,
-            "table": self.table, "learner": self.learner.state_dict(),
-            "sample_rng": self.sample_rng.bit_generator.state, **self.collector.state_dict(),
-            "buffer": {"written": b.written, "chunks": self.chunks},
-        }, self.ckpt_dir / "checkpoint.pt")
+        ckpt.save(
+            {
+                "config": self.cfg.to_dict(),
+                "skills_sha256": skills_sha256(self.cfg),
+                "env_steps": self.env_steps,
+                "credit": self.credit,
+                "updates": self.updates,
+                "update_time": self.update_time,
+                "window": self.window,
+                "table": self.table,
+                "learner": self.learner.state_dict(),
+                "sample_rng": self.sample_rng.bit_generator.state,
+                **self.collector.state_dict(),
+                "buffer": {"written": b.written, "chunks": self.chunks},
+            },
+            self.ckpt_dir / "checkpoint.pt",
+        )
         keep = {c["file"] for c in self.chunks}
         for stale in self.ckpt_dir.glob("buffer_*.npz"):
             if stale.name not in keep:
@@ -131,8 +148,9 @@ class Run:
             return False
         d = ckpt.load(path)
         if not _same_run(d, self.cfg):
-            raise ValueError(f"checkpoint {path} belongs to a different configuration; "
-                             f"use another --out or delete {self.ckpt_dir}")
+            raise ValueError(
+                f"checkpoint {path} belongs to a different configuration; use another --out or delete {self.ckpt_dir}"
+            )
         self.env_steps, self.credit, self.updates = d["env_steps"], d["credit"], d["updates"]
         self.update_time, self.window, self.table = d["update_time"], d["window"], d["table"]
         self.learner.load_state_dict(d["learner"])
@@ -140,16 +158,19 @@ class Run:
         try:
             self.collector.load_state_dict(d)
         except (KeyError, TypeError) as exc:
-            raise ckpt.CheckpointError(f"checkpoint {path} holds a simulator state this version of "
-                                       f"pipeline.env cannot restore ({exc!r}); delete {self.ckpt_dir}") from exc
+            raise ckpt.CheckpointError(
+                f"checkpoint {path} holds a simulator state this version of "
+                f"pipeline.env cannot restore ({exc!r}); delete {self.ckpt_dir}"
+            ) from exc
         oldest = max(0, d["buffer"]["written"] - self.buffer.rows)
         for entry in d["buffer"]["chunks"]:
             rows = ckpt.load_arrays(self.ckpt_dir, entry)
             skip = max(0, oldest - entry["start"])
             self.buffer.import_rows(entry["start"] + skip, {k: v[skip:] for k, v in rows.items()})
         if self.buffer.written != d["buffer"]["written"]:
-            raise ckpt.CheckpointError(f"checkpoint {path}: replay chunks end at row {self.buffer.written}, "
-                                       f"expected {d['buffer']['written']}")
+            raise ckpt.CheckpointError(
+                f"checkpoint {path}: replay chunks end at row {self.buffer.written}, expected {d['buffer']['written']}"
+            )
         self.chunks = d["buffer"]["chunks"]
         return True
 
@@ -190,12 +211,20 @@ class Run:
         check_finite_weights(self.learner.state_dict(), self.env_steps)
         cfg, w = self.cfg, self.window
         row = {"env_steps": self.env_steps, **self.collector.greedy_evaluation(self.learner)}
-        row.update({
-            "train_episodes": w["episodes"], "train_win_rate": w["wins"] / w["episodes"] if w["episodes"] else float("nan"),
-            "updates": self.updates, **{k: s / w["updates"] for k, s in w["sums"].items()},
-            "update_time_s": w["update_time"], "wall_time_s": wall,
-            "algo": cfg.algo, "n_per_team": cfg.env.n_per_team, "obstacles": cfg.env.obstacles, "seed": cfg.seed,
-        })
+        row.update(
+            {
+                "train_episodes": w["episodes"],
+                "train_win_rate": w["wins"] / w["episodes"] if w["episodes"] else float("nan"),
+                "updates": self.updates,
+                **{k: s / w["updates"] for k, s in w["sums"].items()},
+                "update_time_s": w["update_time"],
+                "wall_time_s": wall,
+                "algo": cfg.algo,
+                "n_per_team": cfg.env.n_per_team,
+                "obstacles": cfg.env.obstacles,
+                "seed": cfg.seed,
+            }
+        )
         self.table.append(row)
         self.window = _fresh_window()
         _write_table(self.table, self.out / "eval.parquet")
@@ -211,9 +240,13 @@ def make_run(cfg: TrainConfig, out: Path) -> Run:
     return Run(cfg, out)
 
 
-def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
-          on_checkpoint: Callable[[int], None] | None = None,
-          on_progress: Callable[[int], None] | None = None) -> pd.DataFrame:
+def train(
+    cfg: TrainConfig,
+    out: str | os.PathLike,
+    progress: bool = True,
+    on_checkpoint: Callable[[int], None] | None = None,
+    on_progress: Callable[[int], None] | None = None,
+) -> pd.DataFrame:
     """Run (or resume) `cfg` in folder `out`; returns the evaluation table.
 
     `on_checkpoint(env_steps)` is called after each checkpoint is committed,
@@ -222,7 +255,7 @@ def train(cfg: TrainConfig, out: str | os.PathLike, progress: bool = True,
     # Every CPU kernel used here is deterministic; torch.use_deterministic_algorithms would
     # add nothing but a 2 s import of torch._inductor. The resume tests check bit equality.
     out = Path(out)
-    check_skills(cfg)                          # a bad --skills is refused before anything is written
+    check_skills(cfg)  # a bad --skills is refused before anything is written
     with runfolder.claim(out, lambda saved: _same_config_dict(saved, cfg), "train_learner"):
         torch.set_num_threads(cfg.threads)
         return _train_claimed(cfg, out, progress, on_checkpoint, on_progress)
@@ -238,8 +271,15 @@ def _train_claimed(cfg: TrainConfig, out: Path, progress: bool, on_checkpoint, o
     start_wall = time.perf_counter() - (run.table[-1]["wall_time_s"] if run.table else 0.0)
     if not run.table:
         run.evaluate(0.0)
-    bar = tqdm(total=cfg.steps, initial=min(run.env_steps, cfg.steps), unit="step", unit_scale=True,
-               disable=not progress, dynamic_ncols=True, desc=f"{cfg.algo} {cfg.env.n_per_team}v{cfg.env.n_per_team}")
+    bar = tqdm(
+        total=cfg.steps,
+        initial=min(run.env_steps, cfg.steps),
+        unit="step",
+        unit_scale=True,
+        disable=not progress,
+        dynamic_ncols=True,
+        desc=f"{cfg.algo} {cfg.env.n_per_team}v{cfg.env.n_per_team}",
+    )
     bar.set_postfix(win=f"{run.table[-1]['win_rate']:.2f}")
 
     def checkpoint() -> None:
@@ -268,9 +308,16 @@ def _train_claimed(cfg: TrainConfig, out: Path, progress: bool, on_checkpoint, o
     if cfg.record:
         write_recordings(run, table)
     check_finite_weights(run.learner.state_dict(), run.env_steps)
-    ckpt.save({"config": cfg.to_dict(), "skills_sha256": skills_sha256(cfg), "env_steps": run.env_steps,
-               "learner": run.learner.state_dict(), "table": run.table},
-              out / "final.pt")                                 # written last: the run is complete
+    ckpt.save(
+        {
+            "config": cfg.to_dict(),
+            "skills_sha256": skills_sha256(cfg),
+            "env_steps": run.env_steps,
+            "learner": run.learner.state_dict(),
+            "table": run.table,
+        },
+        out / "final.pt",
+    )  # written last: the run is complete
     if not cfg.keep_checkpoint:
         runfolder.remove_own(run.ckpt_dir, _is_checkpoint_file)
     return table
@@ -279,18 +326,23 @@ def _train_claimed(cfg: TrainConfig, out: Path, progress: bool, on_checkpoint, o
 def _is_checkpoint_file(path: Path) -> bool:
     """What `Run.save` writes into ckpt/ (and the temporary files of its atomic writes)."""
     name = path.name
-    return (name == "checkpoint.pt" or (name.startswith("buffer_") and name.endswith(".npz"))
-            or (name.startswith(".") and name.endswith(".tmp")))
+    return (
+        name == "checkpoint.pt"
+        or (name.startswith("buffer_") and name.endswith(".npz"))
+        or (name.startswith(".") and name.endswith(".tmp"))
+    )
 
 
 def _same_config_dict(saved: dict, cfg: TrainConfig) -> bool:
     """Whether a folder's config.json (or the engine's spec config with its seed) is `cfg`'s
     run, up to the budget and the skills file's path (checkpoints match the skills by hash)."""
+
     def strip(d: dict) -> dict:
         d = _identity(d)
         if isinstance(d.get("hierarchy"), dict):
             d["hierarchy"] = {k: v for k, v in d["hierarchy"].items() if k != "skills"}
         return d
+
     return strip(saved) == strip(cfg.to_dict())
 
 
@@ -312,8 +364,10 @@ def _finished_table(cfg: TrainConfig, out: Path) -> pd.DataFrame | None:
     if final["env_steps"] >= cfg.steps:
         return pd.DataFrame(final["table"])
     if not (out / "ckpt" / "checkpoint.pt").exists():
-        raise ValueError(f"{out} holds a finished run of {final['env_steps']} env steps whose checkpoint "
-                         f"was not kept (TrainConfig.keep_checkpoint); it cannot be extended to {cfg.steps}")
+        raise ValueError(
+            f"{out} holds a finished run of {final['env_steps']} env steps whose checkpoint "
+            f"was not kept (TrainConfig.keep_checkpoint); it cannot be extended to {cfg.steps}"
+        )
     return None
 
 

@@ -15,8 +15,12 @@ def view(step: int) -> RedView:
     val = (100 * step + np.arange(E))[:, None, None].astype(np.float32)
     mask = np.zeros((E, N, 6), np.int8)
     mask[..., step % 6] = 1
-    return RedView(obs=np.broadcast_to(val, (E, N, D)).copy(), state=np.broadcast_to(-val, (E, N, D)).copy(),
-                   action_mask=mask, alive=np.full((E, N), step % 2 == 0))
+    return RedView(
+        obs=np.broadcast_to(val, (E, N, D)).copy(),
+        state=np.broadcast_to(-val, (E, N, D)).copy(),
+        action_mask=mask,
+        alive=np.full((E, N), step % 2 == 0),
+    )
 
 
 def filled(rows: int, steps: int, state: str = "store") -> ReplayBuffer:
@@ -39,7 +43,7 @@ def test_next_view_is_the_next_row_and_masks_travel():
     assert torch.all(b.action_mask[torch.arange(500), 0, step % 6])
     assert torch.all(b.next_action_mask[torch.arange(500), 0, (step + 1) % 6])
     assert torch.all(b.alive[:, 0] == (step % 2 == 0)) and torch.all(b.next_alive[:, 0] == (step % 2 == 1))
-    assert step.max() == 18                                 # the newest row waits for its next view
+    assert step.max() == 18  # the newest row waits for its next view
 
 
 def test_wrapped_ring_samples_only_the_newest_rows():
@@ -70,4 +74,4 @@ def test_export_import_round_trip_keeps_sampling_identical():
     a, b = buf.sample(64, np.random.default_rng(3)), copy.sample(64, np.random.default_rng(3))
     assert torch.equal(a.obs, b.obs) and torch.equal(a.next_obs, b.next_obs)
     with pytest.raises(ValueError, match="not in the buffer"):
-        buf.export_rows(0, 5)                               # overwritten rows
+        buf.export_rows(0, 5)  # overwritten rows

@@ -35,10 +35,10 @@ def test_maddpg_q_depends_on_the_other_agents_actions_and_iddpg_does_not(random_
         learner = make_learner(algo, DDPGConfig(), CFG, seed=0)
         b = random_batch(learner, size=32)
         other = b.action.clone()
-        other[:, 1] = (other[:, 1] + 1) % A                 # change agent 1's action only
+        other[:, 1] = (other[:, 1] + 1) % A  # change agent 1's action only
         q = learner.critic(critic_parts(learner, b))
         q2 = learner.critic(critic_parts(learner, dataclasses.replace(b, action=other)))
-        assert not torch.equal(q[:, 1], q2[:, 1])           # every critic sees its own action
+        assert not torch.equal(q[:, 1], q2[:, 1])  # every critic sees its own action
         for i in (0, 2):
             assert torch.equal(q[:, i], q2[:, i]) != depends
 
@@ -55,7 +55,7 @@ def test_actor_loss_joint_action_has_own_sample_and_replayed_others(random_batch
 
     monkeypatch.setattr(learner, "critic_input", spy)
     learner.actor_loss(b)
-    joint = seen["joint"]                                    # [B, n, n, A]
+    joint = seen["joint"]  # [B, n, n, A]
     replay = F.one_hot(b.action, A).float()
     for i in range(3):
         for j in range(3):
@@ -63,7 +63,7 @@ def test_actor_loss_joint_action_has_own_sample_and_replayed_others(random_batch
                 assert torch.equal(joint[:, i, j], replay[:, j])
         own = joint[:, i, i]
         assert torch.all(own.sum(-1) == 1) and own.requires_grad
-        assert torch.all(b.action_mask[:, i][own.bool()])    # the sample respects the mask
+        assert torch.all(b.action_mask[:, i][own.bool()])  # the sample respects the mask
 
 
 @pytest.mark.parametrize("algo", sorted(LEARNERS))
@@ -74,14 +74,14 @@ def test_death_mask_zeroes_a_dead_agents_critic_input(algo, random_batch):
         b = random_batch(learner, size=8, alive=alive)
         x, act = critic_parts(learner, b)
         act = act.expand(8, 3, act.shape[-1])
-        if learner.uses_state:                                             # joint action (MADDPG, h-MADDPG)
+        if learner.uses_state:  # joint action (MADDPG, h-MADDPG)
             a = learner.n_actions
             slots = act.reshape(8, 3, 3, a)
-            assert torch.all(slots[:, :, 1] == 0) == death_mask          # its slot in every row
+            assert torch.all(slots[:, :, 1] == 0) == death_mask  # its slot in every row
             assert torch.equal(slots[:, :, 0], F.one_hot(b.action[:, None, 0], a).float().expand(8, 3, a))
         else:
             assert torch.all(act[:, 1] == 0) == death_mask
-        assert torch.all(x[:, 1] == 0) == death_mask                       # its obs / state
+        assert torch.all(x[:, 1] == 0) == death_mask  # its obs / state
         assert torch.all(x[:, [0, 2]] != 0)
 
 
@@ -96,7 +96,7 @@ def test_death_mask_removes_a_dead_agents_actor_loss(algo, random_batch):
         (loss + reg).backward()
         assert torch.all(obs.grad[:, 1] == 0) == death_mask
         assert obs.grad[:, 0].abs().sum() > 0 and obs.grad[:, 2].abs().sum() > 0
-        assert all(p.grad is None for p in learner.critic.parameters())   # actor loss leaves the critic alone
+        assert all(p.grad is None for p in learner.critic.parameters())  # actor loss leaves the critic alone
 
 
 @pytest.mark.parametrize("algo", sorted(LEARNERS))

@@ -13,14 +13,14 @@ from pipeline.env import RedView, SwarmConfig
 def random_mask(rows: int, seed: int = 0) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
     mask = torch.rand(rows, 6, generator=g) < 0.4
-    mask[torch.arange(rows), torch.randint(0, 6, (rows,), generator=g)] = True   # one is available
+    mask[torch.arange(rows), torch.randint(0, 6, (rows,), generator=g)] = True  # one is available
     return mask
 
 
 def test_masked_action_is_never_sampled():
     mask = random_mask(4000)
     logits = 3 * torch.randn(4000, 6, generator=torch.Generator().manual_seed(1))
-    logits[:, 5] += 20                      # the masked entries would win if they were not masked
+    logits[:, 5] += 20  # the masked entries would win if they were not masked
     ml = masked_logits(logits, mask)
     g = torch.Generator().manual_seed(2)
     rows = torch.arange(4000)
@@ -58,7 +58,7 @@ def test_straight_through_samples_follow_the_softmax():
 def test_acting_respects_the_mask_switch(action_mask):
     cfg = SwarmConfig(n_per_team=3)
     learner = make_learner("iddpg", DDPGConfig(action_mask=action_mask), cfg, seed=0)
-    with torch.no_grad():                  # make fire the actor's favourite everywhere
+    with torch.no_grad():  # make fire the actor's favourite everywhere
         learner.actor.net.rest[-1].bias[5] = 50.0
     e = 64
     rng = np.random.default_rng(0)

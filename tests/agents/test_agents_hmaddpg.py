@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from test_agents_checkpoint import Stop, assert_same_learner, weights
+from run_helpers import Stop, assert_same_learner, weights
 
 from pipeline.agents import make_learner
 from pipeline.agents.base import DDPGConfig
@@ -33,14 +33,17 @@ def tiny_hrun(tiny_run):
     def make(**changes):
         hierarchy = changes.pop("hierarchy", {})
         return tiny_run(algo="hmaddpg", hierarchy=HierarchyConfig(**{"interval": 3, **hierarchy}), **changes)
+
     return make
 
 
 def test_high_level_decides_every_interval_and_stores_the_summed_reward(tmp_path, tiny_hrun, monkeypatch):
-    run = make_run(tiny_hrun(hierarchy={"interval": 3}), tmp_path)       # T = 40 ends mid-interval
+    run = make_run(tiny_hrun(hierarchy={"interval": 3}), tmp_path)  # T = 40 ends mid-interval
     decisions, rewards, stepped = [], [], []
     act = run.learner.act
-    monkeypatch.setattr(run.learner, "act", lambda v, explore: decisions.append(run.collector.sim.state.t.copy()) or act(v, explore))
+    monkeypatch.setattr(
+        run.learner, "act", lambda v, explore: decisions.append(run.collector.sim.state.t.copy()) or act(v, explore)
+    )
     step = SwarmBatch.step
 
     def spy(self, actions, observe=True):
@@ -55,12 +58,12 @@ def test_high_level_decides_every_interval_and_stores_the_summed_reward(tmp_path
         before = run.env_steps
         rewards.clear(), stepped.clear()
         run.collect_and_learn()
-        assert len(decisions) == k + 1 and len(rewards) == 3          # one decision, three primitive steps
+        assert len(decisions) == k + 1 and len(rewards) == 3  # one decision, three primitive steps
         row = run.buffer.arrays
         assert np.allclose(row["reward"][k], np.sum(rewards, axis=0), atol=1e-6)
         assert np.array_equal(row["steps"][k], np.sum(stepped, axis=0))
         assert run.env_steps - before == int(np.sum(stepped))
-    assert np.all(np.array(decisions) % 3 == 0)                       # decisions at t = 0, 3, 6, ...
+    assert np.all(np.array(decisions) % 3 == 0)  # decisions at t = 0, 3, 6, ...
     assert {1, 3} <= set(np.unique(run.buffer.arrays["steps"][:16]))  # an episode ended after 1 of 3
 
 
@@ -70,9 +73,20 @@ def hand_batch(gamma_steps, d):
     mask = torch.ones(2, n, NUM_MACROS, dtype=torch.bool)
     alive = torch.ones(2, n, dtype=torch.bool)
     z = torch.zeros(2, n, d)
-    return Batch(obs=z, state=z, action=torch.zeros(2, n, dtype=torch.long), action_mask=mask, alive=alive,
-                 reward=torch.tensor([[1.0, -1.0], [3.0, 4.0]]), done=torch.tensor([0.0, 1.0]), next_obs=z,
-                 next_state=z, next_action_mask=mask, next_alive=alive, steps=torch.tensor(gamma_steps))
+    return Batch(
+        obs=z,
+        state=z,
+        action=torch.zeros(2, n, dtype=torch.long),
+        action_mask=mask,
+        alive=alive,
+        reward=torch.tensor([[1.0, -1.0], [3.0, 4.0]]),
+        done=torch.tensor([0.0, 1.0]),
+        next_obs=z,
+        next_state=z,
+        next_action_mask=mask,
+        next_alive=alive,
+        steps=torch.tensor(gamma_steps),
+    )
 
 
 @pytest.mark.parametrize("smdp", [False, True])
@@ -80,12 +94,12 @@ def test_eq7_target_on_a_hand_made_batch(smdp):
     env = SwarmConfig(n_per_team=2)
     learner = make_learner("hmaddpg", DDPGConfig(gamma=0.9), env, seed=0, smdp_discount=smdp)
     assert learner.n_actions == NUM_MACROS and learner.actor.net.rest[-1].out_features == NUM_MACROS
-    with torch.no_grad():                                  # Q'(s', omega') = 2 for every input
+    with torch.no_grad():  # Q'(s', omega') = 2 for every input
         last = learner.critic_target.net.rest[-1]
         last.weight.zero_()
         last.bias.fill_(2.0)
     y = learner.target(hand_batch([3, 2], obs_dim(env)))
-    g = 0.9 ** 3 if smdp else 0.9                          # eq. 7: gamma; SMDP: gamma ** steps taken
+    g = 0.9**3 if smdp else 0.9  # eq. 7: gamma; SMDP: gamma ** steps taken
     expected = torch.tensor([[1.0 + 2 * g, -1.0 + 2 * g], [3.0, 4.0]])
     assert torch.allclose(y, expected, atol=1e-6)
 
@@ -96,11 +110,12 @@ def test_an_unavailable_macro_is_never_chosen():
     g = np.random.default_rng(0)
     e = 500
     mask = (g.random((e, 3, NUM_MACROS)) < 0.4).astype(np.int8)
-    mask[..., 0] = 1                                      # Cruise is always available
-    with torch.no_grad():                                 # the actor prefers masked macros
+    mask[..., 0] = 1  # Cruise is always available
+    with torch.no_grad():  # the actor prefers masked macros
         learner.actor.net.rest[-1].bias.copy_(torch.tensor([-5.0, 5, 5, 5, 5]))
-    view = RedView(obs=g.normal(size=(e, 3, 78)).astype(np.float32), state=None, action_mask=mask,
-                   alive=np.ones((e, 3), bool))
+    view = RedView(
+        obs=g.normal(size=(e, 3, 78)).astype(np.float32), state=None, action_mask=mask, alive=np.ones((e, 3), bool)
+    )
     for explore in (True, False, True):
         macros = learner.act(view, explore)
         assert np.all(np.take_along_axis(mask, macros[..., None], 2) == 1)
@@ -117,18 +132,56 @@ def test_hmaddpg_run_from_the_cli_writes_the_table_and_labels_macros(tmp_path):
     net = SkillNet(hidden=(16,), seed=0)
     skills = save_skills(net, {}, tmp_path / "skills.pt")
     out = tmp_path / "run"
-    argv = ["--algo", "hmaddpg", "--scale", "3", "--seed", "2", "--steps", "2000", "--num-envs", "8",
-            "--eval-every", "1000", "--eval-episodes", "6", "--ckpt-every", "100000", "--skills", str(skills),
-            "--interval", "5", "--no-progress", "--set", "learning_starts=300", "--set", "update_every=20",
-            "--set", "batch_size=16", "--set", "buffer_size=2000", "--out", str(out)]
+    argv = [
+        "--algo",
+        "hmaddpg",
+        "--scale",
+        "3",
+        "--seed",
+        "2",
+        "--steps",
+        "2000",
+        "--num-envs",
+        "8",
+        "--eval-every",
+        "1000",
+        "--eval-episodes",
+        "6",
+        "--ckpt-every",
+        "100000",
+        "--skills",
+        str(skills),
+        "--interval",
+        "5",
+        "--no-progress",
+        "--set",
+        "learning_starts=300",
+        "--set",
+        "update_every=20",
+        "--set",
+        "batch_size=16",
+        "--set",
+        "buffer_size=2000",
+        "--out",
+        str(out),
+    ]
     assert cli.run(parse(argv)) == 0
     final = ckpt.load(out / "final.pt")
     assert final["config"]["hierarchy"]["skills"] == str(skills) and final["config"]["algo"] == "hmaddpg"
-    assert final["config"]["learner"]["logit_reg"] == HIGH_LEVEL_LEARNER["logit_reg"]   # the high level's own
+    assert final["config"]["learner"]["logit_reg"] == HIGH_LEVEL_LEARNER["logit_reg"]  # the high level's own
     table = final["table"]
     assert [r["env_steps"] for r in table][0] == 0 and table[-1]["env_steps"] >= 2000 and table[-1]["updates"] > 50
-    for col in ("win_rate", "draw_rate", "loss_rate", "mean_return", "kills", "losses", "updates", "loss/critic",
-                "macro/chase"):
+    for col in (
+        "win_rate",
+        "draw_rate",
+        "loss_rate",
+        "mean_return",
+        "kills",
+        "losses",
+        "updates",
+        "loss/critic",
+        "macro/chase",
+    ):
         assert col in table[-1]
     labels = read.column(out / "eval_episode.rrd", label_path(0), "TextLog:text")
     assert labels and all(text[0] in MACRO_NAMES for _, text in labels)
@@ -137,8 +190,12 @@ def test_hmaddpg_run_from_the_cli_writes_the_table_and_labels_macros(tmp_path):
 
 def test_interrupted_hmaddpg_run_resumes_to_the_same_weights(tmp_path, tiny_hrun):
     skills = save_skills(SkillNet(hidden=(16,), seed=3), {}, tmp_path / "skills.pt")
-    cfg = tiny_hrun(steps=2400, ckpt_every=600, hierarchy={"skills": str(skills), "smdp_discount": True},
-                    learner={"buffer_size": 400})                        # the ring wraps
+    cfg = tiny_hrun(
+        steps=2400,
+        ckpt_every=600,
+        hierarchy={"skills": str(skills), "smdp_discount": True},
+        learner={"buffer_size": 400},
+    )  # the ring wraps
     full = train(cfg, tmp_path / "full", progress=False)
 
     def crash(env_steps):
@@ -157,6 +214,7 @@ def test_a_moved_run_resumes_and_other_skills_are_refused(tmp_path, tiny_hrun):
     """The checkpoint matches the skills file by its SHA-256, not its path: a results folder
     moved mid-run (skills and run together) resumes to the same weights; a run pointed at
     different skills is refused."""
+
     def config(skills):
         return tiny_hrun(steps=1800, ckpt_every=600, hierarchy={"skills": str(skills)})
 
@@ -178,12 +236,11 @@ def test_a_moved_run_resumes_and_other_skills_are_refused(tmp_path, tiny_hrun):
 
     other = save_skills(SkillNet(hidden=(16,), seed=4), {}, tmp_path / "other" / "skills.pt")
     with pytest.raises(Stop):
-        train(config(old.parent.parent / "moved" / "skills.pt"), tmp_path / "cut", progress=False,
-              on_checkpoint=crash)
+        train(config(old.parent.parent / "moved" / "skills.pt"), tmp_path / "cut", progress=False, on_checkpoint=crash)
     with pytest.raises(ValueError, match="different configuration"):
         train(config(other), tmp_path / "cut", progress=False)
     with pytest.raises(ValueError, match="different configuration"):
-        train(config(other), full, progress=False)                # a finished run, too
+        train(config(other), full, progress=False)  # a finished run, too
 
 
 def test_config_round_trip_and_primitive_configs_unchanged(tiny_hrun, tiny_run):
@@ -197,11 +254,15 @@ def test_config_round_trip_and_primitive_configs_unchanged(tiny_hrun, tiny_run):
 def test_references_on_the_evaluation_episodes(tmp_path):
     skills = save_skills(SkillNet(hidden=(8,), seed=0), {}, tmp_path / "skills.pt")
     df = evaluate_references(ENV, skills, episodes=6)
-    assert list(zip(df.policy, df.low_level)) == [("expert", "scripted"), ("expert", "pretrained"),
-                                                  ("random", "scripted"), ("random", "pretrained")]
+    assert list(zip(df.policy, df.low_level)) == [
+        ("expert", "scripted"),
+        ("expert", "pretrained"),
+        ("random", "scripted"),
+        ("random", "pretrained"),
+    ]
     assert np.allclose(df[["win_rate", "draw_rate", "loss_rate"]].sum(axis=1), 1.0)
     again = evaluate_references(ENV, None, episodes=6, policies=("expert",))
-    assert again.win_rate.iloc[0] == df.win_rate.iloc[0]                 # the same fixed episodes
+    assert again.win_rate.iloc[0] == df.win_rate.iloc[0]  # the same fixed episodes
 
 
 def test_obstacle_guard_is_left_out_of_the_config_dict_when_off(tiny_hrun, tmp_path):

@@ -31,13 +31,16 @@ class Outer(Config):
     extra: Inner | None = bounded(None, omit_default=True)
 
 
-@pytest.mark.parametrize("changes, message", [
-    ({"n": True}, "Outer.n must be an integer, got True"),
-    ({"n": 0}, r"Outer.n must be >= 1, got 0"),
-    ({"mode": "c"}, "Outer.mode must be one of 'a', 'b'"),
-    ({"inner": {"rate": 0.5}}, "Outer.inner must be a Inner"),
-    ({"path": 3}, "Outer.path must be a string"),
-])
+@pytest.mark.parametrize(
+    "changes, message",
+    [
+        ({"n": True}, "Outer.n must be an integer, got True"),
+        ({"n": 0}, r"Outer.n must be >= 1, got 0"),
+        ({"mode": "c"}, "Outer.mode must be one of 'a', 'b'"),
+        ({"inner": {"rate": 0.5}}, "Outer.inner must be a Inner"),
+        ({"path": 3}, "Outer.path must be a string"),
+    ],
+)
 def test_the_validator_reads_annotations_and_bounds(changes, message):
     with pytest.raises(ConfigError, match=message):
         Outer(**changes)
@@ -63,23 +66,33 @@ def test_dicts_round_trip_and_omit_defaults():
 
 
 def test_set_items_parse_once():
-    assert parse_set(["a.b=1", "c=1e-3", "d=none", "e=True", "f=[64, 64]", "g=x=y", " h =abc"]) == \
-        {"a.b": 1, "c": 0.001, "d": None, "e": True, "f": [64, 64], "g": "x=y", "h": "abc"}
+    assert parse_set(["a.b=1", "c=1e-3", "d=none", "e=True", "f=[64, 64]", "g=x=y", " h =abc"]) == {
+        "a.b": 1,
+        "c": 0.001,
+        "d": None,
+        "e": True,
+        "f": [64, 64],
+        "g": "x=y",
+        "h": "abc",
+    }
     assert split_set(["a=1"]) == {"a": "1"}
     with pytest.raises(ConfigError, match="--set novalue: expected KEY=VALUE"):
         parse_set(["novalue"])
 
 
 def test_overrides_parse_text_by_the_field_type_and_name_the_key():
-    cfg = apply_overrides(Outer(), {"n": "5", "inner.rate": "1", "inner.widths": "8,16", "path": "none",
-                                    "extra.later": "yes"})
+    cfg = apply_overrides(
+        Outer(), {"n": "5", "inner.rate": "1", "inner.widths": "8,16", "path": "none", "extra.later": "yes"}
+    )
     assert cfg == Outer(n=5, inner=Inner(rate=1.0, widths=(8, 16)), extra=Inner(later=True))
     assert type(cfg.inner.rate) is float
-    assert apply_overrides(Outer(), {"inner.rate": 1}).inner.rate == 1      # a typed value is kept as given
-    for changes, message in [({"inner.rate": "abc"}, "--set inner.rate=abc: Inner.rate must be a float, got 'abc'"),
-                             ({"inner.rate": "2"}, r"--set inner.rate=2: Inner.rate must be in \(0, 1\], got 2.0"),
-                             ({"inner.nope": "1"}, "--set inner.nope=1: unknown key 'inner.nope': no field 'nope' of Inner"),
-                             ({"n.x": "1"}, "--set n.x=1: unknown key 'n.x': no field 'x'")]:
+    assert apply_overrides(Outer(), {"inner.rate": 1}).inner.rate == 1  # a typed value is kept as given
+    for changes, message in [
+        ({"inner.rate": "abc"}, "--set inner.rate=abc: Inner.rate must be a float, got 'abc'"),
+        ({"inner.rate": "2"}, r"--set inner.rate=2: Inner.rate must be in \(0, 1\], got 2.0"),
+        ({"inner.nope": "1"}, "--set inner.nope=1: unknown key 'inner.nope': no field 'nope' of Inner"),
+        ({"n.x": "1"}, "--set n.x=1: unknown key 'n.x': no field 'x'"),
+    ]:
         with pytest.raises(ConfigError, match=message):
             apply_overrides(Outer(), changes)
     with pytest.raises(ConfigError, match="^--steps 0: TrainConfig.steps must be >= 1"):

@@ -28,8 +28,7 @@ REPO = Path(__file__).resolve().parents[2]
 
 @pytest.fixture
 def toy_reproduce():
-    def go(results, profile="smoke", jobs=2, executor="local", stages=None, overrides=None, select=None,
-           only=None):
+    def go(results, profile="smoke", jobs=2, executor="local", stages=None, overrides=None, select=None, only=None):
         prof = get_profile(profile, overrides)
         plan = build_plan(stages if stages is not None else toy_stages(), prof, select, only)
         check_configs(plan)
@@ -58,8 +57,9 @@ def snapshot(path: Path) -> dict[str, tuple[int, int, str]]:
 
 
 def outputs(results: Path, plan) -> dict[str, dict]:
-    return {spec.label: json.loads((run_dir(results, key) / DONE).read_text())["files"]
-            for key, spec in plan.runs.items()}
+    return {
+        spec.label: json.loads((run_dir(results, key) / DONE).read_text())["files"] for key, spec in plan.runs.items()
+    }
 
 
 @pytest.fixture(name="snapshot")

@@ -14,7 +14,7 @@ from pipeline.engine.progress import Progress
 
 
 def test_ray_missing_is_a_clear_error(monkeypatch):
-    monkeypatch.setitem(sys.modules, "ray", None)          # import ray -> ImportError
+    monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(RuntimeError, match=r"needs Ray: pip install -e '\.\[ray\]'"):
         make_executor("ray")
     with pytest.raises(ValueError, match="unknown executor 'dask'"):
@@ -27,8 +27,19 @@ def test_cli_ray_missing_writes_nothing(tmp_path, monkeypatch, capsys):
     from pipeline.cli import main
 
     monkeypatch.setitem(sys.modules, "ray", None)
-    code = main(["reproduce", "--profile", "smoke", "--stages-module", "pipeline.engine.toy",
-                 "--executor", "ray", "--results", str(tmp_path / "r")])
+    code = main(
+        [
+            "reproduce",
+            "--profile",
+            "smoke",
+            "--stages-module",
+            "pipeline.engine.toy",
+            "--executor",
+            "ray",
+            "--results",
+            str(tmp_path / "r"),
+        ]
+    )
     assert code == 2 and "needs Ray" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
 
@@ -46,10 +57,12 @@ def test_progress_shows_counts_and_env_steps(tmp_path):
     assert "120,000 / 1,000,000 env steps ( 12%)" in text and "starting" in text
     p.finished("k1", True, 3.0)
     p.close()
-    assert re.search(r"\x1b\[Jruns: 2 done, 1 running, 2 left  \(0 failed\)  elapsed \d+:\d\d:\d\d$",
-                     out.getvalue().rstrip().splitlines()[-1])
+    assert re.search(
+        r"\x1b\[Jruns: 2 done, 1 running, 2 left  \(0 failed\)  elapsed \d+:\d\d:\d\d$",
+        out.getvalue().rstrip().splitlines()[-1],
+    )
 
-    quiet = io.StringIO()                                    # not a terminal: a line per event
+    quiet = io.StringIO()  # not a terminal: a line per event
     p = Progress(total=2, stream=quiet, tty=False)
     p.started("k1", "a/b", rdir)
     p.tick(force=True)

@@ -24,17 +24,37 @@ from pipeline.engine.executors import process_table
 from pipeline.engine.toy import SLEEP_ENV, checkpoint_steps, toy_stages
 
 REPO = Path(__file__).resolve().parents[2]
-STEPS = 6           # toy_stages() default
+STEPS = 6  # toy_stages() default
 GONE_WITHIN = 10.0  # seconds after the kill
 
 
 def driver(results: Path, *extra: str, env: dict | None = None) -> subprocess.Popen:
     """`python -m pipeline reproduce` on the toy graph, in a session of its own."""
-    cmd = [sys.executable, "-m", "pipeline", "reproduce", "--profile", "smoke", "--jobs", "2",
-           "--stages-module", "pipeline.engine.toy", "--results", str(results), *extra]
+    cmd = [
+        sys.executable,
+        "-m",
+        "pipeline",
+        "reproduce",
+        "--profile",
+        "smoke",
+        "--jobs",
+        "2",
+        "--stages-module",
+        "pipeline.engine.toy",
+        "--results",
+        str(results),
+        *extra,
+    ]
     environ = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
-    return subprocess.Popen(cmd, cwd=REPO, env={**environ, **(env or {})}, start_new_session=True,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    return subprocess.Popen(
+        cmd,
+        cwd=REPO,
+        env={**environ, **(env or {})},
+        start_new_session=True,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
 
 
 def descendants(root: int) -> dict[int, int]:
@@ -132,31 +152,31 @@ def test_kill_9_of_the_driver_leaves_no_process_and_resumes(tmp_path, toy_reprod
         lines = [cmdline(p) for p in procs]
         forkservers = [p for p in procs if "multiprocessing.forkserver" in cmdline(p)]
         assert any("resource_tracker" in c for c in lines), lines
-        assert len(forkservers) >= 3, lines                    # the fork server and two workers
+        assert len(forkservers) >= 3, lines  # the fork server and two workers
 
-        kill_driver_and_wait(proc, procs)                      # the driver only, as a user would
+        kill_driver_and_wait(proc, procs)  # the driver only, as a user would
     finally:
         clean_up(proc, procs)
 
     mid = {k: s for k, s in checkpoint_steps(killed).items() if 0 < s < STEPS}
-    assert mid                                                  # killed mid-run: partial
+    assert mid  # killed mid-run: partial
     assert {k for k, s in plan_status(plan, killed).items() if s.state == "partial"} >= set(mid)
     again = driver(killed)
     out, _ = again.communicate(timeout=60)
     assert again.returncode == 0, out
     assert all(s.state == "done" for s in plan_status(plan, killed).values())
-    assert outputs(killed, plan) == outputs(reference, plan)   # the same files, the same checksums
+    assert outputs(killed, plan) == outputs(reference, plan)  # the same files, the same checksums
     assert (killed / "toy" / "report.json").read_text() == (reference / "toy" / "report.json").read_text()
     for key in plan.runs:
         marks = attempts(run_dir(killed, key) / LOG)
         starts = [i for i, m in enumerate(marks) if re.search(r" pid=\d+ started ", m)]
         done = [m for m in marks if " done in " in m]
         assert len(done) == 1 and marks[-1] == done[0], marks  # one attempt finished, the last one
-        assert len(starts) <= 2 and (key not in mid or len(starts) == 2), marks   # one kill, one resume
+        assert len(starts) <= 2 and (key not in mid or len(starts) == 2), marks  # one kill, one resume
         # attempts one after another: each earlier one ended (abandoned) before the next started
         for a, b in zip(starts, starts[1:]):
-            assert any(" abandoned " in m for m in marks[a + 1:b]), marks
-    for key, step in mid.items():                               # resumed, not restarted
+            assert any(" abandoned " in m for m in marks[a + 1 : b]), marks
+    for key, step in mid.items():  # resumed, not restarted
         assert f"resumed at step {step}" in (run_dir(killed, key) / LOG).read_text()
 
 
@@ -178,26 +198,34 @@ def test_a_run_folder_held_by_another_process_is_not_touched(tmp_path, toy_repro
         "    print('held', flush=True)\n"
         "    sys.stdin.read()\n"
     )
-    holder = subprocess.Popen([sys.executable, "-c", holder_code, str(rdir)], cwd=REPO, stdin=subprocess.PIPE,
-                              stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [sys.executable, "-c", holder_code, str(rdir)],
+        cwd=REPO,
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         before = snapshot(rdir)
         proc = driver(results)
         out, _ = proc.communicate(timeout=60)
         assert proc.returncode == 1, out
-        assert re.search(rf"run roots/count_x1_s0 \({key}\) failed: another process is running this run's "
-                         rf"folder: .*is in use", out), out
+        assert re.search(
+            rf"run roots/count_x1_s0 \({key}\) failed: another process is running this run's "
+            rf"folder: .*is in use",
+            out,
+        ), out
         assert "run consumers/sum_x1_s0 not started" in out
-        assert snapshot(rdir) == before                         # not a byte, not an mtime
+        assert snapshot(rdir) == before  # not a byte, not an mtime
         states = plan_status(plan, results)
         assert states[key].state == "partial"
-        assert sum(s.state == "done" for s in states.values()) == len(plan.runs) - 3   # it, its sum, the report
+        assert sum(s.state == "done" for s in states.values()) == len(plan.runs) - 3  # it, its sum, the report
     finally:
         holder.stdin.close()
         holder.wait(timeout=10)
 
-    proc = driver(results)                                      # the holder is gone: it runs now
+    proc = driver(results)  # the holder is gone: it runs now
     out, _ = proc.communicate(timeout=60)
     assert proc.returncode == 0, out
     assert outputs(results, plan) == outputs(reference, plan)
@@ -215,16 +243,16 @@ def test_kill_9_of_a_ray_driver_takes_its_local_ray_along(tmp_path):
             assert proc.poll() is None, proc.stdout.read()
             assert time.monotonic() < deadline, "no run got going"
             time.sleep(0.05)
-        time.sleep(0.5)                                         # let the agents settle in
+        time.sleep(0.5)  # let the agents settle in
         procs = descendants(proc.pid)
         lines = [cmdline(p) for p in procs]
         assert any("raylet" in c for c in lines) and any("gcs_server" in c for c in lines), lines
 
-        kill_driver_and_wait(proc, procs)                      # the driver only, as a user would
+        kill_driver_and_wait(proc, procs)  # the driver only, as a user would
     finally:
         clean_up(proc, procs)
 
-    again = driver(results)                                     # resumable, here with the local pool
+    again = driver(results)  # resumable, here with the local pool
     out, _ = again.communicate(timeout=60)
     assert again.returncode == 0, out
     assert all(s.state == "done" for s in plan_status(plan, results).values())

@@ -27,9 +27,15 @@ def test_apply_replaces_budget_keys_and_overrides_never_adds():
     base = {"env_steps": 1, "steps": 1, "lr": 1.0, "net": {"hidden": 128}, "eval_episodes": 100, "other": 3}
     out = p.apply(base, steps="skill_env_steps")
     quick = PROFILES["quick"]
-    assert out == {"env_steps": quick["env_steps"], "steps": quick["skill_env_steps"], "lr": 0.5,
-                   "net": {"hidden": 64}, "eval_episodes": 7, "other": 3}
-    assert base["net"] == {"hidden": 128}                     # the base is not mutated
+    assert out == {
+        "env_steps": quick["env_steps"],
+        "steps": quick["skill_env_steps"],
+        "lr": 0.5,
+        "net": {"hidden": 64},
+        "eval_episodes": 7,
+        "other": 3,
+    }
+    assert base["net"] == {"hidden": 128}  # the base is not mutated
     # a dotted alias reaches into a nested dict; the override still wins over the budget
     nested = p.apply({"net": {"hidden": 1, "warmup": 1}}, **{"net.warmup": "learning_starts"})
     assert nested == {"net": {"hidden": 64, "warmup": quick["learning_starts"]}}
@@ -41,22 +47,28 @@ def test_apply_replaces_budget_keys_and_overrides_never_adds():
 
 def test_profiles_shape_the_grid_by_budget_only():
     smoke, quick = (build_plan(toy_stages(), get_profile(n)) for n in ("smoke", "quick"))
-    assert {s.name.rsplit("_s", 1)[0] for s in smoke.runs.values()} == \
-           {s.name.rsplit("_s", 1)[0] for s in quick.runs.values()}
-    assert not set(smoke.runs) & set(quick.runs)                # budgets are in the keys
+    assert {s.name.rsplit("_s", 1)[0] for s in smoke.runs.values()} == {
+        s.name.rsplit("_s", 1)[0] for s in quick.runs.values()
+    }
+    assert not set(smoke.runs) & set(quick.runs)  # budgets are in the keys
 
 
-@pytest.mark.parametrize("call, message", [
-    (lambda: get_profile("bogus"), "unknown profile 'bogus'"),
-    (lambda: get_profile("smoke", {"seeds": 0}), "seeds must be a positive integer"),
-    (lambda: get_profile("smoke", profiles={"smoke": {"seeds": 1, "env_stepz": 1}}), "unknown budget key"),
-    (lambda: get_profile("smoke")["nope"], "unknown budget key 'nope'"),
-    (lambda: get_profile("smoke").apply({"steps": 1}, steps="nope"), "unknown budget key 'nope'"),
-    (lambda: parse_overrides(["novalue"]), "expected KEY=VALUE"),
-    (lambda: build_plan(toy_stages(), get_profile("smoke", {"stepz": 3})), "--set stepz: no run"),
-    (lambda: check_configs(build_plan(toy_stages(tweak={"count_x2_s0": {"stepz": 3}}), get_profile("smoke"))),
-     r"run roots/count_x2_s0: bad config: unknown config key\(s\) stepz"),
-])
+@pytest.mark.parametrize(
+    "call, message",
+    [
+        (lambda: get_profile("bogus"), "unknown profile 'bogus'"),
+        (lambda: get_profile("smoke", {"seeds": 0}), "seeds must be a positive integer"),
+        (lambda: get_profile("smoke", profiles={"smoke": {"seeds": 1, "env_stepz": 1}}), "unknown budget key"),
+        (lambda: get_profile("smoke")["nope"], "unknown budget key 'nope'"),
+        (lambda: get_profile("smoke").apply({"steps": 1}, steps="nope"), "unknown budget key 'nope'"),
+        (lambda: parse_overrides(["novalue"]), "expected KEY=VALUE"),
+        (lambda: build_plan(toy_stages(), get_profile("smoke", {"stepz": 3})), "--set stepz: no run"),
+        (
+            lambda: check_configs(build_plan(toy_stages(tweak={"count_x2_s0": {"stepz": 3}}), get_profile("smoke"))),
+            r"run roots/count_x2_s0: bad config: unknown config key\(s\) stepz",
+        ),
+    ],
+)
 def test_bad_names_are_one_clear_error(call, message):
     with pytest.raises(ValueError, match=message):
         call()
@@ -67,8 +79,10 @@ BAD_INPUT = [
     (["--profile", "smoke", "--set", "stepz=3"], "error: --set stepz: no run of the selected stages"),
     (["--profile", "smoke", "--stages", "nope"], "error: unknown stage(s) 'nope'"),
 ]
-CONFIG_CHECK = (["--profile", "smoke", "--set", "steps=0"],
-                "error: run roots/count_x1_s0: bad config: steps must be >= 1")
+CONFIG_CHECK = (
+    ["--profile", "smoke", "--set", "steps=0"],
+    "error: run roots/count_x1_s0: bad config: steps must be >= 1",
+)
 
 
 @pytest.fixture(scope="module")
@@ -81,12 +95,13 @@ def cached(tmp_path_factory):
     return results
 
 
-@pytest.mark.parametrize("command, argv, message",
-                         [("reproduce", *case) for case in BAD_INPUT + [CONFIG_CHECK]] +
-                         [("status", *case) for case in BAD_INPUT])
+@pytest.mark.parametrize(
+    "command, argv, message",
+    [("reproduce", *case) for case in BAD_INPUT + [CONFIG_CHECK]] + [("status", *case) for case in BAD_INPUT],
+)
 def test_cli_bad_input_writes_nothing(tmp_path, capsys, snapshot, cached, command, argv, message):
     results = tmp_path / "results"
-    shutil.copytree(cached, results, symlinks=True)   # an existing cache must stay as it is
+    shutil.copytree(cached, results, symlinks=True)  # an existing cache must stay as it is
     before = snapshot(results)
     code = main([command, *argv, *TOY, "--results", str(results)])
     err = capsys.readouterr().err.strip().splitlines()
@@ -100,7 +115,11 @@ def test_cli_bad_input_writes_nothing(tmp_path, capsys, snapshot, cached, comman
 
 
 def test_missing_registry_is_a_clear_error(tmp_path, capsys):
-    assert main(["reproduce", "--profile", "smoke", "--stages-module", "no_such_registry",
-                 "--results", str(tmp_path / "r")]) == 2
+    assert (
+        main(
+            ["reproduce", "--profile", "smoke", "--stages-module", "no_such_registry", "--results", str(tmp_path / "r")]
+        )
+        == 2
+    )
     assert "no stage registry" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()

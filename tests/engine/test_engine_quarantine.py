@@ -41,6 +41,7 @@ varying_run.digest = _varying_digest  # type: ignore[attr-defined]
 
 def chain_stages() -> list[Stage]:
     """a (varying) -> b (sum of a) -> c (sum of b); d, a sum of a second varying run e."""
+
     def a_spec(p, name="a"):
         return first.run(name, VARYING, p.apply({"tag": name}), 0)
 
@@ -48,10 +49,12 @@ def chain_stages() -> list[Stage]:
         return middle.run("b", SUM, p.apply({"weight": 2.0}), 0, inputs={"a": a_spec(p)})
 
     first = Stage("first", "1", lambda p: [a_spec(p), a_spec(p, "e")])
-    middle = Stage("middle", "1", lambda p: [b_spec(p), middle.run("d", SUM, p.apply({"weight": 1.0}), 0,
-                                                                    inputs={"e": a_spec(p, "e")})])
-    last = Stage("last", "1", lambda p: [last.run("c", SUM, p.apply({"weight": 3.0}), 0,
-                                                  inputs={"b": b_spec(p)})])
+    middle = Stage(
+        "middle",
+        "1",
+        lambda p: [b_spec(p), middle.run("d", SUM, p.apply({"weight": 1.0}), 0, inputs={"e": a_spec(p, "e")})],
+    )
+    last = Stage("last", "1", lambda p: [last.run("c", SUM, p.apply({"weight": 3.0}), 0, inputs={"b": b_spec(p)})])
     return [first, middle, last]
 
 
@@ -95,7 +98,7 @@ def test_a_tampered_done_run_is_quarantined_and_rebuilt_from_nothing(tmp_path, t
     # what reads runs globs results/cache only
     assert sorted(p.parent.name for p in (results / "cache").glob("*/DONE")).count(key) == 1
 
-    (rdir / "curve.csv").unlink()                        # a second time: the next free n
+    (rdir / "curve.csv").unlink()  # a second time: the next free n
     summary, _, err = toy_reproduce(results, select=["roots"])
     assert ran(summary) == ["roots/count_x2_s1"] and (rdir / "curve.csv").exists()
     assert "listed in DONE is missing" in err and (aside.parent / f"{key}-2" / "result.json").exists()
@@ -155,8 +158,10 @@ def test_an_input_rebuilt_with_different_content_reruns_its_consumers(tmp_path, 
     summary, _, err = toy_reproduce(results, stages=chain_stages(), jobs=1)
     assert summary.ok and ran(summary) == ["first/a", "first/e", "last/c", "middle/b", "middle/d"]
     assert (final(results, keys["a"]), final(results, keys["b"]), final(results, keys["c"])) == (5.0, 10.0, 30.0)
-    assert f"middle/b ({keys['b']}) is stale: its input 'a' (first/a, {keys['a']}): it was rebuilt with " \
-           f"different content since this run used it; moved it to" in err
+    assert (
+        f"middle/b ({keys['b']}) is stale: its input 'a' (first/a, {keys['a']}): it was rebuilt with "
+        f"different content since this run used it; moved it to" in err
+    )
     assert f"last/c ({keys['c']}) is stale: its input 'b'" in err
     q = results.resolve() / QUARANTINE_DIR
     assert json.loads((q / f"{keys['b']}-1" / "result.json").read_text())["final"] == 2.0
@@ -187,7 +192,7 @@ def test_status_and_reproduce_agree_on_a_stale_consumer(tmp_path, monkeypatch, c
     stale = f"stale: its input 'a' (first/a, {keys['a']}): it was rebuilt with different content"
     assert f"partial  b  {keys['b']}" in out and stale in out
     assert f"1 corrupt or stale run(s): the next reproduce moves each to {results}/quarantine/" in out
-    assert not quarantine.exists()                      # status moves nothing
+    assert not quarantine.exists()  # status moves nothing
     assert plan_status(plan, results)[keys["b"]].reason.startswith(stale)
 
     assert main(["reproduce", *args]) == 0
@@ -227,8 +232,8 @@ def test_a_failed_rebuild_blocks_what_reads_through_its_done_consumers(tmp_path,
     _, plan, _ = toy_reproduce(results, stages=chain_stages())
     keys = keys_of(plan)
     (run_dir(results, keys["a"]) / "result.json").write_text("{}")
-    (run_dir(results, keys["c"]) / DONE).unlink()        # c to run; b done, but a is rebuilt first
-    monkeypatch.setenv(VALUE_ENV, "not a number")        # a's rebuild fails
+    (run_dir(results, keys["c"]) / DONE).unlink()  # c to run; b done, but a is rebuilt first
+    monkeypatch.setenv(VALUE_ENV, "not a number")  # a's rebuild fails
     summary, _, err = toy_reproduce(results, stages=chain_stages())
     assert [r.label for r in summary.failed] == ["first/a"]
     assert summary.blocked == [(keys["c"], "last/c", "first/a, upstream of it, failed")]

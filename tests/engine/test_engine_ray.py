@@ -23,7 +23,7 @@ def test_ray_runs_the_stages_unchanged(tmp_path, toy_reproduce, outputs, local_r
     made = []
 
     def factory():
-        made.append(RayExecutor())          # joins the running instance, leaves it running
+        made.append(RayExecutor())  # joins the running instance, leaves it running
         return made[-1]
 
     summary, _, err = toy_reproduce(tmp_path / "ray", executor=factory)
@@ -32,5 +32,5 @@ def test_ray_runs_the_stages_unchanged(tmp_path, toy_reproduce, outputs, local_r
     assert outputs(tmp_path / "ray", plan) == outputs(tmp_path / "local", plan)
     assert ray.is_initialized()
 
-    summary, _, _ = toy_reproduce(tmp_path / "ray", executor=factory)   # cached: Ray is not asked
+    summary, _, _ = toy_reproduce(tmp_path / "ray", executor=factory)  # cached: Ray is not asked
     assert summary.ran == [] and len(made) == 1

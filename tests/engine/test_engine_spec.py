@@ -19,15 +19,20 @@ def spec(**kw) -> RunSpec:
 
 def test_key_is_stable_and_short():
     a, b = spec(), spec(config=dict(reversed(list(BASE.items()))))
-    assert a.key() == b.key()                       # key order does not matter
+    assert a.key() == b.key()  # key order does not matter
     assert len(a.key()) == 16 and int(a.key(), 16) >= 0
-    assert spec(config={**BASE, "tag": ("x", 1)}).config["tag"] == ["x", 1]   # JSON-resolved
+    assert spec(config={**BASE, "tag": ("x", 1)}).config["tag"] == ["x", 1]  # JSON-resolved
 
 
-@pytest.mark.parametrize("change", [
-    {"config": {**BASE, "scale": 2}}, {"seed": 1}, {"code_version": "2"},
-    {"fn": "pipeline.engine.toy:sum_run"},
-])
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"config": {**BASE, "scale": 2}},
+        {"seed": 1},
+        {"code_version": "2"},
+        {"fn": "pipeline.engine.toy:sum_run"},
+    ],
+)
 def test_key_changes_with_what_determines_outputs(change):
     assert spec(**change).key() != spec().key()
 
@@ -42,14 +47,17 @@ def test_key_ignores_labels_and_follows_inputs():
     assert pickle.loads(pickle.dumps(a)).key() == a.key()
 
 
-@pytest.mark.parametrize("bad, message", [
-    ({"config": {"x": float("nan")}}, "plain JSON"),
-    ({"config": {"x": object()}}, "plain JSON"),
-    ({"fn": "no_colon_here"}, "importable path"),
-    ({"name": "a/b"}, "name"),
-    ({"seed": 1.5}, "seed"),
-    ({"inputs": {"x": "not a spec"}}, "RunSpec"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        ({"config": {"x": float("nan")}}, "plain JSON"),
+        ({"config": {"x": object()}}, "plain JSON"),
+        ({"fn": "no_colon_here"}, "importable path"),
+        ({"name": "a/b"}, "name"),
+        ({"seed": 1.5}, "seed"),
+        ({"inputs": {"x": "not a spec"}}, "RunSpec"),
+    ],
+)
 def test_bad_specs_are_refused(bad, message):
     with pytest.raises(ValueError, match=message):
         spec(**bad)
@@ -57,7 +65,7 @@ def test_bad_specs_are_refused(bad, message):
 
 def test_plan_dedups_and_orders_inputs_first():
     plan = build_plan(toy_stages(), get_profile("smoke"))
-    assert len(plan.runs) == 11                     # 4 roots + 2 more sweep + 4 consumers + 1 report
+    assert len(plan.runs) == 11  # 4 roots + 2 more sweep + 4 consumers + 1 report
     order = list(plan.runs)
     for key, s in plan.runs.items():
         for inp in s.inputs.values():
@@ -88,9 +96,14 @@ def test_runs_patterns_keep_matching_runs_and_their_inputs_with_the_full_graphs_
     plan = build_plan(toy_stages(), get_profile("smoke"), only=["consumers/sum_x2_*", "sweep/count_x3_s1"])
     names = sorted(plan.runs[k].label for k in plan.runs)
     # the two scale-2 sums pull in their count runs; the sweep pattern matches one run
-    assert names == ["consumers/sum_x2_s0", "consumers/sum_x2_s1", "roots/count_x2_s0", "roots/count_x2_s1",
-                     "roots/count_x3_s1"]     # the toy labels every count run roots/
-    assert set(plan.runs) <= set(full.runs)        # the same keys a full reproduce runs
+    assert names == [
+        "consumers/sum_x2_s0",
+        "consumers/sum_x2_s1",
+        "roots/count_x2_s0",
+        "roots/count_x2_s1",
+        "roots/count_x3_s1",
+    ]  # the toy labels every count run roots/
+    assert set(plan.runs) <= set(full.runs)  # the same keys a full reproduce runs
     assert list(plan.declared) == ["roots", "sweep", "consumers"]
     # a run shared by two stages matches under either stage's name
     shared = build_plan(toy_stages(), get_profile("smoke"), only=["sweep/count_x1_s0"])

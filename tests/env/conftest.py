@@ -41,8 +41,20 @@ def _per_uav(value, e: int, m: int, dtype) -> np.ndarray:
     raise ValueError(f"per-UAV value of shape {arr.shape} fits neither ({m},) nor ({e}, {m})")
 
 
-def build_state(cfg: SwarmConfig, pos, heading=None, *, heading_deg=None, speed=None, alive=True,
-                ammo=None, obstacles=None, t=0, episode=0, seed=0) -> SwarmState:
+def build_state(
+    cfg: SwarmConfig,
+    pos,
+    heading=None,
+    *,
+    heading_deg=None,
+    speed=None,
+    alive=True,
+    ammo=None,
+    obstacles=None,
+    t=0,
+    episode=0,
+    seed=0,
+) -> SwarmState:
     """A SwarmState of E arenas from explicit values (see the module docstring)."""
     pos = np.asarray(pos, np.float64)
     if pos.ndim == 2:
@@ -70,9 +82,19 @@ def build_state(cfg: SwarmConfig, pos, heading=None, *, heading_deg=None, speed=
         raise ValueError(f"obstacles must be [{e}, {k}, 3] for this config, got {obstacles.shape}")
     t = np.broadcast_to(np.asarray(t, np.int32), (e,)).copy()
     episode = np.broadcast_to(np.asarray(episode, np.int64), (e,)).copy()
-    return SwarmState(pos=pos.copy(), heading=heading, speed=speed, alive=alive, ammo=ammo,
-                      obstacles=obstacles, t=t, episode=episode, arena=np.arange(e), seed=seed,
-                      geometry=compute_geometry(cfg, pos, heading, alive, obstacles))
+    return SwarmState(
+        pos=pos.copy(),
+        heading=heading,
+        speed=speed,
+        alive=alive,
+        ammo=ammo,
+        obstacles=obstacles,
+        t=t,
+        episode=episode,
+        arena=np.arange(e),
+        seed=seed,
+        geometry=compute_geometry(cfg, pos, heading, alive, obstacles),
+    )
 
 
 def run_transition(cfg: SwarmConfig, state: SwarmState, actions, seed: int = 0):
@@ -119,8 +141,8 @@ def decode_obs(cfg: SwarmConfig, vec):
     if vec.shape != (OWN + PAIR * m1 + OBST * cfg.n_obstacles,):
         raise ValueError(f"not one observation row of this config: shape {vec.shape}")
     own = vec[:OWN]
-    slots = vec[OWN:OWN + PAIR * m1].reshape(m1, PAIR)           # [slot, feature]
-    obstacles = vec[OWN + PAIR * m1:].reshape(cfg.n_obstacles, OBST)
+    slots = vec[OWN : OWN + PAIR * m1].reshape(m1, PAIR)  # [slot, feature]
+    obstacles = vec[OWN + PAIR * m1 :].reshape(cfg.n_obstacles, OBST)
     return own, slots, obstacles
 
 

@@ -22,8 +22,7 @@ EVENT_FIELDS = ("reward", "fired", "hit", "shot_down", "crashed")
 
 # Start lines close together so that fights, kills and restarts happen within a few dozen steps.
 CLOSE = SwarmConfig(n_per_team=3, x_min=-500.0, x_max=500.0, max_steps=30)
-CLOSE_OBST = SwarmConfig(n_per_team=2, x_min=-900.0, x_max=900.0, max_steps=40, obstacles=True,
-                         obstacle_x_margin=300.0)
+CLOSE_OBST = SwarmConfig(n_per_team=2, x_min=-900.0, x_max=900.0, max_steps=40, obstacles=True, obstacle_x_margin=300.0)
 
 
 def trajectory(cfg, num_envs, seed, actions, arenas):
@@ -35,8 +34,10 @@ def trajectory(cfg, num_envs, seed, actions, arenas):
         out = sim.step(a[:num_envs])
         for view in ("view", "final"):
             rec += [(k, view, name, getattr(getattr(out, view), name)[arenas]) for name in VIEW_FIELDS]
-        rec += [(k, name, getattr(out, name)[arenas]) for name in
-                ("reward", "done", "truncated", "outcome", "red_lost", "blue_lost", "length")]
+        rec += [
+            (k, name, getattr(out, name)[arenas])
+            for name in ("reward", "done", "truncated", "outcome", "red_lost", "blue_lost", "length")
+        ]
         rec += [(k, "tr", name, getattr(out.transition, name)[arenas]) for name in EVENT_FIELDS]
         rec += [(k, "state", name, getattr(sim.state, name)[arenas]) for name in STATE_FIELDS]
     return rec
@@ -55,9 +56,12 @@ def random_actions(steps, num_envs, n, seed=1):
 
 # ---- determinism ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("cfg", [CLOSE, CLOSE_OBST, CLOSE.replace(enemy="random"),
-                                 CLOSE.replace(state_mode="concat", p_kill=0.8)],
-                         ids=["heuristic", "obstacles", "random-enemy", "concat"])
+
+@pytest.mark.parametrize(
+    "cfg",
+    [CLOSE, CLOSE_OBST, CLOSE.replace(enemy="random"), CLOSE.replace(state_mode="concat", p_kill=0.8)],
+    ids=["heuristic", "obstacles", "random-enemy", "concat"],
+)
 def test_arena_trajectories_do_not_depend_on_the_batch_size(cfg):
     steps = 100
     acts = random_actions(steps, 64, cfg.n_per_team)
@@ -76,7 +80,7 @@ def test_same_seed_same_run_different_seed_different_run():
     a = trajectory(CLOSE, 6, 3, acts, np.arange(6))
     assert_same(a, trajectory(CLOSE, 6, 3, acts, np.arange(6)))
     c = trajectory(CLOSE, 6, 4, acts, np.arange(6))
-    assert not np.array_equal(a[0][-1], c[0][-1])             # different starts
+    assert not np.array_equal(a[0][-1], c[0][-1])  # different starts
     pos_a = [x[-1] for x in a if len(x) == 4 and x[1:3] == ("state", "pos")]
     pos_c = [x[-1] for x in c if len(x) == 4 and x[1:3] == ("state", "pos")]
     assert len(pos_a) == 40
@@ -101,13 +105,14 @@ def test_seed_is_the_only_source_of_randomness():
     a = SwarmBatch(CLOSE, num_envs=3, seed=123)
     a.reset()
     b = SwarmBatch(CLOSE, num_envs=3, seed=123)
-    np.random.seed(999)                                   # the global generators play no part
+    np.random.seed(999)  # the global generators play no part
     b.reset()
     for name in STATE_FIELDS:
         assert np.array_equal(getattr(a.state, name), getattr(b.state, name))
 
 
 # ---- autoreset --------------------------------------------------------------------------------
+
 
 def test_time_limit_restarts_every_arena():
     cfg = SwarmConfig(n_per_team=2, max_steps=3, enemy="idle")
@@ -119,8 +124,8 @@ def test_time_limit_restarts_every_arena():
     out = sim.step(np.zeros((3, 2), np.int64))
     assert out.done.all() and out.truncated.all() and out.length.tolist() == [3, 3, 3]
     assert (sim.state.episode == 1).all() and (sim.state.t == 0).all()
-    assert (out.final.obs[..., 7] == 1.0).all()            # t / T of the terminal view
-    assert (out.view.obs[..., 7] == 0.0).all()             # the new episode's first view
+    assert (out.final.obs[..., 7] == 1.0).all()  # t / T of the terminal view
+    assert (out.view.obs[..., 7] == 0.0).all()  # the new episode's first view
     fresh = red_view(cfg, initial_state(cfg, 5, np.arange(3), np.ones(3, np.int64)))
     for name in VIEW_FIELDS:
         assert np.array_equal(getattr(out.view, name), getattr(fresh, name))
@@ -138,7 +143,7 @@ def test_only_finished_arenas_restart():
     assert out.done.tolist() == [True, False, True]
     assert out.length.tolist() == [50, 11, 50]
     assert sim.state.episode.tolist() == [1, 0, 1] and sim.state.t.tolist() == [0, 11, 0]
-    for name in VIEW_FIELDS:                               # a running arena: view == final
+    for name in VIEW_FIELDS:  # a running arena: view == final
         assert np.array_equal(getattr(out.view, name)[1], getattr(out.final, name)[1])
     fresh = red_view(cfg, initial_state(cfg, 9, np.array([0, 2]), np.ones(2, np.int64)))
     for name in VIEW_FIELDS:
@@ -152,8 +157,13 @@ def test_only_finished_arenas_restart():
 
 def test_wipe_out_restarts_and_reports_the_terminal_step(make_state, batch_with):
     cfg = SwarmConfig(n_per_team=1, p_kill=1.0, enemy="idle")
-    s = make_state(cfg, np.array([[(0.0, 0.0), (300.0, 0.0)], [(0.0, 0.0), (3000.0, 0.0)]]),
-                   heading=[0.0, 0.0], t=[17, 17], episode=[4, 0])
+    s = make_state(
+        cfg,
+        np.array([[(0.0, 0.0), (300.0, 0.0)], [(0.0, 0.0), (3000.0, 0.0)]]),
+        heading=[0.0, 0.0],
+        t=[17, 17],
+        episode=[4, 0],
+    )
     sim = batch_with(cfg, s, seed=2)
     out = sim.step(np.array([[FIRE], [NOOP]]))
     assert out.done.tolist() == [True, False] and not out.truncated.any()
@@ -196,6 +206,7 @@ def test_without_autoreset_a_finished_arena_stands_still():
 
 # ---- bad input --------------------------------------------------------------------------------
 
+
 def test_unknown_config_field_is_named():
     with pytest.raises(ValueError, match="unknown SwarmConfig field.*n_per_tem"):
         SwarmConfig.from_dict({"n_per_tem": 3})
@@ -207,27 +218,30 @@ def test_unknown_config_field_is_named():
         SwarmConfig().replace(bogus=1)
 
 
-@pytest.mark.parametrize("changes, pattern", [
-    ({"n_per_team": -1}, r"SwarmConfig.n_per_team must be in \[1, 1000\], got -1"),
-    ({"n_per_team": 0}, r"n_per_team must be in \[1, 1000\]"),
-    ({"ammo": -1}, r"ammo must be in \[0, 100000\], got -1"),
-    ({"n_per_team": 2.5}, r"n_per_team must be an integer"),
-    ({"speed_min": 40.0, "speed_max": 40.0}, r"speed range is empty: speed_min=40.0 >= speed_max=40.0"),
-    ({"speed_min": 45.0, "speed_max": 40.0}, r"speed range is empty"),
-    ({"speed_init": 50.0}, r"speed_init"),
-    ({"p_kill": 1.5}, r"p_kill must be in \[0, 1\]"),
-    ({"p_kill": "0.5"}, r"p_kill must be a number, got '0.5'"),
-    ({"max_steps": 0}, r"max_steps must be in \[1, 100000\]"),
-    ({"attack_range": -600.0}, r"attack_range must be in \(0, 1e\+06\]"),
-    ({"detect_range": float("nan")}, r"detect_range must be a finite number"),
-    ({"state_mode": "global"}, r"state_mode must be one of"),
-    ({"obstacles": 1}, r"obstacles must be a bool"),
-    ({"dt": 1e308}, r"SwarmConfig.dt must be in \(0, 10\], got 1e\+308"),
-    ({"n_obstacles": 10**6}, r"n_obstacles must be in \[0, 100\], got 1000000"),
-    ({"n_per_team": 1001}, r"n_per_team must be in \[1, 1000\]"),
-    ({"enemy": 3}, r"enemy must be a string"),
-    ({"enemy": "nobody"}, r"enemy='nobody' is not a registered enemy policy"),
-])
+@pytest.mark.parametrize(
+    "changes, pattern",
+    [
+        ({"n_per_team": -1}, r"SwarmConfig.n_per_team must be in \[1, 1000\], got -1"),
+        ({"n_per_team": 0}, r"n_per_team must be in \[1, 1000\]"),
+        ({"ammo": -1}, r"ammo must be in \[0, 100000\], got -1"),
+        ({"n_per_team": 2.5}, r"n_per_team must be an integer"),
+        ({"speed_min": 40.0, "speed_max": 40.0}, r"speed range is empty: speed_min=40.0 >= speed_max=40.0"),
+        ({"speed_min": 45.0, "speed_max": 40.0}, r"speed range is empty"),
+        ({"speed_init": 50.0}, r"speed_init"),
+        ({"p_kill": 1.5}, r"p_kill must be in \[0, 1\]"),
+        ({"p_kill": "0.5"}, r"p_kill must be a number, got '0.5'"),
+        ({"max_steps": 0}, r"max_steps must be in \[1, 100000\]"),
+        ({"attack_range": -600.0}, r"attack_range must be in \(0, 1e\+06\]"),
+        ({"detect_range": float("nan")}, r"detect_range must be a finite number"),
+        ({"state_mode": "global"}, r"state_mode must be one of"),
+        ({"obstacles": 1}, r"obstacles must be a bool"),
+        ({"dt": 1e308}, r"SwarmConfig.dt must be in \(0, 10\], got 1e\+308"),
+        ({"n_obstacles": 10**6}, r"n_obstacles must be in \[0, 100\], got 1000000"),
+        ({"n_per_team": 1001}, r"n_per_team must be in \[1, 1000\]"),
+        ({"enemy": 3}, r"enemy must be a string"),
+        ({"enemy": "nobody"}, r"enemy='nobody' is not a registered enemy policy"),
+    ],
+)
 def test_bad_config_values_are_named(changes, pattern):
     with pytest.raises(ConfigError, match=pattern) as err:
         SwarmConfig(**changes)
@@ -268,30 +282,33 @@ def test_bad_batch_arguments():
         SwarmBatch(SwarmConfig()).step(np.zeros((1, 3), np.int64))
 
 
-@pytest.mark.parametrize("actions, pattern", [
-    (np.zeros((4, 2), np.int64), r"actions must have shape \(4, 3\).*got \(4, 2\)"),
-    (np.zeros((3, 3), np.int64), r"actions must have shape \(4, 3\)"),
-    (np.zeros(12, np.int64), r"actions must have shape"),
-    (np.zeros((4, 3, 1), np.int64), r"actions must have shape"),
-    (np.zeros((4, 3), np.float64), r"actions must be integers, got dtype float64"),
-    (np.full((4, 3), 1.0, np.float32), r"actions must be integers"),
-    (np.zeros((4, 3), bool), r"actions must be integers"),
-    (np.full((4, 3), 6), r"actions must be in 0\.\.5"),
-    (np.array([[0, 1, 2], [3, 4, 5], [0, -1, 0], [0, 0, 0]]), r"actions must be in 0\.\.5"),
-])
+@pytest.mark.parametrize(
+    "actions, pattern",
+    [
+        (np.zeros((4, 2), np.int64), r"actions must have shape \(4, 3\).*got \(4, 2\)"),
+        (np.zeros((3, 3), np.int64), r"actions must have shape \(4, 3\)"),
+        (np.zeros(12, np.int64), r"actions must have shape"),
+        (np.zeros((4, 3, 1), np.int64), r"actions must have shape"),
+        (np.zeros((4, 3), np.float64), r"actions must be integers, got dtype float64"),
+        (np.full((4, 3), 1.0, np.float32), r"actions must be integers"),
+        (np.zeros((4, 3), bool), r"actions must be integers"),
+        (np.full((4, 3), 6), r"actions must be in 0\.\.5"),
+        (np.array([[0, 1, 2], [3, 4, 5], [0, -1, 0], [0, 0, 0]]), r"actions must be in 0\.\.5"),
+    ],
+)
 def test_bad_actions_raise_one_clear_error(actions, pattern):
     sim = SwarmBatch(SwarmConfig(n_per_team=3), num_envs=4, seed=0)
     sim.reset()
     before = sim.state
     with pytest.raises(ValueError, match=pattern):
         sim.step(actions)
-    assert sim.state is before                            # nothing happened
+    assert sim.state is before  # nothing happened
 
 
 def test_valid_action_forms_are_accepted():
     sim = SwarmBatch(SwarmConfig(n_per_team=2), num_envs=2, seed=0)
     sim.reset()
-    sim.step([[0, 1], [2, 3]])                             # nested lists of ints
+    sim.step([[0, 1], [2, 3]])  # nested lists of ints
     sim.step(np.array([[4, 5], [0, 0]], np.int8))
     sim.step(np.array([[1, 1], [1, 1]], np.uint8))
 
@@ -299,7 +316,7 @@ def test_valid_action_forms_are_accepted():
 def test_masked_fire_is_a_wasted_shot_not_an_error():
     sim = SwarmBatch(SwarmConfig(n_per_team=3), num_envs=2, seed=0)
     view = sim.reset()
-    assert (view.action_mask[..., FIRE] == 0).all()       # nobody in range at the start
+    assert (view.action_mask[..., FIRE] == 0).all()  # nobody in range at the start
     out = sim.step(np.full((2, 3), FIRE))
     assert out.transition.fired[:, :3].all() and not out.transition.hit.any()
     assert (sim.state.ammo[:, :3] == 9).all()
@@ -315,6 +332,7 @@ def test_actions_of_dead_red_uavs_are_ignored(make_state, batch_with):
 
 
 # ---- the enemy registry -----------------------------------------------------------------------
+
 
 def test_a_registered_enemy_is_used(enemy_registry):
     calls = []
@@ -354,12 +372,15 @@ def test_unknown_enemy_is_a_clear_error():
         get_enemy("no_such_enemy")
 
 
-@pytest.mark.parametrize("bad", [
-    pytest.param(lambda cfg, s: np.full((s.num_envs, cfg.n_per_team), 7), id="action-7"),
-    pytest.param(lambda cfg, s: np.full((s.num_envs, cfg.n_per_team), -1), id="action-minus-1"),
-    pytest.param(lambda cfg, s: np.zeros((s.num_envs, cfg.n_per_team + 1), np.int64), id="wrong-shape"),
-    pytest.param(lambda cfg, s: np.full((s.num_envs, cfg.n_per_team), 1.7), id="float"),
-])
+@pytest.mark.parametrize(
+    "bad",
+    [
+        pytest.param(lambda cfg, s: np.full((s.num_envs, cfg.n_per_team), 7), id="action-7"),
+        pytest.param(lambda cfg, s: np.full((s.num_envs, cfg.n_per_team), -1), id="action-minus-1"),
+        pytest.param(lambda cfg, s: np.zeros((s.num_envs, cfg.n_per_team + 1), np.int64), id="wrong-shape"),
+        pytest.param(lambda cfg, s: np.full((s.num_envs, cfg.n_per_team), 1.7), id="float"),
+    ],
+)
 def test_bad_enemy_actions_raise_a_clear_error(enemy_registry, bad):
     register_enemy("_test_bad", lambda cfg, state, side: bad(cfg, state))
     sim = SwarmBatch(SwarmConfig(n_per_team=2, enemy="_test_bad"), num_envs=2, seed=0)

@@ -36,17 +36,19 @@ def masked_random(rng, obs):
 
 # ---- the wrapper alone ---------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("dead_agents", ["remove", "keep"])
 def test_parallel_pettingzoo_env_steps_episodes_with_deaths_and_renders(dead_agents):
     """RLlib's episode ends exactly when the PettingZoo env's does, deaths or not; render works."""
-    env = ParallelPettingZooEnv(uav_swarm_v0.parallel_env(render_mode="rgb_array", obs_format="rllib",
-                                                          dead_agents=dead_agents, **FAST))
+    env = ParallelPettingZooEnv(
+        uav_swarm_v0.parallel_env(render_mode="rgb_array", obs_format="rllib", dead_agents=dead_agents, **FAST)
+    )
     assert sorted(env.possible_agents) == ["red_0", "red_1", "red_2"]
     endings = set()
     for seed in range(12):
         obs, _ = env.reset(seed=seed)
-        if seed == 0:                                # a frame costs 0.3 s: the first episode only
-            frame = env.render()                     # the wrapper passes render_mode along
+        if seed == 0:  # a frame costs 0.3 s: the first episode only
+            frame = env.render()  # the wrapper passes render_mode along
             assert frame.ndim == 3 and frame.shape[2] == 3 and frame.dtype == np.uint8
         rng, died = np.random.default_rng(seed), set()
         while True:
@@ -64,7 +66,7 @@ def test_parallel_pettingzoo_env_steps_episodes_with_deaths_and_renders(dead_age
         endings.add(("truncated" if trunc["__all__"] else "terminated", bool(died)))
         if trunc["__all__"]:
             assert all(trunc[a] for a in obs) and all(term[a] for a in died & set(obs))
-        if ("truncated", True) in endings:          # the case that used to break RLlib
+        if ("truncated", True) in endings:  # the case that used to break RLlib
             break
     assert ("truncated", True) in endings
 
@@ -94,6 +96,7 @@ def test_a_death_in_the_last_step_still_ends_the_episode_for_rllib():
 
 # ---- PPO -------------------------------------------------------------------------------------------
 
+
 @pytest.fixture(scope="module")
 def local_ray():
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
@@ -104,13 +107,15 @@ def local_ray():
 def ppo_config(env_name, **module):
     from ray.rllib.algorithms.ppo import PPOConfig
 
-    return (PPOConfig()
-            .environment(env_name)
-            .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, episode, **kw: "shared")
-            .rl_module(**module)
-            .env_runners(num_env_runners=0)
-            .training(train_batch_size_per_learner=128, minibatch_size=64, num_epochs=1)
-            .debugging(seed=0))
+    return (
+        PPOConfig()
+        .environment(env_name)
+        .multi_agent(policies={"shared"}, policy_mapping_fn=lambda agent_id, episode, **kw: "shared")
+        .rl_module(**module)
+        .env_runners(num_env_runners=0)
+        .training(train_batch_size_per_learner=128, minibatch_size=64, num_epochs=1)
+        .debugging(seed=0)
+    )
 
 
 def check_iteration(result):
@@ -134,9 +139,17 @@ def test_ppo_with_the_action_masking_module_trains_and_respects_the_mask(local_r
     from ray.tune.registry import register_env
 
     register_env("uav_swarm_rllib", lambda cfg: ParallelPettingZooEnv(uav_swarm_v0.parallel_env(**cfg)))
-    config = ppo_config("uav_swarm_rllib", rl_module_spec=MultiRLModuleSpec(rl_module_specs={
-        "shared": RLModuleSpec(module_class=ActionMaskingTorchRLModule,
-                               model_config={"fcnet_hiddens": [32], "head_fcnet_hiddens": [32]})}))
+    config = ppo_config(
+        "uav_swarm_rllib",
+        rl_module_spec=MultiRLModuleSpec(
+            rl_module_specs={
+                "shared": RLModuleSpec(
+                    module_class=ActionMaskingTorchRLModule,
+                    model_config={"fcnet_hiddens": [32], "head_fcnet_hiddens": [32]},
+                )
+            }
+        ),
+    )
     config.environment(env_config={"obs_format": "rllib", "dead_agents": "remove", **FAST})
     algo = config.build_algo()
     try:
@@ -150,10 +163,10 @@ def test_ppo_with_the_action_masking_module_trains_and_respects_the_mask(local_r
                     continue
                 o, m = stacked(sa.get_observations())
                 a = np.asarray(sa.get_actions())
-                obs.append(o[:len(a)]), masks.append(m[:len(a)]), actions.append(a)
+                obs.append(o[: len(a)]), masks.append(m[: len(a)]), actions.append(a)
         obs, masks, actions = np.concatenate(obs), np.concatenate(masks), np.concatenate(actions)
         assert masks.dtype == np.int8 and len(actions) >= 60
-        assert (masks == 0).any()                    # the check has teeth: some actions were masked
+        assert (masks == 0).any()  # the check has teeth: some actions were masked
         assert masks[np.arange(len(actions)), actions].all()
 
         # The module's own distribution puts no mass on masked actions, whatever the mask.
@@ -161,11 +174,12 @@ def test_ppo_with_the_action_masking_module_trains_and_respects_the_mask(local_r
         rng = np.random.default_rng(0)
         test_masks = rng.integers(0, 2, masks.shape).astype(np.int8)
         test_masks[:, NOOP] = 1
-        test_masks[:10] = [1, 0, 0, 0, 0, 0]         # a destroyed UAV's mask
+        test_masks[:10] = [1, 0, 0, 0, 0, 0]  # a destroyed UAV's mask
         for forward in (module.forward_inference, module.forward_exploration):
             with torch.no_grad():
-                out = forward({"obs": {"observations": torch.from_numpy(obs),
-                                       "action_mask": torch.from_numpy(test_masks)}})
+                out = forward(
+                    {"obs": {"observations": torch.from_numpy(obs), "action_mask": torch.from_numpy(test_masks)}}
+                )
             probs = torch.softmax(out["action_dist_inputs"], -1).numpy()
             assert np.isfinite(probs).all()
             assert probs[test_masks == 0].max() < 1e-6

@@ -28,13 +28,15 @@ from pipeline.env.config import NOOP, NUM_ACTIONS
 
 try:
     from torchrl.collectors import SyncDataCollector
-except ImportError:                      # torchrl 0.15 names it Collector
+except ImportError:  # torchrl 0.15 names it Collector
     from torchrl.collectors import Collector as SyncDataCollector
 
 # TorchRL warns that it is tested with PettingZoo 1.24.3 only.
-pytestmark = [pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested"),
-              pytest.mark.filterwarnings("ignore::DeprecationWarning"),
-              pytest.mark.filterwarnings("ignore:The env passed to Collector is missing transforms")]
+pytestmark = [
+    pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested"),
+    pytest.mark.filterwarnings("ignore::DeprecationWarning"),
+    pytest.mark.filterwarnings("ignore:The env passed to Collector is missing transforms"),
+]
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -47,7 +49,7 @@ def one_torch_thread():
     torch.set_num_threads(threads)
 
 
-FAST = {"x_min": -700.0, "x_max": 700.0, "max_cycles": 40}   # deaths in the first steps, short episodes
+FAST = {"x_min": -700.0, "x_max": 700.0, "max_cycles": 40}  # deaths in the first steps, short episodes
 NOOP_ONLY = np.eye(NUM_ACTIONS, dtype=bool)[NOOP]
 
 
@@ -112,13 +114,14 @@ def check_against_ours(env, r, pz, log):
     assert len(steps) == r.shape[0]
     nxt = r["next"]
     done, ep_term, ep_trunc = (nxt[k].squeeze(-1).numpy() for k in ("done", "terminated", "truncated"))
-    reward, a_term, a_trunc, a_done = (nxt["red", k].squeeze(-1).numpy()
-                                       for k in ("reward", "terminated", "truncated", "done"))
+    reward, a_term, a_trunc, a_done = (
+        nxt["red", k].squeeze(-1).numpy() for k in ("reward", "terminated", "truncated", "done")
+    )
     mask, next_mask = r["red", "mask"].numpy(), nxt["red", "mask"].numpy()
-    agg = any if env.done_on_any else all     # TorchRL's episode flags; agents gone count as done
+    agg = any if env.done_on_any else all  # TorchRL's episode flags; agents gone count as done
     ended = deaths = 0
     for t, (_, actions, (_, rew, term, trunc, infos)) in enumerate(steps):
-        assert set(actions) == set(agents)             # TorchRL sends an action for every agent
+        assert set(actions) == set(agents)  # TorchRL sends an action for every agent
         done_here = all(term[a] or trunc[a] for a in term)
         assert done[t] == done_here
         if done_here:
@@ -127,11 +130,11 @@ def check_against_ours(env, r, pz, log):
             assert ep_trunc[t] == any(trunc.values())
             assert ep_term[t] == agg(term.values())
         for i, agent in enumerate(agents):
-            if agent in rew:                            # listed before this step: ours, passed on
+            if agent in rew:  # listed before this step: ours, passed on
                 assert reward[t, i] == pytest.approx(rew[agent])
                 assert (a_term[t, i], a_trunc[t, i]) == (term[agent], trunc[agent])
                 deaths += "death" in infos[agent] and not done_here
-            else:                                       # left earlier: masked, done, reward 0
+            else:  # left earlier: masked, done, reward 0
                 assert not mask[t, i] and not next_mask[t, i]
                 assert reward[t, i] == 0.0 and a_done[t, i]
     assert np.isfinite(reward).all()
@@ -162,7 +165,7 @@ def test_rollout_across_deaths_and_resets(n, dead_agents):
     r = env.rollout(400, masked_random(pz, checks), break_when_any_done=False)
     assert r.shape == (400,) and len(checks) == 400
     ended, deaths = check_against_ours(env, r, pz, log)
-    assert ended >= 400 // 40 and log.count(None) >= ended + 1     # every end was followed by a reset
+    assert ended >= 400 // 40 and log.count(None) >= ended + 1  # every end was followed by a reset
     assert deaths > 0
     assert env.observation_spec["red", "observation"].is_in(r["next", "red", "observation"])
     alive_in_tr = r["red", "mask"].sum(-1)
@@ -196,28 +199,29 @@ def test_done_on_any_default(dead_agents):
     assert first_death_ends > 0
     if dead_agents == "remove":
         assert (~r["next", "red", "mask"]).any()
-        assert r["red", "mask"].all()                  # no TorchRL episode ever has a dead agent
+        assert r["red", "mask"].all()  # no TorchRL episode ever has a dead agent
     else:
         check_against_ours(env, r, pz, log)
 
 
 def test_keep_without_agent_mask():
-    """"keep" needs no "mask" at all (use_mask=False, as BenchMARL's wrappers use it); with
+    """ "keep" needs no "mask" at all (use_mask=False, as BenchMARL's wrappers use it); with
     "remove" TorchRL refuses the first death without use_mask."""
     env, _, _ = make(3, "keep", use_mask=False, done_on_any=False)
     r = env.rollout(100, break_when_any_done=False)
     assert int(r["next", "done"].sum()) >= 2
     act, am = r["red", "action"], r["red", "action_mask"]
-    assert am.gather(-1, act.unsqueeze(-1)).all()      # env.rand_action samples within the mask
+    assert am.gather(-1, act.unsqueeze(-1)).all()  # env.rand_action samples within the mask
     env, _, _ = make(3, "remove", use_mask=False, done_on_any=False)
     with pytest.raises(ValueError, match="use_mask=True"):
         env.rollout(100, break_when_any_done=False)
 
 
-@pytest.mark.parametrize("obs_format, key", [("flat", ("red", "observation")),
-                                             ("rllib", ("red", "observation", "observations"))])
+@pytest.mark.parametrize(
+    "obs_format, key", [("flat", ("red", "observation")), ("rllib", ("red", "observation", "observations"))]
+)
 def test_other_obs_formats(obs_format, key):
-    """"flat" gives a plain observation, the mask TorchRL takes from infos; "rllib" nests it
+    """ "flat" gives a plain observation, the mask TorchRL takes from infos; "rllib" nests it
     under "observations"; the action mask is TorchRL's "action_mask" either way."""
     env, pz, log = make(3, "remove", obs_format=obs_format)
     space = pz.observation_space("red_0")
@@ -225,7 +229,7 @@ def test_other_obs_formats(obs_format, key):
     assert env.observation_spec[key].shape == (3, *box.shape)
     r = env.rollout(120, masked_random(pz, []), break_when_any_done=False)
     check_against_ours(env, r, pz, log)
-    assert ("red", "info") not in r.keys(True)         # no info entries besides the mask
+    assert ("red", "info") not in r.keys(True)  # no info entries besides the mask
 
 
 def test_collector_multiagent_mlp():
@@ -235,15 +239,24 @@ def test_collector_multiagent_mlp():
     torch.manual_seed(0)
     env, pz, _ = make(3, "remove", return_state=True)
     obs_key = ("red", "observation", "observation")
-    net = MultiAgentMLP(n_agent_inputs=env.observation_spec[obs_key].shape[-1],
-                        n_agent_outputs=NUM_ACTIONS, n_agents=3, centralised=False,
-                        share_params=True, depth=1, num_cells=32)
+    net = MultiAgentMLP(
+        n_agent_inputs=env.observation_spec[obs_key].shape[-1],
+        n_agent_outputs=NUM_ACTIONS,
+        n_agents=3,
+        centralised=False,
+        share_params=True,
+        depth=1,
+        num_cells=32,
+    )
     policy = ProbabilisticActor(
         TensorDictModule(net, in_keys=[obs_key], out_keys=[("red", "logits")]),
         in_keys={"logits": ("red", "logits"), "mask": ("red", "action_mask")},
-        out_keys=[("red", "action")], distribution_class=MaskedCategorical,
-        spec=env.full_action_spec["red", "action"], return_log_prob=True,
-        log_prob_key=("red", "log_prob"))
+        out_keys=[("red", "action")],
+        distribution_class=MaskedCategorical,
+        spec=env.full_action_spec["red", "action"],
+        return_log_prob=True,
+        log_prob_key=("red", "log_prob"),
+    )
     collector = SyncDataCollector(env, policy, frames_per_batch=100, total_frames=300)
     batches = list(collector)
     collector.shutdown()

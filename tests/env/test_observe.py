@@ -15,8 +15,8 @@ from pipeline.env.observe import observation_bounds, red_view, state_bounds
 
 # UAV-slot features, in the order of pipeline.env.observe.PAIR
 PRESENT, ENEMY, RX, RY, DIST, COS_DH, SIN_DH, BEARING, ITS_BEARING, SPEED, IN_MY_ZONE, ME_IN_ITS = range(12)
-TWO = SwarmConfig(n_per_team=2)          # red 0, 1; blue 2, 3
-approx = lambda v: pytest.approx(v, abs=1e-6)   # noqa: E731  (observations are float32)
+TWO = SwarmConfig(n_per_team=2)  # red 0, 1; blue 2, 3
+approx = lambda v: pytest.approx(v, abs=1e-6)  # noqa: E731  (observations are float32)
 
 
 def view_of(make_state, cfg, pos, **kw):
@@ -24,6 +24,7 @@ def view_of(make_state, cfg, pos, **kw):
 
 
 # ---- sizes ------------------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("n, obstacles", [(1, False), (3, False), (3, True), (5, True), (10, False)])
 def test_sizes_depend_only_on_scale(n, obstacles):
@@ -39,10 +40,18 @@ def test_sizes_depend_only_on_scale(n, obstacles):
 
 # ---- local observation -------------------------------------------------------------------------
 
+
 def test_own_features(make_state, obs_parts):
     cfg = TWO
-    v = view_of(make_state, cfg, [(1000.0, -2000.0), (0.0, 3000.0), (3000.0, 0.0), (3000.0, 500.0)],
-                heading=[math.pi / 2, 0.0, 0.0, 0.0], speed=[25.0, 40.0, 30.0, 30.0], ammo=[4, 0, 10, 10], t=50)
+    v = view_of(
+        make_state,
+        cfg,
+        [(1000.0, -2000.0), (0.0, 3000.0), (3000.0, 0.0), (3000.0, 500.0)],
+        heading=[math.pi / 2, 0.0, 0.0, 0.0],
+        speed=[25.0, 40.0, 30.0, 30.0],
+        ammo=[4, 0, 10, 10],
+        t=50,
+    )
     own, _, _ = obs_parts(cfg, v.obs[0, 0])
     assert own.tolist() == approx([0.25, -0.5, 0.0, 1.0, 0.25, 0.4, 1.0, 0.25])
     own, _, _ = obs_parts(cfg, v.obs[0, 1])
@@ -51,12 +60,17 @@ def test_own_features(make_state, obs_parts):
 
 def test_detection_range_decides_who_is_seen(make_state, obs_parts):
     # blue 2 at 1500 m is in slot 0, blue 3 at 2500 m and the ally at 3000 m are not seen.
-    v = view_of(make_state, TWO, [(0.0, 0.0), (0.0, 3000.0), (1500.0, 0.0), (2500.0, 0.0)],
-                heading=[0.0, 0.0, math.pi, math.pi], speed=[30.0, 30.0, 40.0, 30.0])
+    v = view_of(
+        make_state,
+        TWO,
+        [(0.0, 0.0), (0.0, 3000.0), (1500.0, 0.0), (2500.0, 0.0)],
+        heading=[0.0, 0.0, math.pi, math.pi],
+        speed=[30.0, 30.0, 40.0, 30.0],
+    )
     _, slots, _ = obs_parts(TWO, v.obs[0, 0])
     assert slots[0].tolist() == approx([1, 1, 0.75, 0, 0.75, -1, 0, 0, 0, 1, 0, 0])
     assert (slots[1:] == 0).all()
-    _, slots, _ = obs_parts(TWO, v.obs[0, 1])      # red 1 sees nobody
+    _, slots, _ = obs_parts(TWO, v.obs[0, 1])  # red 1 sees nobody
     assert (slots == 0).all()
 
 
@@ -85,16 +99,20 @@ def test_slots_are_sorted_nearest_first(make_state, obs_parts):
 def test_relative_position_in_the_body_frame(make_state, obs_parts):
     # red 0 at (100, 100) heading north: blue 3 400 m west is to its left, red 1 500 m east to
     # its right, blue 2 600 m north straight ahead.
-    v = view_of(make_state, TWO, [(100.0, 100.0), (600.0, 100.0), (100.0, 700.0), (-300.0, 100.0)],
-                heading=[math.pi / 2, math.pi / 2, 0.0, -math.pi / 2])
+    v = view_of(
+        make_state,
+        TWO,
+        [(100.0, 100.0), (600.0, 100.0), (100.0, 700.0), (-300.0, 100.0)],
+        heading=[math.pi / 2, math.pi / 2, 0.0, -math.pi / 2],
+    )
     _, slots, _ = obs_parts(TWO, v.obs[0, 0])
     blue3, red1, blue2 = slots
     assert blue3[[RX, RY, DIST, BEARING]].tolist() == approx([0.0, 0.2, 0.2, 0.5])
-    assert blue3[[COS_DH, SIN_DH]].tolist() == approx([-1.0, 0.0])          # flies south
+    assert blue3[[COS_DH, SIN_DH]].tolist() == approx([-1.0, 0.0])  # flies south
     assert red1[[RX, RY, DIST, BEARING, ENEMY]].tolist() == approx([0.0, -0.25, 0.25, -0.5, 0])
-    assert red1[[COS_DH, SIN_DH]].tolist() == approx([1.0, 0.0])            # same heading
+    assert red1[[COS_DH, SIN_DH]].tolist() == approx([1.0, 0.0])  # same heading
     assert blue2[[RX, RY, DIST, BEARING]].tolist() == approx([0.3, 0.0, 0.3, 0.0])
-    assert blue2[[COS_DH, SIN_DH]].tolist() == approx([0.0, -1.0])          # flies east
+    assert blue2[[COS_DH, SIN_DH]].tolist() == approx([0.0, -1.0])  # flies east
     # blue 2 (heading east) sees red 0 600 m south: 90 deg to its right
     assert blue2[ITS_BEARING] == approx(-0.5)
 
@@ -103,25 +121,31 @@ def test_zone_flags(make_state, obs_parts):
     # blue 2 400 m ahead flying away: in my zone, I am not in its zone (I am behind it).
     # blue 3 450 m to my right flying at me: not in my zone, I am in its zone.
     # red 1 200 m ahead of me on my heading: an ally, never flagged.
-    v = view_of(make_state, TWO, [(0.0, 0.0), (200.0, 0.0), (400.0, 0.0), (0.0, -450.0)],
-                heading=[0.0, math.pi, 0.0, math.pi / 2])
+    v = view_of(
+        make_state,
+        TWO,
+        [(0.0, 0.0), (200.0, 0.0), (400.0, 0.0), (0.0, -450.0)],
+        heading=[0.0, math.pi, 0.0, math.pi / 2],
+    )
     _, slots, _ = obs_parts(TWO, v.obs[0, 0])
     red1, blue2, blue3 = slots
     assert red1[[ENEMY, IN_MY_ZONE, ME_IN_ITS]].tolist() == [0, 0, 0]
     assert blue2[[ENEMY, IN_MY_ZONE, ME_IN_ITS]].tolist() == [1, 1, 0]
-    assert abs(blue2[ITS_BEARING]) == approx(1.0)                    # I am dead astern of it
+    assert abs(blue2[ITS_BEARING]) == approx(1.0)  # I am dead astern of it
     assert blue3[[ENEMY, IN_MY_ZONE, ME_IN_ITS]].tolist() == [1, 0, 1]
     assert blue3[ITS_BEARING] == approx(0.0) and blue3[BEARING] == approx(-0.5)
     # face to face at 400 m: both flags
-    v = view_of(make_state, TWO, [(0.0, 0.0), (0.0, 3000.0), (400.0, 0.0), (3000.0, 3000.0)],
-                heading=[0.0, 0.0, math.pi, 0.0])
+    v = view_of(
+        make_state, TWO, [(0.0, 0.0), (0.0, 3000.0), (400.0, 0.0), (3000.0, 3000.0)], heading=[0.0, 0.0, math.pi, 0.0]
+    )
     _, slots, _ = obs_parts(TWO, v.obs[0, 0])
     assert slots[0, [IN_MY_ZONE, ME_IN_ITS]].tolist() == [1, 1]
 
 
 def test_dead_uavs_are_not_observed(make_state, obs_parts):
-    v = view_of(make_state, TWO, [(0.0, 0.0), (0.0, 100.0), (300.0, 0.0), (1500.0, 0.0)],
-                alive=[True, False, False, True])
+    v = view_of(
+        make_state, TWO, [(0.0, 0.0), (0.0, 100.0), (300.0, 0.0), (1500.0, 0.0)], alive=[True, False, False, True]
+    )
     _, slots, _ = obs_parts(TWO, v.obs[0, 0])
     assert slots[:, PRESENT].tolist() == [1, 0, 0]
     assert slots[0, DIST] == approx(0.75)
@@ -129,14 +153,15 @@ def test_dead_uavs_are_not_observed(make_state, obs_parts):
 
 
 def test_local_obstacles_only_within_detection_range(make_state, obs_parts):
-    cfg = SwarmConfig(n_per_team=1, obstacles=True)     # two obstacle slots
-    s = make_state(cfg, [(0.0, 0.0), (3000.0, 3000.0)], heading=[0.0, 0.0],
-                   obstacles=[[1000.0, 0.0, 300.0], [0.0, 3500.0, 300.0]])
+    cfg = SwarmConfig(n_per_team=1, obstacles=True)  # two obstacle slots
+    s = make_state(
+        cfg, [(0.0, 0.0), (3000.0, 3000.0)], heading=[0.0, 0.0], obstacles=[[1000.0, 0.0, 300.0], [0.0, 3500.0, 300.0]]
+    )
     v = red_view(cfg, s)
     _, _, obst = obs_parts(cfg, v.obs[0, 0])
-    assert obst[0].tolist() == approx([1.0, 0.5, 0.0, 0.35, 0.15])   # present, rx, ry, clearance, radius
-    assert (obst[1] == 0).all()                                       # its edge is 3200 m away
-    _, _, obst = obs_parts(cfg, v.state[0, 0])                        # the critic sees both
+    assert obst[0].tolist() == approx([1.0, 0.5, 0.0, 0.35, 0.15])  # present, rx, ry, clearance, radius
+    assert (obst[1] == 0).all()  # its edge is 3200 m away
+    _, _, obst = obs_parts(cfg, v.state[0, 0])  # the critic sees both
     assert obst[0].tolist() == approx([1.0, 0.5, 0.0, 0.35, 0.15])
     assert obst[1].tolist() == approx([1.0, 0.0, 1.75, 1.6, 0.15])
 
@@ -150,30 +175,37 @@ def test_obstacle_slots_are_zero_without_obstacles(make_state, obs_parts):
 
 # ---- agent-specific state ----------------------------------------------------------------------
 
+
 def test_agent_specific_state_holds_everyone_in_index_order(make_state, obs_parts):
     # red 1 3000 m north and blue 2 2500 m east are out of detection range, blue 3 is dead.
-    v = view_of(make_state, TWO, [(0.0, 0.0), (0.0, 3000.0), (2500.0, 0.0), (500.0, 0.0)],
-                heading=[0.0, 0.0, math.pi, math.pi], speed=[30.0, 30.0, 20.0, 30.0],
-                alive=[True, True, True, False])
+    v = view_of(
+        make_state,
+        TWO,
+        [(0.0, 0.0), (0.0, 3000.0), (2500.0, 0.0), (500.0, 0.0)],
+        heading=[0.0, 0.0, math.pi, math.pi],
+        speed=[30.0, 30.0, 20.0, 30.0],
+        alive=[True, True, True, False],
+    )
     _, local, _ = obs_parts(TWO, v.obs[0, 0])
-    assert (local == 0).all()                                  # nobody seen
+    assert (local == 0).all()  # nobody seen
     own_s, slots, _ = obs_parts(TWO, v.state[0, 0])
     own_o, _, _ = obs_parts(TWO, v.obs[0, 0])
     assert own_s.tolist() == own_o.tolist()
-    red1, blue2, blue3 = slots                                  # j != i in index order
+    red1, blue2, blue3 = slots  # j != i in index order
     assert red1[[PRESENT, ENEMY, RX, RY, DIST, BEARING]].tolist() == approx([1, 0, 0, 1.5, 1.5, 0.5])
     assert blue2[[PRESENT, ENEMY, RX, RY, DIST, COS_DH, SPEED]].tolist() == approx([1, 1, 1.25, 0, 1.25, -1, 0])
     assert blue2[[IN_MY_ZONE, ME_IN_ITS]].tolist() == [0, 0]
-    assert (blue3 == 0).all()                                   # dead: a zero slot
-    _, slots, _ = obs_parts(TWO, v.state[0, 1])                 # red 1's row: red 0, blue 2, blue 3
+    assert (blue3 == 0).all()  # dead: a zero slot
+    _, slots, _ = obs_parts(TWO, v.state[0, 1])  # red 1's row: red 0, blue 2, blue 3
     assert slots[0, [PRESENT, ENEMY, RX, RY, DIST]].tolist() == approx([1, 0, 0, -1.5, 1.5])
     assert slots[1, DIST] == approx(math.hypot(2500, 3000) / 2000)
     assert (slots[2] == 0).all()
 
 
 def test_dead_ally_is_zeros_in_the_state(make_state, obs_parts):
-    v = view_of(make_state, TWO, [(0.0, 0.0), (0.0, 300.0), (1000.0, 0.0), (1000.0, 500.0)],
-                alive=[True, False, True, True])
+    v = view_of(
+        make_state, TWO, [(0.0, 0.0), (0.0, 300.0), (1000.0, 0.0), (1000.0, 500.0)], alive=[True, False, True, True]
+    )
     _, slots, _ = obs_parts(TWO, v.state[0, 0])
     assert (slots[0] == 0).all() and slots[1, PRESENT] == 1 and slots[2, PRESENT] == 1
 
@@ -182,8 +214,9 @@ def test_dead_agents_own_rows_are_not_zeroed_by_the_simulator(make_state, obs_pa
     """QUESTIONABLE (hand-off to the learners): DESIGN.md section 4 says a dead agent's state
     input is a zero vector; the simulator leaves that to the consumer of RedView.alive. A dead
     agent's own rows keep its stale pose (alive feature 0) and it still observes the others."""
-    v = view_of(make_state, TWO, [(0.0, 0.0), (0.0, 300.0), (1000.0, 0.0), (1000.0, 500.0)],
-                alive=[True, False, True, True])
+    v = view_of(
+        make_state, TWO, [(0.0, 0.0), (0.0, 300.0), (1000.0, 0.0), (1000.0, 500.0)], alive=[True, False, True, True]
+    )
     assert v.alive[0].tolist() == [True, False]
     own, slots, _ = obs_parts(TWO, v.obs[0, 1])
     assert own[6] == 0.0 and own[1] == approx(300 / 4000)
@@ -192,6 +225,7 @@ def test_dead_agents_own_rows_are_not_zeroed_by_the_simulator(make_state, obs_pa
 
 
 # ---- concat state -----------------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("n", [1, 3])
 def test_concat_state_is_the_concatenation_of_observations(n):
@@ -218,14 +252,29 @@ def test_concat_mode_keeps_the_local_observations(make_state):
 
 # ---- action mask and death mask ----------------------------------------------------------------
 
+
 def test_action_mask(make_state):
-    cfg = SwarmConfig(n_per_team=4)                 # red 0..3, blue 4..7
+    cfg = SwarmConfig(n_per_team=4)  # red 0..3, blue 4..7
     # red 0: blue 4 in its sector -> fire; red 1: only red 0 (an ally) ahead -> no fire;
     # red 2: blue 6 in its sector but no ammo -> no fire; red 3: dead -> only no-op.
-    pos = [(0.0, 0.0), (-200.0, 0.0), (0.0, 2000.0), (0.0, -2000.0),
-           (400.0, 0.0), (-3000.0, 3000.0), (300.0, 2000.0), (3000.0, -3000.0)]
-    v = view_of(make_state, cfg, pos, heading=[0.0] * 8, ammo=[10, 10, 0, 10, 10, 10, 10, 10],
-                alive=[True, True, True, False, True, True, True, True])
+    pos = [
+        (0.0, 0.0),
+        (-200.0, 0.0),
+        (0.0, 2000.0),
+        (0.0, -2000.0),
+        (400.0, 0.0),
+        (-3000.0, 3000.0),
+        (300.0, 2000.0),
+        (3000.0, -3000.0),
+    ]
+    v = view_of(
+        make_state,
+        cfg,
+        pos,
+        heading=[0.0] * 8,
+        ammo=[10, 10, 0, 10, 10, 10, 10, 10],
+        alive=[True, True, True, False, True, True, True, True],
+    )
     assert v.action_mask[0].tolist() == [
         [1, 1, 1, 1, 1, 1],
         [1, 1, 1, 1, 1, 0],
@@ -235,10 +284,16 @@ def test_action_mask(make_state):
     assert v.alive[0].tolist() == [True, True, True, False]
 
 
-@pytest.mark.parametrize("target, available", [((599.0, 0.0), 1), ((601.0, 0.0), 0),
-                                               ((500 * math.cos(math.radians(29)), 500 * math.sin(math.radians(29))), 1),
-                                               ((500 * math.cos(math.radians(31)), 500 * math.sin(math.radians(31))), 0),
-                                               ((-300.0, 0.0), 0)])
+@pytest.mark.parametrize(
+    "target, available",
+    [
+        ((599.0, 0.0), 1),
+        ((601.0, 0.0), 0),
+        ((500 * math.cos(math.radians(29)), 500 * math.sin(math.radians(29))), 1),
+        ((500 * math.cos(math.radians(31)), 500 * math.sin(math.radians(31))), 0),
+        ((-300.0, 0.0), 0),
+    ],
+)
 def test_fire_mask_follows_the_attack_sector(make_state, target, available):
     cfg = SwarmConfig(n_per_team=1)
     v = view_of(make_state, cfg, [(0.0, 0.0), target], heading=[0.0, 0.0])
@@ -248,23 +303,31 @@ def test_fire_mask_follows_the_attack_sector(make_state, target, available):
 
 def test_dead_blue_in_sector_does_not_enable_fire(make_state):
     cfg = SwarmConfig(n_per_team=2)
-    v = view_of(make_state, cfg, [(0.0, 0.0), (0.0, 2000.0), (300.0, 0.0), (3000.0, 0.0)],
-                heading=[0.0] * 4, alive=[True, True, False, True])
+    v = view_of(
+        make_state,
+        cfg,
+        [(0.0, 0.0), (0.0, 2000.0), (300.0, 0.0), (3000.0, 0.0)],
+        heading=[0.0] * 4,
+        alive=[True, True, False, True],
+    )
     assert v.action_mask[0, 0, FIRE] == 0
 
 
 def test_masks_after_a_death_in_a_step(make_state, step_state):
     cfg = SwarmConfig(n_per_team=2, p_kill=1.0)
-    s = make_state(cfg, [(0.0, 0.0), (0.0, 2000.0), (-300.0, 0.0), (3000.0, 3000.0)],
-                   heading=[0.0, 0.0, 0.0, 0.0])                   # blue 2 behind red 0
+    s = make_state(
+        cfg, [(0.0, 0.0), (0.0, 2000.0), (-300.0, 0.0), (3000.0, 3000.0)], heading=[0.0, 0.0, 0.0, 0.0]
+    )  # blue 2 behind red 0
     tr = step_state(cfg, s, [0, 0, FIRE, 0])
     v = red_view(cfg, tr.state)
     assert v.alive[0].tolist() == [False, True]
     assert v.action_mask[0, 0].tolist() == [1, 0, 0, 0, 0, 0]
 
 
-@pytest.mark.parametrize("n, obstacles, mode", [(3, True, "agent_specific"), (10, True, "agent_specific"),
-                                                (2, False, "concat"), (5, True, "concat")])
+@pytest.mark.parametrize(
+    "n, obstacles, mode",
+    [(3, True, "agent_specific"), (10, True, "agent_specific"), (2, False, "concat"), (5, True, "concat")],
+)
 def test_observations_and_states_stay_within_their_declared_bounds(n, obstacles, mode):
     """The bounded spaces of the PettingZoo face hold every value a random episode produces
     (deaths, crashes, arena walls included)."""

@@ -17,8 +17,10 @@ CFG_OBST = SwarmConfig(n_per_team=3, obstacles=True)
 
 def random_policy(rng):
     """Uniform over each live agent's available actions."""
+
     def act(obs, agents):
         return {a: int(rng.choice(np.flatnonzero(obs[a]["action_mask"]))) for a in agents}
+
     return act
 
 
@@ -50,10 +52,11 @@ def first_death(seed_range=range(30), cfg=CFG):
 
 # ---- PettingZoo's own tests ----------------------------------------------------------------
 
+
 @pytest.mark.parametrize("cfg", [CFG, CFG_OBST], ids=["open", "obstacles"])
 def test_pettingzoo_parallel_api(cfg):
     with warnings.catch_warnings():
-        warnings.simplefilter("error")   # the API test reports most problems as warnings
+        warnings.simplefilter("error")  # the API test reports most problems as warnings
         parallel_api_test(parallel_env(cfg), num_cycles=cfg.max_steps + 10)
 
 
@@ -67,10 +70,12 @@ def test_pettingzoo_render():
     def aec_fn(render_mode=None):
         mode = render_mode if render_mode == "rgb_array" else None
         return parallel_to_aec(parallel_env(CFG_OBST, render_mode=mode))
+
     render_test(aec_fn)
 
 
 # ---- spaces and shapes ----------------------------------------------------------------------
+
 
 def test_spaces_and_observations():
     env = parallel_env(CFG_OBST)
@@ -104,6 +109,7 @@ def test_snapshot_is_the_batch_snapshot():
 
 # ---- determinism and agreement with the batch -------------------------------------------------
 
+
 def test_same_seed_same_episode():
     a = run_episode(parallel_env(CFG_OBST), seed=11)
     b = run_episode(parallel_env(CFG_OBST), seed=11)
@@ -119,8 +125,7 @@ def test_same_seed_same_episode():
 
 def test_unseeded_resets_are_reproducible_and_follow_the_stream():
     e1, e2 = parallel_env(CFG), parallel_env(CFG)
-    np.testing.assert_array_equal(e1.reset()[0]["red_0"]["observation"],
-                                  e2.reset()[0]["red_0"]["observation"])
+    np.testing.assert_array_equal(e1.reset()[0]["red_0"]["observation"], e2.reset()[0]["red_0"]["observation"])
     # reset(seed=s) then reset() walks the episodes of SwarmBatch(seed=s)'s arena 0.
     env = parallel_env(CFG)
     env.reset(seed=5)
@@ -159,6 +164,7 @@ def test_values_match_swarm_batch():
 
 
 # ---- agents leaving -----------------------------------------------------------------------------
+
 
 def test_dead_agents_leave():
     seed, k = first_death()
@@ -211,21 +217,27 @@ def test_wipe_out_terminates_everyone():
 
 # ---- actions --------------------------------------------------------------------------------------
 
+
 def test_bad_actions_raise_naming_the_agent():
     env = parallel_env(CFG)
     env.reset(seed=0)
-    for actions, name in [({"blue_0": 0}, "blue_0"), ({"red_3": 0}, "red_3"),
-                          ({"red_1": 6}, "red_1"), ({"red_2": -1}, "red_2"),
-                          ({"red_0": 1.5}, "red_0"), ({"red_0": None}, "red_0")]:
+    for actions, name in [
+        ({"blue_0": 0}, "blue_0"),
+        ({"red_3": 0}, "red_3"),
+        ({"red_1": 6}, "red_1"),
+        ({"red_2": -1}, "red_2"),
+        ({"red_0": 1.5}, "red_0"),
+        ({"red_0": None}, "red_0"),
+    ]:
         with pytest.raises(ValueError, match=re.escape(repr(name))):
             env.step(actions)
-    assert env.snapshot()["t"] == 0   # a rejected step changes nothing
+    assert env.snapshot()["t"] == 0  # a rejected step changes nothing
 
 
 def test_masked_fire_is_a_wasted_shot_not_an_error():
     env = parallel_env(CFG)
     obs, _ = env.reset(seed=0)
-    assert obs["red_0"]["action_mask"][FIRE] == 0       # enemies start 3 km away
+    assert obs["red_0"]["action_mask"][FIRE] == 0  # enemies start 3 km away
     env.step({a: FIRE for a in env.agents})
     assert env.snapshot()["ammo"][:3].tolist() == [CFG.ammo - 1] * 3
 

@@ -50,7 +50,7 @@ def test_holds_course_within_the_turn_threshold(make_state):
 def test_swerves_away_from_an_obstacle_ahead(make_state):
     # blue flies home (-x) straight at a disc slightly off its course: within 3 steps it would
     # be inside R_o + R_u, so it turns away from the disc's centre.
-    for centre_y, expected in ((50.0, LEFT), (-50.0, RIGHT)):   # heading -x: +y is on the right
+    for centre_y, expected in ((50.0, LEFT), (-50.0, RIGHT)):  # heading -x: +y is on the right
         obstacles = [[-350.0, centre_y, 300.0]]
         assert blue_action(make_state, OBST, FAR, (0.0, 0.0), 180.0, obstacles=obstacles) == expected
     far_away = [[-350.0, 3000.0, 300.0]]

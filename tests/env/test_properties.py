@@ -16,23 +16,33 @@ from pipeline.env.observe import OWN, PAIR
 from pipeline.env.policies import get_enemy
 
 SETTINGS = dict(deadline=None, suppress_health_check=[HealthCheck.too_slow])
-EPS_D, EPS_A = 1e-3, 1e-5          # brute-force checks skip pairs this close to a boundary
+EPS_D, EPS_A = 1e-3, 1e-5  # brute-force checks skip pairs this close to a boundary
 
 
 @st.composite
 def scenarios(draw):
     n = draw(st.integers(1, 5))
-    half = draw(st.sampled_from([1500.0, 800.0, 450.0]))        # start lines at -half and +half
+    half = draw(st.sampled_from([1500.0, 800.0, 450.0]))  # start lines at -half and +half
     cfg = SwarmConfig(
-        n_per_team=n, obstacles=draw(st.booleans()), x_min=-half, x_max=half,
+        n_per_team=n,
+        obstacles=draw(st.booleans()),
+        x_min=-half,
+        x_max=half,
         obstacle_x_margin=min(400.0, half - 100.0),
-        max_steps=draw(st.integers(2, 40)), p_kill=draw(st.sampled_from([0.0, 0.5, 1.0])),
+        max_steps=draw(st.integers(2, 40)),
+        p_kill=draw(st.sampled_from([0.0, 0.5, 1.0])),
         ammo=draw(st.sampled_from([0, 2, 10])),
         enemy=draw(st.sampled_from(["heuristic", "pursuit", "random", "idle"])),
-        state_mode=draw(st.sampled_from(["agent_specific", "concat"])))
-    return dict(cfg=cfg, num_envs=draw(st.integers(1, 4)), seed=draw(st.integers(0, 2**63 - 1)),
-                action_seed=draw(st.integers(0, 2**32 - 1)), steps=draw(st.integers(1, 60)),
-                red=draw(st.sampled_from(["random", "fire-happy", "pursuit"])))
+        state_mode=draw(st.sampled_from(["agent_specific", "concat"])),
+    )
+    return dict(
+        cfg=cfg,
+        num_envs=draw(st.integers(1, 4)),
+        seed=draw(st.integers(0, 2**63 - 1)),
+        action_seed=draw(st.integers(0, 2**32 - 1)),
+        steps=draw(st.integers(1, 60)),
+        red=draw(st.sampled_from(["random", "fire-happy", "pursuit"])),
+    )
 
 
 def red_actions(kind, cfg, sim, rng):
@@ -48,9 +58,10 @@ def red_actions(kind, cfg, sim, rng):
 
 # ---- brute force from the physical state ---------------------------------------------------------
 
+
 def brute_geometry(cfg, s):
     """float64 distance [E, M, M], bearing [E, M, M], and `near` = pairs close to a boundary."""
-    d = s.pos[:, None, :, :] - s.pos[:, :, None, :]                       # j - i
+    d = s.pos[:, None, :, :] - s.pos[:, :, None, :]  # j - i
     dist = np.hypot(d[..., 0], d[..., 1])
     ang = np.arctan2(d[..., 1], d[..., 0]) - s.heading[:, :, None]
     bearing = np.arctan2(np.sin(ang), np.cos(ang))
@@ -81,11 +92,11 @@ def check_view(cfg, v, s, decode):
 
     dist, bearing, near = brute_geometry(cfg, s)
     team = np.arange(m) >= n
-    enemy = team[None, :] != team[:n, None]                                 # [n, M]
+    enemy = team[None, :] != team[:n, None]  # [n, M]
     alive = s.alive
     sector = (dist[:, :n] < cfg.attack_range) & (np.abs(bearing[:, :n]) < cfg.half_beta)
     sector &= enemy[None] & alive[:, :n, None] & alive[:, None, :]
-    undecided = (near[:, :n] & enemy[None] & alive[:, None, :]).any(2)     # [E, n]
+    undecided = (near[:, :n] & enemy[None] & alive[:, None, :]).any(2)  # [E, n]
 
     # action mask
     mask = v.action_mask
@@ -148,7 +159,7 @@ def test_random_runs_respect_every_invariant(obs_parts, sc):
         # time, deaths, ammunition and motion within the step
         assert np.array_equal(end.t, prev.t + 1)
         assert np.array_equal(out.length, end.t)
-        assert not (end.alive & ~prev.alive).any()                   # nobody comes back
+        assert not (end.alive & ~prev.alive).any()  # nobody comes back
         spent = prev.ammo - end.ammo
         assert np.isin(spent, (0, 1)).all() and np.array_equal(spent == 1, tr.fired)
         assert not (tr.fired & ~prev.alive).any() and not (tr.hit & ~tr.fired).any()

@@ -78,7 +78,7 @@ def test_env_render():
         assert plain.render() is None
     with pytest.raises(ValueError, match="render_mode"):
         parallel_env(CFG, render_mode="ansi")
-    assert env.render(0, mode="ignored").shape == img.shape          # RLlib passes arguments
+    assert env.render(0, mode="ignored").shape == img.shape  # RLlib passes arguments
 
 
 def test_human_render_without_a_display_warns_once_and_does_not_crash(monkeypatch):
@@ -89,7 +89,7 @@ def test_human_render_without_a_display_warns_once_and_does_not_crash(monkeypatc
     with pytest.warns(UserWarning, match="no display"):
         assert env.render() is None
     with warnings.catch_warnings():
-        warnings.simplefilter("error")                               # once only
+        warnings.simplefilter("error")  # once only
         env.step({a: 0 for a in env.agents})
         assert env.render() is None
     env.close()

@@ -14,16 +14,23 @@ from pipeline.core.errors import ConfigError
 from pipeline.env import SwarmConfig, obs_dim, uav_swarm_v0
 from pipeline.env.config import FIRE, NOOP
 
-FAST = dict(x_min=-700.0, x_max=700.0, p_kill=1.0)     # deaths within a few steps
+FAST = dict(x_min=-700.0, x_max=700.0, p_kill=1.0)  # deaths within a few steps
 
 
-@pytest.mark.parametrize("kw", [{}, {"obs_format": "flat", "dead_agents": "keep", "n_per_team": 5, "obstacles": True},
-                                {"obs_format": "rllib", **FAST}, {"dead_agents": "keep", **FAST},
-                                {"obs_format": "flat", "n_per_team": 10, **FAST}])
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {},
+        {"obs_format": "flat", "dead_agents": "keep", "n_per_team": 5, "obstacles": True},
+        {"obs_format": "rllib", **FAST},
+        {"dead_agents": "keep", **FAST},
+        {"obs_format": "flat", "n_per_team": 10, **FAST},
+    ],
+)
 def test_pettingzoo_parallel_and_aec_api_tests(kw):
     parallel_api_test(uav_swarm_v0.parallel_env(**kw), num_cycles=300)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")              # "all zeros": a destroyed UAV's observation in "keep"
+        warnings.simplefilter("ignore")  # "all zeros": a destroyed UAV's observation in "keep"
         api_test(uav_swarm_v0.env(**kw), num_cycles=300)
 
 
@@ -32,7 +39,7 @@ def test_pettingzoo_seed_max_cycles_render_and_state_tests():
     seed_test(lambda: uav_swarm_v0.env(**FAST))
     max_cycles_test(uav_swarm_v0)
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore")              # "human" without a display warns, shows nothing
+        warnings.simplefilter("ignore")  # "human" without a display warns, shows nothing
         render_test(uav_swarm_v0.env)
     state_test(uav_swarm_v0.env(), uav_swarm_v0.raw_env())
 
@@ -59,8 +66,9 @@ def test_flat_observations_are_bounded_and_the_mask_is_in_infos():
         for a in env.agents:
             assert space.contains(obs[a])
             np.testing.assert_array_equal(infos[a]["action_mask"], env.action_mask(a))
-        obs, _, _, _, infos = env.step({a: int(rng.choice(np.flatnonzero(infos[a]["action_mask"])))
-                                        for a in env.agents})
+        obs, _, _, _, infos = env.step(
+            {a: int(rng.choice(np.flatnonzero(infos[a]["action_mask"]))) for a in env.agents}
+        )
 
 
 def test_keep_holds_the_team_until_the_end_with_zeroed_dead_agents():
@@ -69,8 +77,8 @@ def test_keep_holds_the_team_until_the_end_with_zeroed_dead_agents():
     gone: set[str] = set()
     rewards_after_death = []
     while env.agents:
-        assert env.agents == env.possible_agents            # nobody leaves before the end
-        obs, rew, term, trunc, infos = env.step({a: FIRE for a in env.agents})   # departed: ignored
+        assert env.agents == env.possible_agents  # nobody leaves before the end
+        obs, rew, term, trunc, infos = env.step({a: FIRE for a in env.agents})  # departed: ignored
         ended = not env.agents
         for a in env.possible_agents:
             if a in gone:

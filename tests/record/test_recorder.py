@@ -69,7 +69,7 @@ def test_one_row_per_frame_on_the_step_timeline(episode, recording):
     rows = read.rows_per_entity(recording, "step")
     for team in ep.TEAMS:
         for kind in ep.TEAM_KINDS:
-            assert rows[team_path(team, kind)] == episode.length + 1   # frames 0 .. length
+            assert rows[team_path(team, kind)] == episode.length + 1  # frames 0 .. length
     steps = [t for t, _ in read.column(recording, team_path("red", "uavs"), "Points2D:positions")]
     assert steps == list(range(episode.length + 1))
     outcome = read.column(recording, ep.OUTCOME, "TextDocument:text")
@@ -79,14 +79,14 @@ def test_one_row_per_frame_on_the_step_timeline(episode, recording):
 def test_dead_uavs_lose_their_sectors(episode, recording):
     sectors = read.column(recording, team_path("red", "sectors"), "LineStrips2D:strips")
     counts = [len(strips) for _, strips in sectors]
-    assert counts == episode.alive[:, :CFG.n_per_team].sum(1).tolist()
+    assert counts == episode.alive[:, : CFG.n_per_team].sum(1).tolist()
 
 
 def test_events_are_recorded_where_they_happened(episode, recording):
     kills = read.column(recording, ep.KILLS, "Points2D:positions")
     assert [t for t, _ in kills] == sorted(set(np.nonzero(episode.shot_down)[0] + 1))
     _, sites = kills[-1]
-    assert len(sites) == episode.shot_down.sum()       # markers accumulate
+    assert len(sites) == episode.shot_down.sum()  # markers accumulate
     texts = [text[0] for _, text in read.column(recording, ep.EVENT_LOG, "TextLog:text")]
     assert len(texts) == episode.shot_down.sum() + episode.crashed.sum() + 1
     assert any("shot down" in t for t in texts) and any("crashed" in t for t in texts)
@@ -105,12 +105,12 @@ def test_labels_reach_points_and_text_logs(episode, recording):
     assert points[0] == [f"red_{i} macro0_{i}" for i in range(3)]
     logged = read.column(recording, ep.label_path(1), "TextLog:text")
     assert logged[0] == (0, ["macro0_1"])
-    assert [t for t, _ in logged] == list(range(0, episode.length, 10))   # one line per change
+    assert [t for t, _ in logged] == list(range(0, episode.length, 10))  # one line per change
 
 
 def test_sectors_are_wedges_of_the_attack_zone(episode, recording):
     strips = dict(read.column(recording, team_path("blue", "sectors"), "LineStrips2D:strips"))[0]
-    wedge = np.array(strips[0]) * [1, -1]               # undo the screen's y flip
+    wedge = np.array(strips[0]) * [1, -1]  # undo the screen's y flip
     apex, arc = wedge[0], wedge[1:-1]
     assert np.allclose(wedge[-1], apex)
     assert np.allclose(apex, episode.pos[0, CFG.n_per_team])
@@ -151,6 +151,7 @@ def test_a_failed_write_leaves_no_file(episode, tmp_path, monkeypatch):
 def test_a_failed_rewrite_keeps_the_old_file(episode, tmp_path, monkeypatch):
     target = write_recording(episode, CFG, tmp_path / "keep.rrd")
     before = target.read_bytes()
+
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
@@ -192,13 +193,15 @@ def test_an_arena_of_a_batch_replays_alone():
 
 def test_cli_records_an_episode(tmp_path, capsys):
     out = tmp_path / "x.rrd"
-    assert main(["record", "--scale", "3", "--obstacles", "--policy", "heuristic", "--seed", "0",
-                 "--out", str(out)]) == 0
+    assert (
+        main(["record", "--scale", "3", "--obstacles", "--policy", "heuristic", "--seed", "0", "--out", str(out)]) == 0
+    )
     printed = capsys.readouterr().out
     assert str(out) in printed and f"rerun {out}" in printed
     assert team_path("red", "uavs") in read.entity_paths(out)
-    assert main(["record", "--scale", "2", "--policy", "random", "--no-detection",
-                 "--out", str(tmp_path / "r.rrd")]) == 0
+    assert (
+        main(["record", "--scale", "2", "--policy", "random", "--no-detection", "--out", str(tmp_path / "r.rrd")]) == 0
+    )
     assert team_path("red", "detection") not in read.entity_paths(tmp_path / "r.rrd")
 
 
@@ -210,18 +213,21 @@ def test_make_policy_names():
 
 
 def test_curves_are_scalars_on_env_steps(tmp_path):
-    table = pd.DataFrame({
-        "seed": [0, 0, 0, 1, 1, 1],
-        "env_steps": [0, 1000, 2000, 0, 1000, 2000],
-        "win_rate": [0.1, 0.4, 0.6, 0.2, 0.3, 0.5],
-        "mean_return": [-1.0, 0.5, 1.5, -0.5, 0.0, 1.0],
-        "loss/critic": [np.nan, 0.8, 0.4, np.nan, 0.9, 0.5],
-        "algorithm": ["hmaddpg"] * 6,
-    })
+    table = pd.DataFrame(
+        {
+            "seed": [0, 0, 0, 1, 1, 1],
+            "env_steps": [0, 1000, 2000, 0, 1000, 2000],
+            "win_rate": [0.1, 0.4, 0.6, 0.2, 0.3, 0.5],
+            "mean_return": [-1.0, 0.5, 1.5, -0.5, 0.0, 1.0],
+            "loss/critic": [np.nan, 0.8, 0.4, np.nan, 0.9, 0.5],
+            "algorithm": ["hmaddpg"] * 6,
+        }
+    )
     path = write_curves(table, tmp_path / "curves.rrd", group_by="seed")
     rows = read.rows_per_entity(path, "env_steps")
-    assert rows == {f"curves/seed_{s}/{m}": n for s in (0, 1)
-                    for m, n in (("win_rate", 3), ("mean_return", 3), ("loss/critic", 2))}
+    assert rows == {
+        f"curves/seed_{s}/{m}": n for s in (0, 1) for m, n in (("win_rate", 3), ("mean_return", 3), ("loss/critic", 2))
+    }
     values = read.column(path, "curves/seed_1/win_rate", "Scalars:scalars", timeline="env_steps")
     assert values == [(0, [0.2]), (1000, [0.3]), (2000, [0.5])]
     again = write_curves(table, tmp_path / "again.rrd", group_by="seed")

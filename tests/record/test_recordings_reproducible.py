@@ -18,8 +18,24 @@ from pipeline.record.episode import timing_columns, write_curves
 
 ROOT = Path(__file__).resolve().parents[2]
 RERUN = Path(sys.executable).parent / "rerun"
-TRAIN = ["train", "--algo", "maddpg", "--scale", "3", "--seed", "0", "--steps", "600", "--num-envs", "8",
-         "--eval-every", "300", "--eval-episodes", "2", "--no-progress"]
+TRAIN = [
+    "train",
+    "--algo",
+    "maddpg",
+    "--scale",
+    "3",
+    "--seed",
+    "0",
+    "--steps",
+    "600",
+    "--num-envs",
+    "8",
+    "--eval-every",
+    "300",
+    "--eval-episodes",
+    "2",
+    "--no-progress",
+]
 TIME_WORDS = ("time", "wall", "second", "clock", "duration", "elapsed")
 
 
@@ -35,8 +51,14 @@ def two_runs(tmp_path_factory) -> tuple[Path, Path]:
     base = tmp_path_factory.mktemp("runs")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     for name in ("a", "b"):
-        result = subprocess.run([sys.executable, "-m", "pipeline", *TRAIN, "--out", str(base / name)],
-                                capture_output=True, text=True, timeout=300, cwd=ROOT, env=env)
+        result = subprocess.run(
+            [sys.executable, "-m", "pipeline", *TRAIN, "--out", str(base / name)],
+            capture_output=True,
+            text=True,
+            timeout=300,
+            cwd=ROOT,
+            env=env,
+        )
         assert result.returncode == 0, result.stderr
     return base / "a", base / "b"
 
@@ -52,23 +74,37 @@ def test_two_identical_runs_give_equal_recordings(two_runs, recording):
 def test_no_recording_holds_a_timing(two_runs):
     run = two_runs[0]
     table = pd.read_parquet(run / "eval.parquet")
-    assert {"update_time_s", "wall_time_s"} <= set(table.columns)        # the timings stay in the table
+    assert {"update_time_s", "wall_time_s"} <= set(table.columns)  # the timings stay in the table
     curves = read.entity_paths(run / "curves.rrd")
     assert "curves/win_rate" in curves and "curves/updates" in curves
     for path in (run / "curves.rrd", run / "eval_episode.rrd"):
         names = {e.lower() for e in read.entity_paths(path)}
         assert not [e for e in names if any(w in e for w in TIME_WORDS)], names
         timelines = {t for c in read.chunks(path) for t in c.timeline_names}
-        assert timelines <= {"env_steps", "step"}, timelines          # no log_time / log_tick
+        assert timelines <= {"env_steps", "step"}, timelines  # no log_time / log_tick
 
 
 def test_curves_leave_out_every_timing_column_and_ignore_it_in_the_id(tmp_path):
-    table = pd.DataFrame({"env_steps": [0, 100, 200], "win_rate": [0.1, 0.2, 0.3], "updates": [0, 5, 10],
-                          "update_time_s": [0.0, 0.5, 1.1], "wall_time_s": [0.0, 2.0, 4.1],
-                          "env_steps_per_s": [0.0, 50.0, 48.0], "seconds": [1.0, 2.0, 3.0],
-                          "eval_time": [0.1, 0.1, 0.2], "loss/critic": [np.nan, 0.5, 0.4]})
-    assert set(timing_columns(table.columns)) == {"update_time_s", "wall_time_s", "env_steps_per_s",
-                                                  "seconds", "eval_time"}
+    table = pd.DataFrame(
+        {
+            "env_steps": [0, 100, 200],
+            "win_rate": [0.1, 0.2, 0.3],
+            "updates": [0, 5, 10],
+            "update_time_s": [0.0, 0.5, 1.1],
+            "wall_time_s": [0.0, 2.0, 4.1],
+            "env_steps_per_s": [0.0, 50.0, 48.0],
+            "seconds": [1.0, 2.0, 3.0],
+            "eval_time": [0.1, 0.1, 0.2],
+            "loss/critic": [np.nan, 0.5, 0.4],
+        }
+    )
+    assert set(timing_columns(table.columns)) == {
+        "update_time_s",
+        "wall_time_s",
+        "env_steps_per_s",
+        "seconds",
+        "eval_time",
+    }
     a = write_curves(table, tmp_path / "a.rrd")
     assert read.entity_paths(a) == {"curves/win_rate", "curves/updates", "curves/loss/critic"}
     slower = table.assign(update_time_s=table.update_time_s * 3, wall_time_s=table.wall_time_s + 7)
@@ -76,4 +112,4 @@ def test_curves_leave_out_every_timing_column_and_ignore_it_in_the_id(tmp_path):
     assert read.recording_ids(a) == read.recording_ids(b)
     assert rerun_cli("rrd", "compare", str(a), str(b)).returncode == 0
     other = write_curves(table.assign(win_rate=[0.1, 0.2, 0.4]), tmp_path / "c.rrd")
-    assert read.recording_ids(other) != read.recording_ids(a)               # the metrics still make the id
+    assert read.recording_ids(other) != read.recording_ids(a)  # the metrics still make the id

@@ -16,8 +16,13 @@ REQUIRED = os.environ.get("WEB_VIEWER_TEST") == "required"
 
 @pytest.fixture
 def browser_ready():
-    missing = ("no chromium on PATH (`make browser-test` apt-get installs it)" if chromium() is None
-               else f"no rerun CLI at {RERUN}" if not RERUN.exists() else None)
+    missing = (
+        "no chromium on PATH (`make browser-test` apt-get installs it)"
+        if chromium() is None
+        else f"no rerun CLI at {RERUN}"
+        if not RERUN.exists()
+        else None
+    )
     if missing:
         if REQUIRED:
             pytest.fail(missing)
@@ -26,8 +31,8 @@ def browser_ready():
 
 def test_the_web_viewer_shows_the_arena(browser_ready, tmp_path):
     rrd = example_recording(tmp_path / "episode.rrd")
-    shot = capture(rrd, budget=180.0)       # bounds a hung browser; a loaded machine needs > 40 s
-    (tmp_path / "viewer.png").write_bytes(shot.png)           # to look at when this fails
+    shot = capture(rrd, budget=180.0)  # bounds a hung browser; a loaded machine needs > 40 s
+    (tmp_path / "viewer.png").write_bytes(shot.png)  # to look at when this fails
     (tmp_path / "welcome.png").write_bytes(shot.bare_png)
     where = f"(screenshots in {tmp_path})"
     # The welcome screen rendered (WebGL works) and the check tells it from the arena.

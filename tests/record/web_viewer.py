@@ -39,11 +39,21 @@ RERUN = Path(sys.executable).parent / "rerun"
 SCREENSHOT = ROOT / "results" / "recordings" / "examples" / "viewer.png"
 SIZE = (1280, 800)
 CHROMIUM_FLAGS = (
-    "--headless=new", "--no-sandbox", "--disable-dev-shm-usage", "--no-first-run",
-    "--no-default-browser-check", "--disable-extensions", "--disable-background-networking",
-    "--disable-component-update", "--disable-sync", "--mute-audio", "--hide-scrollbars",
+    "--headless=new",
+    "--no-sandbox",
+    "--disable-dev-shm-usage",
+    "--no-first-run",
+    "--no-default-browser-check",
+    "--disable-extensions",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--mute-audio",
+    "--hide-scrollbars",
     # WebGL in software: the viewer needs a GL context and there is no GPU.
-    "--use-gl=angle", "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
+    "--use-gl=angle",
+    "--use-angle=swiftshader",
+    "--enable-unsafe-swiftshader",
     "--ignore-gpu-blocklist",
     # The viewer's wasm runs on the baseline compiler alone: no optimising recompile of
     # ~30 MB competing for the cores while the page loads.
@@ -65,7 +75,7 @@ ARENA_BOX = (0.08, 0.12, 0.60, 0.94)
 # arena one of them) it is a third of that. Its side is measured as the longest straight run
 # of dark grey pixels in the left two thirds of the page (the view's column).
 ARENA_COLUMN = (0.0, 0.04, 0.66, 0.97)
-MIN_ARENA_SIDE = 0.6       # of the page's height
+MIN_ARENA_SIDE = 0.6  # of the page's height
 
 
 def chromium() -> str | None:
@@ -83,6 +93,7 @@ def free_port() -> int:
 
 
 # ---- the viewer -------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Viewer:
@@ -104,8 +115,17 @@ class Viewer:
 
 def viewer_command(rrd: str | os.PathLike, web_port: int = 9090, grpc_port: int = 9876) -> list[str]:
     """The README's command: serve `rrd` to the web viewer on local ports only."""
-    return [str(RERUN), str(rrd), "--web-viewer", "--bind", "127.0.0.1",
-            "--web-viewer-port", str(web_port), "--port", str(grpc_port)]
+    return [
+        str(RERUN),
+        str(rrd),
+        "--web-viewer",
+        "--bind",
+        "127.0.0.1",
+        "--web-viewer-port",
+        str(web_port),
+        "--port",
+        str(grpc_port),
+    ]
 
 
 @contextmanager
@@ -119,15 +139,22 @@ def web_viewer(rrd: str | os.PathLike, timeout: float = 20.0) -> Iterator[Viewer
     # BROWSER=true: rerun would open a browser on the URL; here it opens nothing.
     env = {**os.environ, "BROWSER": "true", "RUST_LOG": "warn"}
     with tempfile.TemporaryFile() as log:
-        proc = subprocess.Popen(viewer_command(rrd, web, grpc), stdin=subprocess.DEVNULL,
-                                stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+        proc = subprocess.Popen(
+            viewer_command(rrd, web, grpc),
+            stdin=subprocess.DEVNULL,
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+        )
         try:
             deadline = time.monotonic() + timeout
             while True:
                 if proc.poll() is not None:
                     log.seek(0)
-                    raise RuntimeError(f"rerun exited with {proc.returncode}: "
-                                       f"{log.read().decode(errors='replace')[-2000:]}")
+                    raise RuntimeError(
+                        f"rerun exited with {proc.returncode}: {log.read().decode(errors='replace')[-2000:]}"
+                    )
                 try:
                     with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=2):
                         break
@@ -163,6 +190,7 @@ def _kill_group(proc: subprocess.Popen) -> None:
 
 # ---- the browser ------------------------------------------------------------------------
 
+
 class Browser:
     """Headless Chromium, one page at a time, driven over the DevTools protocol on a pipe."""
 
@@ -187,18 +215,30 @@ class Browser:
             os.dup2(hi_in, 3)
             os.dup2(hi_out, 4)
 
-        args = [exe, *CHROMIUM_FLAGS, "--remote-debugging-pipe", f"--user-data-dir={self._profile}",
-                f"--window-size={size[0]},{size[1]}", "about:blank"]
+        args = [
+            exe,
+            *CHROMIUM_FLAGS,
+            "--remote-debugging-pipe",
+            f"--user-data-dir={self._profile}",
+            f"--window-size={size[0]},{size[1]}",
+            "about:blank",
+        ]
         try:
-            self.process = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                            stderr=subprocess.DEVNULL, pass_fds=(3, 4),
-                                            preexec_fn=pipes_at_3_and_4, start_new_session=True)
+            self.process = subprocess.Popen(
+                args,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+                pass_fds=(3, 4),
+                preexec_fn=pipes_at_3_and_4,
+                start_new_session=True,
+            )
         finally:
             os.close(hi_in)
             os.close(hi_out)
         self._in, self._out = from_chromium, to_chromium
         try:
-            self.call("Target.getTargets", timeout=timeout)       # Chromium is up
+            self.call("Target.getTargets", timeout=timeout)  # Chromium is up
         except BaseException:
             self.close()
             raise
@@ -241,8 +281,13 @@ class Browser:
             self.target = self.session = None
         self.target = self.call("Target.createTarget", url="about:blank")["targetId"]
         self.session = self.call("Target.attachToTarget", targetId=self.target, flatten=True)["sessionId"]
-        self.call("Emulation.setDeviceMetricsOverride", width=self.size[0], height=self.size[1],
-                  deviceScaleFactor=1, mobile=False)
+        self.call(
+            "Emulation.setDeviceMetricsOverride",
+            width=self.size[0],
+            height=self.size[1],
+            deviceScaleFactor=1,
+            mobile=False,
+        )
         self.call("Page.enable")
         self._events.clear()
         self.call("Page.navigate", url=url)
@@ -289,19 +334,19 @@ class Browser:
 
 # ---- what a screenshot shows ------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Stats:
     """Pixel statistics of a screenshot."""
 
-    red: int            # red-tinted pixels in the arena view's box
-    blue: int           # blue-tinted pixels there
-    side: float         # the arena square's side drawn, as a fraction of the page's height
-    colors: int         # distinct colours over the page (quantised to 5 bits a channel)
+    red: int  # red-tinted pixels in the arena view's box
+    blue: int  # blue-tinted pixels there
+    side: float  # the arena square's side drawn, as a fraction of the page's height
+    colors: int  # distinct colours over the page (quantised to 5 bits a channel)
 
     def shows_arena(self, min_team_pixels: int = 100) -> bool:
         """One large arena, both teams drawn in it, where the blueprint puts it."""
-        return (self.red >= min_team_pixels and self.blue >= min_team_pixels
-                and self.side >= MIN_ARENA_SIDE)
+        return self.red >= min_team_pixels and self.blue >= min_team_pixels and self.side >= MIN_ARENA_SIDE
 
     def rendered(self) -> bool:
         """The viewer drew its interface (a blank or loading page has a handful of colours)."""
@@ -310,12 +355,13 @@ class Stats:
 
 def rgb(png: bytes) -> np.ndarray:
     from PIL import Image
+
     return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), np.int16)
 
 
 def _crop(img: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
     h, w = img.shape[:2]
-    return img[int(box[1] * h):int(box[3] * h), int(box[0] * w):int(box[2] * w)]
+    return img[int(box[1] * h) : int(box[3] * h), int(box[0] * w) : int(box[2] * w)]
 
 
 def _longest_run(mask: np.ndarray) -> int:
@@ -335,14 +381,17 @@ def stats(png: bytes) -> Stats:
     column = _crop(img, ARENA_COLUMN)
     grey = (column.max(2) - column.min(2) < 16) & (column.max(2) < 170)
     quant = (img.reshape(-1, 3) >> 3).astype(np.int64)
-    return Stats(red=int((r - np.maximum(g, b) > TINT).sum()),
-                 blue=int((b - np.maximum(r, g) > TINT).sum()),
-                 side=round(min(_longest_run(grey), _longest_run(grey.T)) / img.shape[0], 3),
-                 colors=len(np.unique(quant[:, 0] << 10 | quant[:, 1] << 5 | quant[:, 2])))
+    return Stats(
+        red=int((r - np.maximum(g, b) > TINT).sum()),
+        blue=int((b - np.maximum(r, g) > TINT).sum()),
+        side=round(min(_longest_run(grey), _longest_run(grey.T)) / img.shape[0], 3),
+        colors=len(np.unique(quant[:, 0] << 10 | quant[:, 1] << 5 | quant[:, 2])),
+    )
 
 
-def wait_for(browser: Browser, done: Callable[[Stats], bool], timeout: float,
-             every: float = 0.5) -> tuple[bytes, Stats]:
+def wait_for(
+    browser: Browser, done: Callable[[Stats], bool], timeout: float, every: float = 0.5
+) -> tuple[bytes, Stats]:
     """Screenshots until `done(stats)` holds on two in a row that look alike (the page has
     settled; four in a row will do) or `timeout` s have passed; returns the last one."""
     deadline = time.monotonic() + timeout
@@ -351,7 +400,7 @@ def wait_for(browser: Browser, done: Callable[[Stats], bool], timeout: float,
         left = deadline - time.monotonic()
         try:
             png = browser.screenshot(timeout=max(5.0, min(30.0, left + 5.0)))
-        except RuntimeError:            # between two documents: nothing to capture yet
+        except RuntimeError:  # between two documents: nothing to capture yet
             if left <= 0:
                 raise
             time.sleep(every)
@@ -366,9 +415,9 @@ def wait_for(browser: Browser, done: Callable[[Stats], bool], timeout: float,
 
 @dataclass(frozen=True)
 class Capture:
-    png: bytes                  # the viewer showing the recording
+    png: bytes  # the viewer showing the recording
     stats: Stats
-    bare_png: bytes | None      # the viewer with no recording (its welcome screen)
+    bare_png: bytes | None  # the viewer with no recording (its welcome screen)
     bare_stats: Stats | None
     seconds: float
 
@@ -399,6 +448,7 @@ def capture(rrd: str | os.PathLike, budget: float = 40.0, bare: bool = True) -> 
 
 # ---- the example and its screenshot -----------------------------------------------------
 
+
 def example_recording(path: Path) -> Path:
     """5v5 with obstacles, seeded random red against the heuristic blue: 200 steps, and both
     teams still flying in the last frame (which the viewer opens at), red labelled."""
@@ -415,6 +465,7 @@ def example_recording(path: Path) -> Path:
 def small_png(png: bytes, colors: int = 96) -> bytes:
     """The screenshot as a palette PNG: tens of KiB instead of hundreds."""
     from PIL import Image
+
     img = Image.open(io.BytesIO(png)).convert("RGB").quantize(colors=colors, method=Image.Quantize.MEDIANCUT)
     out = io.BytesIO()
     img.save(out, format="PNG", optimize=True)

@@ -20,7 +20,7 @@ from pipeline.report.table import RUNS_FILE
 
 FIGURES = [f"fig{k}" for k in range(3, 10)]
 TABLES = ["table1.csv", "table1.md", "aggregate.csv", "aggregate.md"]
-FIG4_KEY = "hmaddpg-3-0-default-0"          # synthetic run key of h-MADDPG 3v3, seed 0
+FIG4_KEY = "hmaddpg-3-0-default-0"  # synthetic run key of h-MADDPG 3v3, seed 0
 CFG = SwarmConfig(n_per_team=3)
 
 
@@ -106,25 +106,25 @@ def test_reading_the_recording_back(tmp_path, trace):
     path = write_recording(trace, CFG, tmp_path / "e.rrd")
     e = read_episode(path)
     assert e.frames == trace.length + 1 and e.cfg == CFG
-    np.testing.assert_allclose(e.pos, trace.pos, atol=0.01)             # stored as float32
+    np.testing.assert_allclose(e.pos, trace.pos, atol=0.01)  # stored as float32
     assert (e.alive == trace.alive).all()
     err = np.angle(np.exp(1j * (e.heading - trace.heading)))[trace.alive]
     assert np.abs(err).max() < 1e-5
-    assert e.labels[:trace.length] == trace.labels and e.name.startswith("hmaddpg 3v3")
+    assert e.labels[: trace.length] == trace.labels and e.name.startswith("hmaddpg 3v3")
 
 
 def test_fig4_recording_search_order(tmp_path, trace):
     runs = synthetic_runs(seeds=2, evals=2, scales=(3,), obstacles=(False,), variants=False)
     rec = tmp_path / "recordings"
     assert find_fig4_recording(tmp_path, runs) is None
-    write_recording(episode(name="maddpg"), CFG, rec / "baselines" / "a.rrd")             # wrong algorithm
+    write_recording(episode(name="maddpg"), CFG, rec / "baselines" / "a.rrd")  # wrong algorithm
     write_recording(episode(SwarmConfig(n_per_team=5)), SwarmConfig(n_per_team=5), rec / "b" / "b.rrd")  # 5v5
     (rec / "c").mkdir()
     (rec / "c" / "c.rrd").write_bytes(b"not a recording")
     assert find_fig4_recording(tmp_path, runs) is None
     write_recording(trace, CFG, rec / "train_high" / "z.rrd")
     assert find_fig4_recording(tmp_path, runs) == rec / "train_high" / "z.rrd"
-    keyed = rec / "train_high" / "hmaddpg-3-0-default-1.rrd"        # named after a matching run's key
+    keyed = rec / "train_high" / "hmaddpg-3-0-default-1.rrd"  # named after a matching run's key
     write_recording(trace, CFG, keyed)
     assert find_fig4_recording(tmp_path, runs) == keyed
 
@@ -141,7 +141,7 @@ def test_missing_data_still_makes_every_figure(tmp_path, capsys):
         assert sum(line.startswith(f"warning: {name}:") for line in lines) == 1, (name, err)
     assert "references.parquet is missing" in err
     assert "MADDPG, i-DDPG" in next(line for line in lines if line.startswith("warning: fig3"))
-    assert "n = 5" not in next(line for line in lines if line.startswith("warning: fig9"))   # the default runs
+    assert "n = 5" not in next(line for line in lines if line.startswith("warning: fig9"))  # the default runs
     t1 = pd.read_csv(results / "tables" / "table1.csv")
     assert t1["win_rate_mean"].notna().sum() == 1
 

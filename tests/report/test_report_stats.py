@@ -13,10 +13,15 @@ from pipeline.report import stats
 #   seed 0: 0.1 0.4 0.7 -> 0.1 0.25 0.4
 #   seed 1: 0.2 0.2 0.5 -> 0.2 0.2  0.3
 #   seed 2: 0.3 0.6 0.6 -> 0.3 0.45 0.5
-HAND = pd.DataFrame({
-    "algorithm": "hmaddpg", "seed": np.repeat([0, 1, 2], 3), "env_steps": np.tile([0, 10, 20], 3),
-    "win_rate": [0.1, 0.4, 0.7, 0.2, 0.2, 0.5, 0.3, 0.6, 0.6]})
-HALF = sps.t.ppf(0.975, 2) * 0.1 / np.sqrt(3)     # every column above has standard deviation 0.1
+HAND = pd.DataFrame(
+    {
+        "algorithm": "hmaddpg",
+        "seed": np.repeat([0, 1, 2], 3),
+        "env_steps": np.tile([0, 10, 20], 3),
+        "win_rate": [0.1, 0.4, 0.7, 0.2, 0.2, 0.5, 0.3, 0.6, 0.6],
+    }
+)
+HALF = sps.t.ppf(0.975, 2) * 0.1 / np.sqrt(3)  # every column above has standard deviation 0.1
 
 
 def test_moving_average_is_trailing_with_a_short_start():
@@ -26,18 +31,20 @@ def test_moving_average_is_trailing_with_a_short_start():
 
 
 def test_curve_is_the_mean_of_smoothed_seeds_with_a_student_t_band():
-    c = stats.curves(HAND.sample(frac=1, random_state=0), ["algorithm"], bounds=None)   # row order must not matter
+    c = stats.curves(HAND.sample(frac=1, random_state=0), ["algorithm"], bounds=None)  # row order must not matter
     assert list(c.columns) == ["algorithm", "env_steps", "mean", "ci_low", "ci_high", "seeds"]
     np.testing.assert_allclose(c["mean"], [0.2, 0.3, 0.4])
-    np.testing.assert_allclose(c["ci_low"], np.array([0.2, 0.3, 0.4]) - [HALF, np.std([0.25, 0.2, 0.45], ddof=1)
-                                                                          * sps.t.ppf(0.975, 2) / np.sqrt(3), HALF])
+    np.testing.assert_allclose(
+        c["ci_low"],
+        np.array([0.2, 0.3, 0.4]) - [HALF, np.std([0.25, 0.2, 0.45], ddof=1) * sps.t.ppf(0.975, 2) / np.sqrt(3), HALF],
+    )
     np.testing.assert_allclose(c["ci_high"][2], 0.4 + HALF)
     assert c["seeds"].tolist() == [3, 3, 3]
 
 
 def test_band_is_clipped_to_rates_by_default():
     c = stats.curves(HAND, ["algorithm"])
-    assert c["ci_low"][0] == 0.0 and 0.2 - HALF < 0          # raw low bound is negative
+    assert c["ci_low"][0] == 0.0 and 0.2 - HALF < 0  # raw low bound is negative
     np.testing.assert_allclose(c["ci_high"][0], 0.2 + HALF)
 
 
@@ -65,7 +72,7 @@ def test_iqm_drops_the_outer_quarters():
     assert stats.iqm([1, 2, 3, 4, 5, 6, 7, 8]) == pytest.approx(4.5)
     assert stats.iqm([8, 1, 100, -50]) == pytest.approx(4.5)
     scores = {"a": [0, 1, 10, 2], "b": [3, 100, 4, 5]}
-    assert stats.iqm_bootstrap(scores)[0] == pytest.approx(3.5)      # pooled: 0 1 | 2 3 4 5 | 10 100
+    assert stats.iqm_bootstrap(scores)[0] == pytest.approx(3.5)  # pooled: 0 1 | 2 3 4 5 | 10 100
 
 
 def test_bootstrap_is_stratified_by_task():

@@ -36,7 +36,7 @@ def runs():
 
 def test_validate_returns_the_schema_dtypes(runs):
     out = validate(runs.astype({"scale": np.int32, "env_steps": float}))
-    assert list(out.columns)[:len(RUN_COLUMNS)] == list(RUN_COLUMNS)
+    assert list(out.columns)[: len(RUN_COLUMNS)] == list(RUN_COLUMNS)
     for col, dtype in RUN_COLUMNS.items():
         assert out[col].dtype == DTYPES[dtype], col
     table.validate_references(synthetic_references(seeds=2))
@@ -47,20 +47,23 @@ def test_missing_column_is_named(runs):
         validate(runs.drop(columns=["variant"]))
 
 
-@pytest.mark.parametrize("column, value, words", [
-    ("algorithm", "ppo", "one of hmaddpg"),
-    ("win_rate", 1.5, "rate must lie in"),
-    ("env_steps", np.nan, "whole number"),
-    ("env_steps", -10, "whole number"),
-    ("seed", 0.5, "whole number"),
-    ("scale", 0, "per team"),
-    ("variant", "No Mask", "lower-case"),
-    ("variant", "interval_0", "n >= 1"),
-    ("obstacles", "yes", "True or False"),
-    ("stage", "", "non-empty string"),
-    ("kills", -1.0, "count"),
-    ("mean_return", np.inf, "finite"),
-])
+@pytest.mark.parametrize(
+    "column, value, words",
+    [
+        ("algorithm", "ppo", "one of hmaddpg"),
+        ("win_rate", 1.5, "rate must lie in"),
+        ("env_steps", np.nan, "whole number"),
+        ("env_steps", -10, "whole number"),
+        ("seed", 0.5, "whole number"),
+        ("scale", 0, "per team"),
+        ("variant", "No Mask", "lower-case"),
+        ("variant", "interval_0", "n >= 1"),
+        ("obstacles", "yes", "True or False"),
+        ("stage", "", "non-empty string"),
+        ("kills", -1.0, "count"),
+        ("mean_return", np.inf, "finite"),
+    ],
+)
 def test_bad_values_are_named(runs, column, value, words):
     bad = runs.copy()
     if column in ("obstacles", "stage", "variant", "algorithm", "seed", "env_steps"):
@@ -83,13 +86,23 @@ def test_rates_must_sum_to_one_and_rows_must_be_unique(runs):
 def _spec(key, stage, seed, algo="hmaddpg", scale=3, obstacles=False, **changes):
     learner = {"action_mask": True, "death_mask": True, "lr_actor": 4e-4}
     learner.update({k: v for k, v in changes.items() if k in learner})
-    env = SwarmConfig(n_per_team=scale, obstacles=obstacles,
-                      state_mode=changes.get("state_mode", "agent_specific")).to_dict()
+    env = SwarmConfig(
+        n_per_team=scale, obstacles=obstacles, state_mode=changes.get("state_mode", "agent_specific")
+    ).to_dict()
     config = {"algo": algo, "seed": seed, "steps": 100, "env": env, "learner": learner}
     if "interval" in changes:
         config["interval"] = changes["interval"]
-    return {"key": key, "stage": stage, "name": f"{algo}_{scale}_{seed}", "fn": "stages.x:run", "config": config,
-            "seed": seed, "code_version": "1", "inputs": {}, "command": "python -m pipeline reproduce"}
+    return {
+        "key": key,
+        "stage": stage,
+        "name": f"{algo}_{scale}_{seed}",
+        "fn": "stages.x:run",
+        "config": config,
+        "seed": seed,
+        "code_version": "1",
+        "inputs": {},
+        "command": "python -m pipeline reproduce",
+    }
 
 
 def _run_dir(root: Path, spec: dict, rows: int = 3, file: str = "eval.parquet", env_steps: bool = True) -> Path:
@@ -97,8 +110,18 @@ def _run_dir(root: Path, spec: dict, rows: int = 3, file: str = "eval.parquet", 
     d.mkdir(parents=True)
     (d / "spec.json").write_text(json.dumps(spec))
     win = np.linspace(0.2, 0.6, rows)
-    df = pd.DataFrame({"win_rate": win, "draw_rate": 0.1, "loss_rate": 0.9 - win, "mean_return": 0.5, "kills": 1.0,
-                       "losses": 2.0, "mean_length": 50.0, "updates": 7})
+    df = pd.DataFrame(
+        {
+            "win_rate": win,
+            "draw_rate": 0.1,
+            "loss_rate": 0.9 - win,
+            "mean_return": 0.5,
+            "kills": 1.0,
+            "losses": 2.0,
+            "mean_length": 50.0,
+            "updates": 7,
+        }
+    )
     if env_steps:
         df.insert(0, "env_steps", np.arange(rows) * 1000)
     df.to_parquet(d / file)
@@ -125,20 +148,24 @@ def test_collect_writes_both_tables(tmp_path):
     a = _run_dir(runs_root, _spec("aaa", "train_high", 0))
     b = _run_dir(runs_root, _spec("bbb", "ablations", 1, action_mask=False), file="metrics.parquet")
     c = _run_dir(runs_root, _spec("ccc", "odd", 0))
-    ref = _run_dir(runs_root, {**_spec("rrr", "references", 0), "config": {"policy": "expert", "n_per_team": 5,
-                                                                           "obstacles": True}},
-                   rows=1, env_steps=False)
+    ref = _run_dir(
+        runs_root,
+        {**_spec("rrr", "references", 0), "config": {"policy": "expert", "n_per_team": 5, "obstacles": True}},
+        rows=1,
+        env_steps=False,
+    )
     explicit = RunLabels("interval_sweep", "hmaddpg", 3, False, 0, "ccc", "interval_3")
     results = tmp_path / "results"
-    out = collect([a, b, a, (c, explicit), ref], results=results)    # a twice: a run shared by two stages
+    out = collect([a, b, a, (c, explicit), ref], results=results)  # a twice: a run shared by two stages
     assert len(out) == 9
     assert sorted(out["variant"].unique()) == ["default", "interval_3", "no_action_mask"]
     assert list(out.columns) == list(RUN_COLUMNS)
     pd.testing.assert_frame_equal(load_runs(results), out)
     refs = load_references(results)
     assert refs[["algorithm", "scale", "obstacles", "seed", "win_rate"]].to_dict("records") == [
-        {"algorithm": "expert", "scale": 5, "obstacles": True, "seed": 0, "win_rate": 0.2}]
-    assert sorted(p.name for p in results.iterdir()) == [REFERENCES_FILE, RUNS_FILE]   # no temporary files
+        {"algorithm": "expert", "scale": 5, "obstacles": True, "seed": 0, "win_rate": 0.2}
+    ]
+    assert sorted(p.name for p in results.iterdir()) == [REFERENCES_FILE, RUNS_FILE]  # no temporary files
 
 
 def test_collect_names_a_missing_metric(tmp_path):
@@ -173,6 +200,6 @@ def test_evaluations_go_back_on_the_runs_grid():
 
     steps = pd.Series([0, 1024, 2176, 3030, 4100])
     assert grid_steps(steps, {"eval_every": 1000, "steps": 4000}).tolist() == [0, 1000, 2000, 3000, 4000]
-    assert grid_steps(steps, {"policy": "expert"}).tolist() == steps.tolist()     # no grid: unchanged
+    assert grid_steps(steps, {"policy": "expert"}).tolist() == steps.tolist()  # no grid: unchanged
     with pytest.raises(SchemaError, match="one grid point"):
         grid_steps(pd.Series([1000, 1500]), {"eval_every": 1000, "steps": 4000})

@@ -10,9 +10,17 @@ from report_synth import synthetic_references, synthetic_runs
 from pipeline.report import stats
 from pipeline.report.table1 import AGGREGATE_COLUMNS, TABLE1_COLUMNS, aggregate, build_tables, table1, table1_markdown
 
-PAPER = {(3, "hmaddpg"): 0.87, (3, "iddpg"): 0.82, (3, "maddpg"): 0.66,
-         (5, "hmaddpg"): 0.88, (5, "iddpg"): 0.70, (5, "maddpg"): 0.50,
-         (10, "hmaddpg"): 0.91, (10, "iddpg"): 0.57, (10, "maddpg"): 0.59}
+PAPER = {
+    (3, "hmaddpg"): 0.87,
+    (3, "iddpg"): 0.82,
+    (3, "maddpg"): 0.66,
+    (5, "hmaddpg"): 0.88,
+    (5, "iddpg"): 0.70,
+    (5, "maddpg"): 0.50,
+    (10, "hmaddpg"): 0.91,
+    (10, "iddpg"): 0.57,
+    (10, "maddpg"): 0.59,
+}
 
 
 @pytest.fixture(scope="module")
@@ -40,8 +48,9 @@ def test_table1_has_exactly_the_columns_and_the_paper_numbers(data):
 def test_table1_rates_are_the_final_rates(data):
     runs, refs = data
     t1 = table1(runs, refs).set_index(["scale", "obstacles", "algorithm"])
-    part = runs[(runs["algorithm"] == "maddpg") & (runs["scale"] == 5) & runs["obstacles"]
-                & (runs["variant"] == "default")]
+    part = runs[
+        (runs["algorithm"] == "maddpg") & (runs["scale"] == 5) & runs["obstacles"] & (runs["variant"] == "default")
+    ]
     f = stats.final_rates(part, ["algorithm"])
     assert t1.loc[(5, True, "maddpg"), "win_rate_mean"] == pytest.approx(f["mean"].iloc[0])
     r = refs[(refs["algorithm"] == "expert") & (refs["scale"] == 10) & ~refs["obstacles"]]
@@ -72,10 +81,10 @@ def test_aggregate_iqm_and_probability_of_improvement(data):
     runs, _ = data
     agg = aggregate(runs)
     assert list(agg.columns) == AGGREGATE_COLUMNS
-    assert agg.equals(aggregate(runs))                             # the bootstrap is seeded
+    assert agg.equals(aggregate(runs))  # the bootstrap is seeded
     poi = agg[(agg["metric"] == "prob_improvement") & (agg["setting"] == "all")]
     assert set(poi["baseline"]) == {"maddpg", "iddpg"} and (poi["tasks"] == 6).all()
-    assert (poi["value"] > 0.9).all()                               # h-MADDPG is better by construction
+    assert (poi["value"] > 0.9).all()  # h-MADDPG is better by construction
     iqm = agg[(agg["metric"] == "iqm") & (agg["setting"] == "no_obstacles")].set_index("algorithm")
     scores = stats.final_scores(runs[(runs["variant"] == "default") & ~runs["obstacles"]], ["algorithm", "scale"])
     assert iqm.loc["hmaddpg", "value"] == pytest.approx(stats.iqm(scores[scores["algorithm"] == "hmaddpg"]["score"]))

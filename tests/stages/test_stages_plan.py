@@ -33,8 +33,15 @@ def test_every_profile_builds_the_same_graph_shape(profile):
     counts = {name: len(keys) for name, keys in p.declared.items()}
     # skills per seed; h-MADDPG + 2 references per scale; 2 baselines per scale; 3 learners + 2
     # references with obstacles; 3 ablations; 5 intervals (n = 5 shared with train_high); collect
-    assert counts == {"pretrain_skills": seeds, "train_high": 9 * seeds, "baselines": 6 * seeds,
-                      "obstacles": 15 * seeds, "ablations": 9 * seeds, "interval_sweep": 15 * seeds, "figures": 1}
+    assert counts == {
+        "pretrain_skills": seeds,
+        "train_high": 9 * seeds,
+        "baselines": 6 * seeds,
+        "obstacles": 15 * seeds,
+        "ablations": 9 * seeds,
+        "interval_sweep": 15 * seeds,
+        "figures": 1,
+    }
     # the interval sweep's n = 5 runs are train_high's: 12 of its 15 per seed are its own
     assert len(p.runs) == seeds * (1 + 9 + 6 + 15 + 9 + 12) + 1
 
@@ -66,10 +73,13 @@ def test_each_learner_run_is_labelled_as_the_figures_expect():
             seen.add((spec.stage, labels.algorithm, labels.obstacles, "reference"))
     assert seen == {
         ("train_high", "hmaddpg", False, "default"),
-        ("train_high", "expert", False, "reference"), ("train_high", "random", False, "reference"),
-        ("baselines", "maddpg", False, "default"), ("baselines", "iddpg", False, "default"),
+        ("train_high", "expert", False, "reference"),
+        ("train_high", "random", False, "reference"),
+        ("baselines", "maddpg", False, "default"),
+        ("baselines", "iddpg", False, "default"),
         *{("obstacles", a, True, "default") for a in ("hmaddpg", "maddpg", "iddpg")},
-        ("obstacles", "expert", True, "reference"), ("obstacles", "random", True, "reference"),
+        ("obstacles", "expert", True, "reference"),
+        ("obstacles", "random", True, "reference"),
         *{("ablations", "hmaddpg", False, v) for v in ("no_action_mask", "no_death_mask", "concat_obs")},
         *{("interval_sweep", "hmaddpg", False, f"interval_{n}") for n in (1, 3, 7, 10)},
     }
@@ -81,13 +91,19 @@ def test_budgets_reach_the_configs():
         b = profile.budget
         runs = by_label(plan(name))
         high = runs["train_high/hmaddpg_3v3_s0"].config
-        assert (high["steps"], high["eval_every"], high["eval_episodes"]) == (b["env_steps"], b["eval_every"],
-                                                                             b["eval_episodes"])
+        assert (high["steps"], high["eval_every"], high["eval_episodes"]) == (
+            b["env_steps"],
+            b["eval_every"],
+            b["eval_episodes"],
+        )
         assert high["learner"]["learning_starts"] == b["learning_starts"]
         assert runs["ablations/hmaddpg_3v3_no_death_mask_s0"].config["steps"] == b["sweep_env_steps"]
         skills = runs["pretrain_skills/skills_s0"].config
         assert (skills["steps"], skills["quality_episodes"], skills["learning_starts"]) == (
-            b["skill_env_steps"], b["eval_episodes"], b["learning_starts"])
+            b["skill_env_steps"],
+            b["eval_episodes"],
+            b["learning_starts"],
+        )
     # the paper profile keeps the paper's hyperparameters
     cfg = by_label(plan("paper"))["baselines/maddpg_10v10_s4"].config
     assert cfg["learner"]["lr_actor"] == 4e-4 and cfg["learner"]["lr_critic"] == 1e-3
@@ -112,7 +128,7 @@ def test_a_changed_value_reaches_exactly_the_runs_that_use_it():
     lr = {s.label: s.key() for s in plan(**{"learner.lr_actor": 1e-4}).runs.values()}
     changed = {label for label in base if base[label] != lr[label]}
     learners = {s.label for s in plan().runs.values() if s.fn == "stages.runs:train_learner"}
-    assert changed == learners | {"figures/collect"}       # not the skills, not the references
+    assert changed == learners | {"figures/collect"}  # not the skills, not the references
     skills = {s.label: s.key() for s in plan(skill_env_steps=1_500).runs.values()}
     changed = {label for label in base if base[label] != skills[label]}
     assert not any(label.startswith("baselines/") for label in changed)

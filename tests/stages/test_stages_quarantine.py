@@ -27,17 +27,22 @@ from stages import runs as run_fns
 from stages._common import COLLECT
 
 REPO = Path(__file__).resolve().parents[2]
-TIMING = ["wall_time_s", "update_time_s"]     # the learner table's timing columns
+TIMING = ["wall_time_s", "update_time_s"]  # the learner table's timing columns
 
 
 def mini_stages() -> list[Stage]:
     def collect_runs(profile):
-        inputs = {"skills": pretrain_skills.skills_run(profile, 0),
-                  "maddpg": baselines.baseline_run(baselines.STAGE, profile, "maddpg", 3, 0, obstacles=False),
-                  "hmaddpg": train_high.hmaddpg_run(profile, 3, 0),
-                  "expert": train_high.reference_run(obstacles.STAGE, profile, "expert", 3, 0, obstacles=True)}
-        return [mini.run("collect", COLLECT, profile.apply({"tables": ["runs.parquet", "references.parquet"]}), 0,
-                         inputs=inputs)]
+        inputs = {
+            "skills": pretrain_skills.skills_run(profile, 0),
+            "maddpg": baselines.baseline_run(baselines.STAGE, profile, "maddpg", 3, 0, obstacles=False),
+            "hmaddpg": train_high.hmaddpg_run(profile, 3, 0),
+            "expert": train_high.reference_run(obstacles.STAGE, profile, "expert", 3, 0, obstacles=True),
+        }
+        return [
+            mini.run(
+                "collect", COLLECT, profile.apply({"tables": ["runs.parquet", "references.parquet"]}), 0, inputs=inputs
+            )
+        ]
 
     mini = Stage("mini", "1", collect_runs)
     return [*load_stages("stages"), mini]
@@ -64,8 +69,24 @@ LEARNERS = ["baselines/maddpg_3v3_s0", "train_high/hmaddpg_3v3_s0", "obstacles/e
 
 def status(results: Path) -> str:
     """`python -m pipeline status` of the graph's four training runs (the registry has no mini stage)."""
-    out = subprocess.run([sys.executable, "-m", "pipeline", "status", "--profile", "smoke", "--results",
-                          str(results), "--runs", *LEARNERS], cwd=REPO, capture_output=True, text=True, timeout=120)
+    out = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pipeline",
+            "status",
+            "--profile",
+            "smoke",
+            "--results",
+            str(results),
+            "--runs",
+            *LEARNERS,
+        ],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     return out.stdout
 
@@ -106,7 +127,7 @@ def test_a_tampered_eval_table_is_rebuilt_and_its_value_comes_back(results):
     line = line_of(shown, "maddpg_3v3_s0")
     assert line.split()[0] == "partial" and key in line and "corrupt: output 'eval.parquet'" in line
     assert "4 runs: 3 done, 1 partial, 0 missing" in shown
-    assert plan_status(plan, results)[key].reason in line      # what reproduce acts on
+    assert plan_status(plan, results)[key].reason in line  # what reproduce acts on
 
     summary, _, err = go(results)
     assert summary.ok and ran(summary) == ["baselines/maddpg_3v3_s0"], err[-3000:]
@@ -147,8 +168,10 @@ def test_a_tampered_skills_file_is_rebuilt_and_its_consumers_are_not_rerun(resul
     data = bytearray(path.read_bytes())
     data[len(data) // 2] ^= 0xFF
     path.write_bytes(bytes(data))
-    consumers = {name: (run_dir(results, keys[name]) / DONE).read_bytes()
-                 for name in ("hmaddpg_3v3_s0", "expert_3v3_obstacles_s0", "collect")}
+    consumers = {
+        name: (run_dir(results, keys[name]) / DONE).read_bytes()
+        for name in ("hmaddpg_3v3_s0", "expert_3v3_obstacles_s0", "collect")
+    }
 
     summary, _, err = go(results)
     assert summary.ok and ran(summary) == ["pretrain_skills/skills_s0"], err[-3000:]
@@ -181,7 +204,9 @@ def test_a_consumer_of_a_learner_rebuilt_differently_reruns(results):
     table.to_parquet(rdir / "eval.parquet", index=False)
     assert cache.finish(rdir, key, 1.0)["digest"] != done["digest"]
     state = plan_status(plan, results)[keys["collect"]]
-    assert state.state == "partial" and state.reason.startswith(f"stale: its input 'maddpg' (baselines/maddpg_3v3_s0, {key})")
+    assert state.state == "partial" and state.reason.startswith(
+        f"stale: its input 'maddpg' (baselines/maddpg_3v3_s0, {key})"
+    )
 
     summary, _, err = go(results)
     assert ran(summary) == ["mini/collect"] and f"mini/collect ({keys['collect']}) is {state.reason}" in err

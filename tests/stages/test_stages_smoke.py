@@ -22,8 +22,14 @@ TRAINING_STAGES = ["pretrain_skills", "train_high", "baselines", "obstacles", "a
 
 def pipeline(*args: str, timeout: float = 600) -> subprocess.CompletedProcess:
     # the command the Makefile's `reproduce` / `figures` targets run
-    return subprocess.run([sys.executable, "-m", "pipeline", *args], cwd=REPO, capture_output=True, text=True,
-                          timeout=timeout, env={**__import__("os").environ, "MPLBACKEND": "Agg"})
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *args],
+        cwd=REPO,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**__import__("os").environ, "MPLBACKEND": "Agg"},
+    )
 
 
 def digest(path: Path) -> str:
@@ -43,15 +49,20 @@ def test_smoke_runs_every_stage(smoke):
     assert "reproduce (smoke): 105 runs, 0 already done, 105 run now, 0 failed" in first.stderr
     runs = pd.read_parquet(results / "runs.parquet")
     seen = set(map(tuple, runs[["stage", "algorithm", "obstacles", "variant"]].drop_duplicates().to_numpy()))
-    assert {("train_high", "hmaddpg", False, "default"), ("baselines", "maddpg", False, "default"),
-            ("baselines", "iddpg", False, "default"), ("obstacles", "hmaddpg", True, "default"),
-            ("ablations", "hmaddpg", False, "no_action_mask"), ("ablations", "hmaddpg", False, "concat_obs"),
-            ("interval_sweep", "hmaddpg", False, "interval_1")} <= seen
+    assert {
+        ("train_high", "hmaddpg", False, "default"),
+        ("baselines", "maddpg", False, "default"),
+        ("baselines", "iddpg", False, "default"),
+        ("obstacles", "hmaddpg", True, "default"),
+        ("ablations", "hmaddpg", False, "no_action_mask"),
+        ("ablations", "hmaddpg", False, "concat_obs"),
+        ("interval_sweep", "hmaddpg", False, "interval_1"),
+    } <= seen
     assert sorted(runs["scale"].unique()) == [3, 5, 10] and sorted(runs["seed"].unique()) == [0, 1]
     # 0, 1000, 2000 env steps: the smoke budget's evaluation grid (pipeline.report.table.grid_steps)
     assert sorted(runs["env_steps"].unique()) == [0, 1000, 2000]
     refs = pd.read_parquet(results / "references.parquet")
-    assert len(refs) == 2 * 3 * 2 * 2            # policies x scales x obstacles x seeds
+    assert len(refs) == 2 * 3 * 2 * 2  # policies x scales x obstacles x seeds
 
 
 def test_smoke_writes_every_figure_table_and_recording(smoke):
@@ -60,8 +71,16 @@ def test_smoke_writes_every_figure_table_and_recording(smoke):
         assert (results / "figures" / f"{name}.png").stat().st_size > 10_000, name
         assert (results / "figures" / f"{name}.csv").stat().st_size > 0, name
     table1 = pd.read_csv(results / "tables" / "table1.csv")
-    assert list(table1.columns) == ["scale", "obstacles", "algorithm", "win_rate_mean", "ci95_low", "ci95_high",
-                                    "seeds", "paper_win_rate"]
+    assert list(table1.columns) == [
+        "scale",
+        "obstacles",
+        "algorithm",
+        "win_rate_mean",
+        "ci95_low",
+        "ci95_high",
+        "seeds",
+        "paper_win_rate",
+    ]
     assert len(table1) == 3 * 2 * 5 and set(table1["seeds"]) == {2}
     for name in ("table1.md", "aggregate.csv", "aggregate.md", "skill_quality.csv"):
         assert (results / "tables" / name).stat().st_size > 0, name
@@ -74,8 +93,10 @@ def test_the_recordings_carry_the_macro_labels(smoke):
     from pipeline.record import read
 
     results, _ = smoke
-    for path, agent in ((results / "recordings" / "train_high" / "hmaddpg_3v3_s0.rrd", 0),
-                        (results / "recordings" / "obstacles" / "expert_10v10_obstacles_s1.rrd", 9)):
+    for path, agent in (
+        (results / "recordings" / "train_high" / "hmaddpg_3v3_s0.rrd", 0),
+        (results / "recordings" / "obstacles" / "expert_10v10_obstacles_s1.rrd", 9),
+    ):
         labels = read.column(path, f"labels/red_{agent}", "TextLog:text")
         assert labels and labels[0][0] == 0, path
         assert all(text[0] in MACRO_NAMES for _, text in labels), labels[:5]
@@ -137,7 +158,10 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     same = pipeline("finals", "--results", str(results), "--profile", "smoke", "--check")
     assert same.returncode == 0, same.stderr[-2000:]
     # every learner and reference run of the graph, once: 3 scales x 2 seeds x (13 + 4)
-    assert f"{3 * 2 * 17} finished runs against {results}: {3 * 2 * 17} identical, 0 differ, 0 not published" in same.stdout
+    assert (
+        f"{3 * 2 * 17} finished runs against {results}: {3 * 2 * 17} identical, 0 differ, 0 not published"
+        in same.stdout
+    )
     # one evaluation changed, one reference left out: named, and the check fails
     runs = pd.read_parquet(results / "runs.parquet")
     changed = runs.index[(runs["algorithm"] == "maddpg") & (runs["env_steps"] == 1000)][0]
@@ -149,10 +173,14 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     assert other.returncode == 1, other.stderr[-2000:]
     assert "1 differ, 1 not published" in other.stdout
     assert f"({runs.loc[changed, 'run_key']}): kills at 1,000 env steps" in other.stdout
-    assert not (tmp_path / "tables").exists()          # --check writes nothing
-    missing = pipeline("finals", "--results", str(results), "--profile", "smoke", "--check",
-                       "--against", str(tmp_path / "nowhere"))
-    assert missing.returncode == 2 and missing.stderr.strip() == f"error: --against {tmp_path / 'nowhere'}: not a directory"
+    assert not (tmp_path / "tables").exists()  # --check writes nothing
+    missing = pipeline(
+        "finals", "--results", str(results), "--profile", "smoke", "--check", "--against", str(tmp_path / "nowhere")
+    )
+    assert (
+        missing.returncode == 2
+        and missing.stderr.strip() == f"error: --against {tmp_path / 'nowhere'}: not a directory"
+    )
 
 
 def test_finals_merge_adds_finished_runs_to_the_published_tables(smoke, tmp_path):
@@ -195,8 +223,15 @@ def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkey
     # 3 scales x 2 seeds x (3 learners + 2 references over 2 low levels), each replayed to
     # exactly its recorded evaluation (or an error)
     assert len(table) == 3 * 2 * (3 + 2 * 2)
-    assert set(table["algorithm"]) == {"hmaddpg", "maddpg", "iddpg", "expert", "random",
-                                       "expert (scripted low level)", "random (scripted low level)"}
+    assert set(table["algorithm"]) == {
+        "hmaddpg",
+        "maddpg",
+        "iddpg",
+        "expert",
+        "random",
+        "expert (scripted low level)",
+        "random (scripted low level)",
+    }
     df = table[table["algorithm"].isin(["hmaddpg", "maddpg", "iddpg"])]
     runs = pd.read_parquet(results / "runs.parquet")
     last = runs.sort_values("env_steps").groupby("run_key").last()
@@ -243,6 +278,6 @@ def test_masking_counts_the_unavailable_macros_each_run_wants(smoke):
     # barely trained actors want Fire, Chase or Escape where they are not available; Cruise always is
     assert (table["wants_unavailable"] > 0).any() and (table["wants_unavailable/cruise"] == 0).all()
     parts = table[[f"wants_unavailable/{m}" for m in ("chase", "escape", "fire", "support")]].sum(axis=1)
-    assert (parts - table["wants_unavailable"]).abs().max() < 1e-3         # 4-decimal CSV
+    assert (parts - table["wants_unavailable"]).abs().max() < 1e-3  # 4-decimal CSV
     assert (table["available/cruise"] == 1).all() and (table["decisions"] > 0).all()
     assert "| 10v10 | no_action_mask | 2 |" in out.stdout

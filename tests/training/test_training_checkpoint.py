@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from run_helpers import Stop, assert_same_learner, weights
 
 from pipeline.cli import train as cli
 from pipeline.cli.train import add_arguments
@@ -19,30 +20,14 @@ from pipeline.training.train import train
 ROOT = Path(__file__).resolve().parents[2]
 
 
-class Stop(Exception):
-    pass
-
-
-def weights(run_dir: Path) -> dict:
-    return ckpt.load(run_dir / "final.pt")["learner"]
-
-
-def assert_same_learner(a: dict, b: dict) -> None:
-    for net in ("actor", "critic", "actor_target", "critic_target"):
-        for name, tensor in a[net].items():
-            assert torch.equal(tensor, b[net][name]), f"{net}.{name} differs"
-    assert a["actor_opt"]["state"][0]["exp_avg"].equal(b["actor_opt"]["state"][0]["exp_avg"])
-    assert torch.equal(a["generator"], b["generator"]) and a["rng"] == b["rng"]
-
-
 def test_round_trip_and_weights_only_loading(tmp_path):
     obj = {"w": torch.arange(5.0), "n": 3, "rng": {"state": {"state": 2**100 + 7, "inc": 5}}, "rows": [{"a": 1.5}]}
     ckpt.save(obj, tmp_path / "x.pt")
     back = ckpt.load(tmp_path / "x.pt")
     assert torch.equal(back["w"], obj["w"]) and back["rng"] == obj["rng"] and back["rows"] == obj["rows"]
-    frame = torch.load(tmp_path / "x.pt", weights_only=True)          # the outer frame itself
+    frame = torch.load(tmp_path / "x.pt", weights_only=True)  # the outer frame itself
     assert frame["format"] == ckpt.FORMAT and frame["length"] == frame["payload"].numel()
-    assert [p.name for p in tmp_path.iterdir()] == ["x.pt"]            # no temporary left behind
+    assert [p.name for p in tmp_path.iterdir()] == ["x.pt"]  # no temporary left behind
 
 
 @pytest.mark.parametrize("damage", ["flip", "truncate", "empty"])
@@ -63,6 +48,7 @@ def test_corrupt_checkpoint_is_detected_and_not_loaded(tmp_path, damage):
 
 def test_corrupt_buffer_chunk_is_detected(tmp_path):
     import numpy as np
+
     entry = ckpt.save_arrays({"obs": np.arange(100, dtype=np.float16)}, tmp_path / "buffer_0.npz")
     assert ckpt.load_arrays(tmp_path, entry)["obs"][7] == 7
     path = tmp_path / "buffer_0.npz"
@@ -74,7 +60,7 @@ def test_corrupt_buffer_chunk_is_detected(tmp_path):
 
 
 def test_interrupted_run_resumes_to_the_same_weights(tmp_path, tiny_run):
-    cfg = tiny_run(steps=2400, ckpt_every=600, learner={"buffer_size": 800})    # the ring wraps
+    cfg = tiny_run(steps=2400, ckpt_every=600, learner={"buffer_size": 800})  # the ring wraps
     full = train(cfg, tmp_path / "full", progress=False)
 
     def crash(env_steps):
@@ -109,14 +95,44 @@ def test_training_refuses_a_corrupt_checkpoint(tmp_path, tiny_run):
 def test_killed_process_resumes_to_the_same_weights(tmp_path):
     """SIGKILL a real `python -m pipeline train` after its first checkpoint, start it again,
     and compare with an uninterrupted run of the same command in this process."""
-    argv = ["train", "--algo", "maddpg", "--scale", "3", "--seed", "1", "--steps", "3000",
-            "--num-envs", "16", "--eval-every", "100000", "--eval-episodes", "4", "--ckpt-every", "1000",
-            "--no-record", "--no-progress", "--set", "update_every=10", "--set", "batch_size=32",
-            "--set", "learning_starts=500", "--set", "buffer_size=4000"]
+    argv = [
+        "train",
+        "--algo",
+        "maddpg",
+        "--scale",
+        "3",
+        "--seed",
+        "1",
+        "--steps",
+        "3000",
+        "--num-envs",
+        "16",
+        "--eval-every",
+        "100000",
+        "--eval-episodes",
+        "4",
+        "--ckpt-every",
+        "1000",
+        "--no-record",
+        "--no-progress",
+        "--set",
+        "update_every=10",
+        "--set",
+        "batch_size=32",
+        "--set",
+        "learning_starts=500",
+        "--set",
+        "buffer_size=4000",
+    ]
     cut = tmp_path / "cut"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "pipeline", *argv, "--out", str(cut)], cwd=ROOT, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "pipeline", *argv, "--out", str(cut)],
+        cwd=ROOT,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     deadline = time.time() + 60
     while not (cut / "ckpt" / "checkpoint.pt").exists() and proc.poll() is None and time.time() < deadline:
         time.sleep(0.02)
@@ -126,8 +142,8 @@ def test_killed_process_resumes_to_the_same_weights(tmp_path):
     assert not (cut / "final.pt").exists()
     parser = argparse.ArgumentParser()
     add_arguments(parser)
-    assert cli.run(parser.parse_args(argv[1:] + ["--out", str(cut)])) == 0                 # resumes
-    assert cli.run(parser.parse_args(argv[1:] + ["--out", str(tmp_path / "full")])) == 0   # uninterrupted
+    assert cli.run(parser.parse_args(argv[1:] + ["--out", str(cut)])) == 0  # resumes
+    assert cli.run(parser.parse_args(argv[1:] + ["--out", str(tmp_path / "full")])) == 0  # uninterrupted
     assert_same_learner(weights(tmp_path / "full"), weights(cut))
 
 
@@ -138,5 +154,5 @@ def test_finished_run_with_kept_checkpoint_extends_like_a_longer_run(tmp_path, t
     straight = train(tiny_run(steps=2400, eval_every=800, algo="iddpg"), tmp_path / "straight", progress=False)
     assert_same_learner(weights(tmp_path / "ext"), weights(tmp_path / "straight"))
     assert longer.env_steps.tolist() == straight.env_steps.tolist() == [0, 800, 1600, 2400]
-    with pytest.raises(ValueError, match="cannot be extended"):       # its checkpoint is gone now
+    with pytest.raises(ValueError, match="cannot be extended"):  # its checkpoint is gone now
         train(tiny_run(steps=3200, eval_every=800, algo="iddpg"), tmp_path / "ext", progress=False)

@@ -12,12 +12,13 @@ from pipeline.env import SwarmConfig
 from pipeline.hierarchy import NUM_MACROS
 
 _spec = importlib.util.spec_from_file_location(
-    "_env_test_helpers", Path(__file__).resolve().parent.parent / "env" / "conftest.py")
+    "_env_test_helpers", Path(__file__).resolve().parent.parent / "env" / "conftest.py"
+)
 _env = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(_env)
 
-build_state = _env.build_state          # (cfg, pos, heading=..., speed=..., alive=..., ammo=..., ...)
-run_transition = _env.run_transition    # (cfg, state, joint actions of both teams, seed=0)
+build_state = _env.build_state  # (cfg, pos, heading=..., speed=..., alive=..., ammo=..., ...)
+run_transition = _env.run_transition  # (cfg, state, joint actions of both teams, seed=0)
 
 
 def random_state(seed: int, n: int, obstacles: bool, spread: float, arenas: int = 8):
@@ -30,9 +31,14 @@ def random_state(seed: int, n: int, obstacles: bool, spread: float, arenas: int 
     obst = None
     if obstacles:
         obst = np.concatenate([g.uniform(-spread, spread, (arenas, 2, 2)), np.full((arenas, 2, 1), 300.0)], -1)
-    state = build_state(cfg, pos, heading=g.uniform(-np.pi, np.pi, (arenas, m)),
-                        speed=g.uniform(cfg.speed_min, cfg.speed_max, (arenas, m)),
-                        alive=g.random((arenas, m)) < 0.8, ammo=g.integers(0, 3, (arenas, m)),
-                        obstacles=obst)
+    state = build_state(
+        cfg,
+        pos,
+        heading=g.uniform(-np.pi, np.pi, (arenas, m)),
+        speed=g.uniform(cfg.speed_min, cfg.speed_max, (arenas, m)),
+        alive=g.random((arenas, m)) < 0.8,
+        ammo=g.integers(0, 3, (arenas, m)),
+        obstacles=obst,
+    )
     macro = g.integers(0, NUM_MACROS, (arenas, n))
     return cfg, state, macro

@@ -25,7 +25,7 @@ TINY = SwarmConfig(n_per_team=2, obstacles=True, max_steps=40, x_min=-700.0, x_m
 def test_low_level_never_leaves_its_macros_subset_or_the_action_mask():
     net = SkillNet(hidden=(16,), seed=1)
     with torch.no_grad():
-        for b in net.biases:          # a strong preference for fire and turning left everywhere
+        for b in net.biases:  # a strong preference for fire and turning left everywhere
             b[..., 5] += 5.0
             b[..., 1] += 3.0
     skills = Skills(net)
@@ -43,7 +43,7 @@ def test_low_level_never_leaves_its_macros_subset_or_the_action_mask():
     draw = random_policy(salt=3)
     for _ in range(30):
         view = sim.step(draw(TINY, view.swarm, view.macro_mask), skills, on_step=check).view
-    assert seen["rows"] > 500 and 0 < seen["fired"] < seen["rows"]      # fire only where it may
+    assert seen["rows"] > 500 and 0 < seen["fired"] < seen["rows"]  # fire only where it may
 
 
 def test_skills_file_round_trips_and_loads_with_weights_only(tmp_path):
@@ -62,9 +62,10 @@ def test_skills_file_round_trips_and_loads_with_weights_only(tmp_path):
 def test_a_bad_skills_file_gives_a_clear_error(tmp_path, damage):
     path = tmp_path / "skills.pt"
     net = SkillNet(hidden=(8,), seed=0)
-    if damage == "features":                  # a file made for another intrinsic observation
-        ckpt.save({"header": {**skills_header(), "features": ["alive"], "hidden": [8]},
-                   "state": net.state_dict()}, path)
+    if damage == "features":  # a file made for another intrinsic observation
+        ckpt.save(
+            {"header": {**skills_header(), "features": ["alive"], "hidden": [8]}, "state": net.state_dict()}, path
+        )
         match = "another features"
     else:
         save_skills(net, {}, path)
@@ -86,10 +87,19 @@ def test_a_bad_skills_file_gives_a_clear_error(tmp_path, damage):
 def test_tiny_pretraining_makes_chase_better_than_random(tmp_path):
     """Against an enemy that flies straight, a few seconds of pretraining chase well above the
     random low level, from the same probe states."""
-    env = SwarmConfig(n_per_team=1, enemy="idle", max_steps=60, x_min=-900.0, x_max=900.0,
-                      jitter_heading_deg=60.0)
-    cfg = PretrainConfig(seed=0, steps=12_000, env=env, num_envs=16, hidden=(32, 32), learning_starts=1000,
-                         update_every=8, batch_per_macro=64, eps_decay=0.6, quality_episodes=40)
+    env = SwarmConfig(n_per_team=1, enemy="idle", max_steps=60, x_min=-900.0, x_max=900.0, jitter_heading_deg=60.0)
+    cfg = PretrainConfig(
+        seed=0,
+        steps=12_000,
+        env=env,
+        num_envs=16,
+        hidden=(32, 32),
+        learning_starts=1000,
+        update_every=8,
+        batch_per_macro=64,
+        eps_decay=0.6,
+        quality_episodes=40,
+    )
     path, table = pretrain(cfg, tmp_path, progress=False, quality=False)
     assert table is None and (tmp_path / "pretrain.parquet").exists()
     q = skill_quality(env, {"pretrained": load_skills(path), "random": random_low_level()}, episodes=40)
@@ -102,14 +112,30 @@ def test_tiny_pretraining_makes_chase_better_than_random(tmp_path):
 def test_pretrain_command_writes_the_skills_and_reuses_a_finished_folder(tmp_path, capsys):
     from pipeline.cli import main
 
-    argv = ["pretrain", "--out", str(tmp_path), "--steps", "3000", "--seed", "1", "--num-envs", "8",
-            "--quality-episodes", "0", "--no-progress", "--set", "hidden=16", "--set", "learning_starts=500"]
+    argv = [
+        "pretrain",
+        "--out",
+        str(tmp_path),
+        "--steps",
+        "3000",
+        "--seed",
+        "1",
+        "--num-envs",
+        "8",
+        "--quality-episodes",
+        "0",
+        "--no-progress",
+        "--set",
+        "hidden=16",
+        "--set",
+        "learning_starts=500",
+    ]
     assert main(argv) == 0
     skills = load_skills(tmp_path / "skills.pt")
     assert skills.header["config"]["steps"] == 3000 and skills.header["config"]["hidden"] == [16]
     assert skills.header["env_steps"] >= 3000 and skills.header["updates"] > 0
     stamp = (tmp_path / "skills.pt").stat().st_mtime_ns
-    assert main(argv) == 0                                             # finished: nothing retrained
+    assert main(argv) == 0  # finished: nothing retrained
     assert (tmp_path / "skills.pt").stat().st_mtime_ns == stamp
     assert main(argv[:-2] + ["--set", "no_such_field=1"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

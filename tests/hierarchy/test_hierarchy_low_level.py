@@ -33,8 +33,12 @@ from pipeline.hierarchy.scripted import obstacle_swerve
 
 
 @settings(max_examples=60, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([1, 2, 3, 5]), obstacles=st.booleans(),
-       spread=st.sampled_from([600.0, 1500.0, 4000.0]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.sampled_from([1, 2, 3, 5]),
+    obstacles=st.booleans(),
+    spread=st.sampled_from([600.0, 1500.0, 4000.0]),
+)
 def test_scripted_low_level_stays_inside_subset_and_action_mask(seed, n, obstacles, spread):
     cfg, state, macro = random_state(seed, n, obstacles, spread)
     targets = macro_targets(cfg, state)
@@ -62,7 +66,7 @@ def test_intrinsic_observation_is_finite_bounded_and_zero_when_dead(seed, n, obs
     assert np.isfinite(x).all() and np.abs(x).max() <= 6.0
     assert (x[~state.alive[:, :n]] == 0).all()
     alive = state.alive[:, :n]
-    onehot = x[..., F["macro_cruise"]:F["macro_cruise"] + NUM_MACROS]
+    onehot = x[..., F["macro_cruise"] : F["macro_cruise"] + NUM_MACROS]
     assert np.array_equal(onehot[alive].argmax(-1), macro[alive])
     assert (x[alive][:, F["alive"]] == 1).all()
     # Cruise always has its destination.
@@ -84,8 +88,13 @@ def test_intrinsic_observation_features_on_a_hand_built_situation(make_state):
     cfg = SwarmConfig(n_per_team=2)
     # Red 0 at the origin flying +x at 40 m/s, 5 shots; blue 2 400 m ahead and 300 m to the left,
     # flying -x: I am 36.9 deg to its left (its left is -y), outside its 30 deg half-sector.
-    state = make_state(cfg, [[0, 0], [0, -3000], [400, 300], [3900, 3900]], heading_deg=[0, 0, 180, 0],
-                       speed=[40, 30, 30, 30], ammo=[5, 10, 10, 10])
+    state = make_state(
+        cfg,
+        [[0, 0], [0, -3000], [400, 300], [3900, 3900]],
+        heading_deg=[0, 0, 180, 0],
+        speed=[40, 30, 30, 30],
+        ammo=[5, 10, 10, 10],
+    )
     x = intrinsic_observation(cfg, state, np.array([[CHASE, CRUISE]]), macro_targets(cfg, state))[0]
     a = x[0]
     assert a[F["speed"]] == 1.0 and a[F["ammo"]] == 0.5 and a[F["macro_chase"]] == 1
@@ -93,13 +102,13 @@ def test_intrinsic_observation_features_on_a_hand_built_situation(make_state):
     assert a[F["tgt_x"]] == pytest.approx(0.2) and a[F["tgt_y"]] == pytest.approx(0.15)
     assert a[F["tgt_dist"]] == pytest.approx(0.25)
     assert a[F["tgt_cos"]] == pytest.approx(0.8) and a[F["tgt_sin"]] == pytest.approx(0.6)
-    assert a[F["tgt_in_my_sector"]] == 0                     # 36.9 deg off my nose
+    assert a[F["tgt_in_my_sector"]] == 0  # 36.9 deg off my nose
     assert a[F["tgt_bearing_to_me"]] == pytest.approx(np.degrees(np.arctan2(300, 400)) / 180, abs=1e-6)
     assert a[F["me_in_tgt_sector"]] == 0
     assert a[F["tgt_rel_cos"]] == pytest.approx(-1.0) and a[F["tgt_rel_sin"]] == pytest.approx(0.0, abs=1e-6)
     assert a[F["tgt_speed"]] == pytest.approx(0.5)
     assert a[F["obst_present"]] == 0
-    assert a[F["wall_ahead"]] == 1.0                        # 4000 m ahead, clipped at D
+    assert a[F["wall_ahead"]] == 1.0  # 4000 m ahead, clipped at D
     # Red 1 cruises to (1500, 0) from (0, -3000) flying +x: the point is 1500 ahead, 3000 left.
     b = x[1]
     assert b[F["tgt_x"]] == pytest.approx(0.75) and b[F["tgt_y"]] == pytest.approx(1.5)
@@ -125,17 +134,17 @@ def act(make_state, pos, heading_deg, macro, obstacles=NO_OBSTACLE, **kw):
 
 
 def test_rules(make_state):
-    ahead_left = [[0, 0], [800, 800]]          # blue 45 deg to my left, 1131 m
+    ahead_left = [[0, 0], [800, 800]]  # blue 45 deg to my left, 1131 m
     assert act(make_state, ahead_left, [0, 0], CHASE) == LEFT
-    assert act(make_state, ahead_left, [45, 0], CHASE) == ACCEL        # on course: close in
-    assert act(make_state, ahead_left, [0, 0], ESCAPE) == RIGHT        # put it astern
+    assert act(make_state, ahead_left, [45, 0], CHASE) == ACCEL  # on course: close in
+    assert act(make_state, ahead_left, [0, 0], ESCAPE) == RIGHT  # put it astern
     assert act(make_state, ahead_left, [225, 0], ESCAPE) == ACCEL
-    assert act(make_state, ahead_left, [0, 0], CRUISE) == NOOP         # (1500, 0) is dead ahead
-    assert act(make_state, ahead_left, [0, 0], FIRE) == LEFT           # no shot: turn to the enemy
+    assert act(make_state, ahead_left, [0, 0], CRUISE) == NOOP  # (1500, 0) is dead ahead
+    assert act(make_state, ahead_left, [0, 0], FIRE) == LEFT  # no shot: turn to the enemy
     assert act(make_state, [[0, 0], [400, 0]], [0, 0], FIRE) == FIRE_ACTION
     assert act(make_state, [[0, 0], [400, 0]], [0, 0], FIRE, ammo=0) == NOOP
     assert act(make_state, [[0, 0], [400, 0]], [0, 0], CHASE) == ACCEL  # never fires outside Fire
-    assert act(make_state, ahead_left, [0, 0], SUPPORT) == NOOP         # no ally: as Cruise
+    assert act(make_state, ahead_left, [0, 0], SUPPORT) == NOOP  # no ally: as Cruise
     # Dead: no-op.
     assert act(make_state, ahead_left, [0, 0], CHASE, alive=[False, True]) == NOOP
     # An obstacle 60 m ahead and a little to the left: swerve right, even with a shot ready.
@@ -159,8 +168,9 @@ def test_obstacle_guard_turns_a_low_level_away_only_where_the_swerve_applies(mak
     cfg = SwarmConfig(n_per_team=2, obstacles=True, obstacle_x_margin=0.0)
     # red 0 flies at an obstacle 60 m ahead, a little to its left; red 1 is far from both
     obst = [[370.0, 30.0, 300.0], [3500.0, 3500.0, 300.0]]
-    state = make_state(cfg, [[0, 0], [-3000, -3000], [2000, 3000], [2500, 3000]], heading_deg=[0, 0, 0, 0],
-                       obstacles=obst)
+    state = make_state(
+        cfg, [[0, 0], [-3000, -3000], [2000, 3000], [2500, 3000]], heading_deg=[0, 0, 0, 0], obstacles=obst
+    )
     macro = np.array([[CRUISE, CRUISE]])
     targets = macro_targets(cfg, state)
 

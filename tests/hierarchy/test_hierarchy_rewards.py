@@ -32,11 +32,14 @@ POS = [[0, 0], [0, -800], [1000, 0], [0, -1350]]
 HEAD = [0, 0, 180, 90]
 
 
-@pytest.mark.parametrize("form, expected", [
-    # after the step: red 0 (30, 0), red 1 (30, -800), blue 2 (970, 0)
-    ("distance", {CRUISE: -1470 / D, CHASE: -940 / D, ESCAPE: 940 / D, SUPPORT: -800 / D}),
-    ("delta", {CRUISE: 30 / D, CHASE: 60 / D, ESCAPE: -60 / D, SUPPORT: 0.0}),
-])
+@pytest.mark.parametrize(
+    "form, expected",
+    [
+        # after the step: red 0 (30, 0), red 1 (30, -800), blue 2 (970, 0)
+        ("distance", {CRUISE: -1470 / D, CHASE: -940 / D, ESCAPE: 940 / D, SUPPORT: -800 / D}),
+        ("delta", {CRUISE: 30 / D, CHASE: 60 / D, ESCAPE: -60 / D, SUPPORT: 0.0}),
+    ],
+)
 def test_distance_rewards(make_state, step_state, form, expected):
     for macro, value in expected.items():
         r, _ = one_step(make_state, step_state, POS, HEAD, [macro, CRUISE], form=form)
@@ -57,22 +60,25 @@ def test_support_rewards_distance_to_the_endangered_ally(make_state, step_state)
 def test_fire_rewards_only_effective_shots(make_state, step_state):
     # Blue 2 is 500 m dead ahead of red 0; red 1 fires with nothing in its sector.
     pos = [[0, 0], [0, -3000], [500, 0], [3900, 3900]]
-    r, tr = one_step(make_state, step_state, pos, [0, 0, 90, 0], [FIRE, FIRE],
-                     actions=[FIRE_ACTION, FIRE_ACTION, NOOP, NOOP])
+    r, tr = one_step(
+        make_state, step_state, pos, [0, 0, 90, 0], [FIRE, FIRE], actions=[FIRE_ACTION, FIRE_ACTION, NOOP, NOOP]
+    )
     assert tr.hit[0, :2].tolist() == [True, False]
     assert r[0].tolist() == [1.0, 0.0]
     # A kill under another macro earns no intrinsic reward for Fire's sake.
-    r, _ = one_step(make_state, step_state, pos, [0, 0, 90, 0], [CHASE, CRUISE],
-                    actions=[FIRE_ACTION, NOOP, NOOP, NOOP])
+    r, _ = one_step(
+        make_state, step_state, pos, [0, 0, 90, 0], [CHASE, CRUISE], actions=[FIRE_ACTION, NOOP, NOOP, NOOP]
+    )
     assert r[0, 0] == pytest.approx(-(470 - 0) / D, abs=1e-6)  # chasing the (now dead) blue 2 at (500, 0)
     # Out of ammo: the shot never leaves the gun.
-    r, _ = one_step(make_state, step_state, pos, [0, 0, 90, 0], [FIRE, FIRE],
-                    actions=[FIRE_ACTION, FIRE_ACTION, NOOP, NOOP], ammo=0)
+    r, _ = one_step(
+        make_state, step_state, pos, [0, 0, 90, 0], [FIRE, FIRE], actions=[FIRE_ACTION, FIRE_ACTION, NOOP, NOOP], ammo=0
+    )
     assert r[0].tolist() == [0.0, 0.0]
 
 
 def test_no_target_dead_and_finished_give_zero(make_state, step_state):
-    far = [[-1500, 0], [-1500, 200], [1500, 0], [1500, 200]]   # nothing detected
+    far = [[-1500, 0], [-1500, 200], [1500, 0], [1500, 200]]  # nothing detected
     r, _ = one_step(make_state, step_state, far, [0, 0, 180, 180], [CHASE, SUPPORT])
     assert r[0].tolist() == [0.0, 0.0]
     r, _ = one_step(make_state, step_state, far, [0, 0, 180, 180], [ESCAPE, FIRE])

@@ -59,7 +59,7 @@ def test_decisions_every_interval_and_rewards_summed_like_a_hand_stepped_batch()
         t0 = mb.state.t.copy()
         out = mb.step(macros, low)
         assert low.calls == interval
-        assert all(np.array_equal(m, macros) for m in low.macros)     # held for the whole interval
+        assert all(np.array_equal(m, macros) for m in low.macros)  # held for the whole interval
         # The same interval by hand.
         reward = np.zeros((e, 3), np.float32)
         steps = np.zeros(e, np.int32)
@@ -90,7 +90,7 @@ def test_decisions_every_interval_and_rewards_summed_like_a_hand_stepped_batch()
 
 @pytest.mark.parametrize("autoreset", [True, False])
 def test_episode_ending_mid_interval(autoreset):
-    cfg = CLOSE.replace(max_steps=7, x_min=-1500.0, x_max=1500.0)   # nothing can die in 7 steps
+    cfg = CLOSE.replace(max_steps=7, x_min=-1500.0, x_max=1500.0)  # nothing can die in 7 steps
     mb = MacroBatch(cfg, num_envs=5, seed=0, interval=5, autoreset=autoreset)
     mb.reset()
     cruise = np.zeros((5, 3), np.int64)
@@ -101,7 +101,7 @@ def test_episode_ending_mid_interval(autoreset):
     assert second.steps.tolist() == [2] * 5
     assert second.done.all() and second.truncated.all() and (second.outcome == 0).all()
     assert second.length.tolist() == [7] * 5 and (second.final.swarm.t == 7).all()
-    assert len(seen) == 2                                  # every arena finished: the interval stops
+    assert len(seen) == 2  # every arena finished: the interval stops
     assert [s.active.all() for s in seen] == [True, True]
     if autoreset:
         assert (second.view.swarm.t == 0).all() and (second.view.swarm.episode == 1).all()
@@ -136,7 +136,7 @@ def test_reward_of_a_partial_interval_counts_only_the_steps_taken():
 def test_unavailable_macro_runs_as_cruise():
     mb = MacroBatch(SwarmConfig(n_per_team=2), num_envs=3, seed=0, interval=2)
     view = mb.reset()
-    assert (view.macro_mask[..., CHASE] == 0).all()           # 3000 m apart at the start
+    assert (view.macro_mask[..., CHASE] == 0).all()  # 3000 m apart at the start
     low = Counting()
     out = mb.step(np.full((3, 2), CHASE), low)
     assert out.fallback.all() and (out.macro == CRUISE).all()
@@ -155,6 +155,7 @@ def test_validation():
 
     def fires(cfg, state, macro, *rest):
         return np.full(macro.shape, FIRE_ACTION)
+
     with pytest.raises(ValueError, match="subset"):
         mb.step(np.zeros((2, 2), np.int64), fires)
     for kw in ({"interval": 0}, {"interval": 2.5}, {"reward_form": "x"}):
@@ -181,7 +182,7 @@ def test_on_step_sees_every_primitive_step():
 
 def test_fire_interrupt(make_state):
     cfg = SwarmConfig(n_per_team=1)
-    state = make_state(cfg, [[0, 0], [400, 0]], heading_deg=[0, 90])   # blue 400 m dead ahead
+    state = make_state(cfg, [[0, 0], [400, 0]], heading_deg=[0, 90])  # blue 400 m dead ahead
     for interrupt, expected in ((False, CHASE), (True, FIRE)):
         mb = MacroBatch(cfg, num_envs=1, seed=0, interval=3, fire_interrupt=interrupt)
         mb.reset()
@@ -207,7 +208,7 @@ def test_team_plays_the_episodes_macro_batch_plays(interrupt, policy):
         out = mb.step(policy(CLOSE, view.swarm, view.macro_mask), scripted_low_level, on_step=seen.append)
         for s in seen:
             labels = team.labels(red, sim.state)
-            if s.active[0]:                    # a finished arena is frozen: its macros do not matter
+            if s.active[0]:  # a finished arena is frozen: its macros do not matter
                 assert labels == [MACRO_NAMES[m] for m in s.macro[0]]
             red = sim.step(team(CLOSE, sim.state, 0)).view
             assert np.array_equal(sim.state.pos, s.out.transition.state.pos)
@@ -231,14 +232,14 @@ def test_team_decides_once_per_arena_time_and_holds_between_decisions():
     team = MacroTeam(CLOSE, chase, scripted_low_level, interval=2)
     first = team.running(sim.state)
     team(CLOSE, sim.state, 0)
-    team.running(dataclasses.replace(sim.state))       # another object, the same arena times
+    team.running(dataclasses.replace(sim.state))  # another object, the same arena times
     assert chase.calls == 1
     ok = macro_mask(CLOSE, sim.state)[..., CHASE] > 0
-    assert np.array_equal(first, np.where(ok, CHASE, CRUISE))     # unavailable -> Cruise
-    sim.step(team(CLOSE, sim.state, 0))                           # t = 1: hold
+    assert np.array_equal(first, np.where(ok, CHASE, CRUISE))  # unavailable -> Cruise
+    sim.step(team(CLOSE, sim.state, 0))  # t = 1: hold
     chase.choice = ESCAPE
     assert np.array_equal(team.running(sim.state), first) and chase.calls == 1
-    sim.step(team(CLOSE, sim.state, 0))                           # t = 2: decide again
+    sim.step(team(CLOSE, sim.state, 0))  # t = 2: decide again
     team.running(sim.state)
     assert chase.calls == 2
     with pytest.raises(ValueError, match="side 0"):

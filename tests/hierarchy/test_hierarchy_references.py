@@ -28,8 +28,12 @@ from pipeline.hierarchy.references import assess
 
 
 @settings(max_examples=40, deadline=None)
-@given(seed=st.integers(0, 2**32 - 1), n=st.sampled_from([1, 3, 5]), spread=st.sampled_from([700.0, 2500.0]),
-       t=st.sampled_from([0, 100, 150]))
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n=st.sampled_from([1, 3, 5]),
+    spread=st.sampled_from([700.0, 2500.0]),
+    t=st.sampled_from([0, 100, 150]),
+)
 def test_references_choose_only_available_macros(seed, n, spread, t):
     cfg, state, _ = random_state(seed, n, False, spread)
     state = type(state)(**{**vars(state), "t": np.full(state.t.shape, t, np.int32)})

@@ -28,30 +28,34 @@ ROOT = Path(__file__).resolve().parents[2]
 
 # ---- every field is checked, with its name ------------------------------------------------
 
-@pytest.mark.parametrize("cls, changes, pattern", [
-    (DDPGConfig, {"gumbel_temperature": 0}, r"DDPGConfig.gumbel_temperature must be in \(0, 1000\], got 0"),
-    (DDPGConfig, {"lr_actor": 1e30}, r"DDPGConfig.lr_actor must be in \(0, 1\]"),
-    (DDPGConfig, {"lr_actor": float("nan")}, r"DDPGConfig.lr_actor must be a finite number"),
-    (DDPGConfig, {"lr_actor": -1.0}, r"DDPGConfig.lr_actor must be in \(0, 1\]"),
-    (DDPGConfig, {"grad_clip": -1.0}, r"DDPGConfig.grad_clip must be in \[0, "),
-    (DDPGConfig, {"gamma": 1.5}, r"DDPGConfig.gamma must be in \[0, 1\]"),
-    (DDPGConfig, {"batch_size": 0}, r"DDPGConfig.batch_size must be in \[1, "),
-    (DDPGConfig, {"hidden": (128, 0)}, r"DDPGConfig.hidden must be in \[1, "),
-    (DDPGConfig, {"action_mask": 1}, r"DDPGConfig.action_mask must be a bool"),
-    (DDPGConfig, {"lr_critic": "1e-3"}, r"DDPGConfig.lr_critic must be a number, got '1e-3'"),
-    (DDPGConfig, {"bogus": 1}, r"unknown DDPGConfig field\(s\): bogus"),
-    (HierarchyConfig, {"interval": 0}, r"HierarchyConfig.interval must be in \[1, "),
-    (HierarchyConfig, {"reward": "mean"}, r"HierarchyConfig.reward must be one of 'agent', 'team'"),
-    (HierarchyConfig, {"skills": 5}, r"HierarchyConfig.skills must be a string"),
-    (PretrainConfig, {"lr": 0.0}, r"PretrainConfig.lr must be in \(0, 1\]"),
-    (PretrainConfig, {"eps_end": 2.0}, r"PretrainConfig.eps_end must be in \[0, 1\]"),
-    (PretrainConfig, {"reward_form": "sparse"}, r"PretrainConfig.reward_form must be one of"),
-    (PretrainConfig, {"grad_clip": 0.0}, r"PretrainConfig.grad_clip must be in \(0, "),
-    (TrainConfig, {"steps": 0}, r"TrainConfig.steps must be >= 1"),
-    (TrainConfig, {"algo": "ppo"}, r"TrainConfig.algo must be one of"),
-    (TrainConfig, {"seed": -1}, r"TrainConfig.seed must be >= 0"),
-    (TrainConfig, {"learner": {"lr_actor": 1.0}}, r"TrainConfig.learner must be a DDPGConfig"),
-])
+
+@pytest.mark.parametrize(
+    "cls, changes, pattern",
+    [
+        (DDPGConfig, {"gumbel_temperature": 0}, r"DDPGConfig.gumbel_temperature must be in \(0, 1000\], got 0"),
+        (DDPGConfig, {"lr_actor": 1e30}, r"DDPGConfig.lr_actor must be in \(0, 1\]"),
+        (DDPGConfig, {"lr_actor": float("nan")}, r"DDPGConfig.lr_actor must be a finite number"),
+        (DDPGConfig, {"lr_actor": -1.0}, r"DDPGConfig.lr_actor must be in \(0, 1\]"),
+        (DDPGConfig, {"grad_clip": -1.0}, r"DDPGConfig.grad_clip must be in \[0, "),
+        (DDPGConfig, {"gamma": 1.5}, r"DDPGConfig.gamma must be in \[0, 1\]"),
+        (DDPGConfig, {"batch_size": 0}, r"DDPGConfig.batch_size must be in \[1, "),
+        (DDPGConfig, {"hidden": (128, 0)}, r"DDPGConfig.hidden must be in \[1, "),
+        (DDPGConfig, {"action_mask": 1}, r"DDPGConfig.action_mask must be a bool"),
+        (DDPGConfig, {"lr_critic": "1e-3"}, r"DDPGConfig.lr_critic must be a number, got '1e-3'"),
+        (DDPGConfig, {"bogus": 1}, r"unknown DDPGConfig field\(s\): bogus"),
+        (HierarchyConfig, {"interval": 0}, r"HierarchyConfig.interval must be in \[1, "),
+        (HierarchyConfig, {"reward": "mean"}, r"HierarchyConfig.reward must be one of 'agent', 'team'"),
+        (HierarchyConfig, {"skills": 5}, r"HierarchyConfig.skills must be a string"),
+        (PretrainConfig, {"lr": 0.0}, r"PretrainConfig.lr must be in \(0, 1\]"),
+        (PretrainConfig, {"eps_end": 2.0}, r"PretrainConfig.eps_end must be in \[0, 1\]"),
+        (PretrainConfig, {"reward_form": "sparse"}, r"PretrainConfig.reward_form must be one of"),
+        (PretrainConfig, {"grad_clip": 0.0}, r"PretrainConfig.grad_clip must be in \(0, "),
+        (TrainConfig, {"steps": 0}, r"TrainConfig.steps must be >= 1"),
+        (TrainConfig, {"algo": "ppo"}, r"TrainConfig.algo must be one of"),
+        (TrainConfig, {"seed": -1}, r"TrainConfig.seed must be >= 0"),
+        (TrainConfig, {"learner": {"lr_actor": 1.0}}, r"TrainConfig.learner must be a DDPGConfig"),
+    ],
+)
 def test_bad_values_are_refused_by_name(cls, changes, pattern):
     with pytest.raises(ConfigError, match=pattern) as err:
         cls(**changes)
@@ -78,17 +82,21 @@ def test_bounds_leave_the_config_dicts_alone():
 
 # ---- nothing written for a refused run ------------------------------------------------------
 
+
 def _cli(*args: str, cwd: Path) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "pipeline", *args], cwd=cwd, capture_output=True, text=True,
-                          timeout=120)
+    return subprocess.run(
+        [sys.executable, "-m", "pipeline", *args], cwd=cwd, capture_output=True, text=True, timeout=120
+    )
 
 
-@pytest.mark.parametrize("setting", ["gumbel_temperature=0", "lr_actor=1e30", "lr_actor=nan", "lr_actor=-1",
-                                     "grad_clip=-1", "learner.tau=0"])
+@pytest.mark.parametrize(
+    "setting", ["gumbel_temperature=0", "lr_actor=1e30", "lr_actor=nan", "lr_actor=-1", "grad_clip=-1", "learner.tau=0"]
+)
 def test_train_refuses_a_bad_setting_before_writing(tmp_path, setting, capsys):
     out = tmp_path / "run"
-    assert main(["train", "--algo", "maddpg", "--scale", "3", "--steps", "200", "--out", str(out),
-                 "--set", setting]) == 2
+    assert (
+        main(["train", "--algo", "maddpg", "--scale", "3", "--steps", "200", "--out", str(out), "--set", setting]) == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     field = setting.split("=")[0].removeprefix("learner.")
     assert len(err) == 1 and err[0].startswith(f"error: --set {setting}: DDPGConfig.{field} must be")
@@ -97,8 +105,10 @@ def test_train_refuses_a_bad_setting_before_writing(tmp_path, setting, capsys):
 
 def test_reproduce_refuses_a_bad_learner_value_before_writing(tmp_path, capsys):
     results = tmp_path / "results"
-    assert main(["reproduce", "--profile", "smoke", "--results", str(results),
-                 "--set", "learner.gumbel_temperature=0"]) == 2
+    assert (
+        main(["reproduce", "--profile", "smoke", "--results", str(results), "--set", "learner.gumbel_temperature=0"])
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "DDPGConfig.gumbel_temperature must be in (0, 1000], got 0" in err[0]
     assert not results.exists()
@@ -112,12 +122,16 @@ def test_a_bad_skills_file_is_refused_before_writing(tmp_path, tiny_run):
         train(cfg, tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
     with pytest.raises(UserError, match="missing.pt"):
-        train(dataclasses.replace(cfg, hierarchy=HierarchyConfig(skills=str(tmp_path / "missing.pt"))),
-              tmp_path / "run", progress=False)
+        train(
+            dataclasses.replace(cfg, hierarchy=HierarchyConfig(skills=str(tmp_path / "missing.pt"))),
+            tmp_path / "run",
+            progress=False,
+        )
     assert not (tmp_path / "run").exists()
 
 
 # ---- non-finite numbers stop the run ---------------------------------------------------------
+
 
 def test_a_run_whose_loss_goes_nan_stops_and_is_not_finished(tmp_path, tiny_run, monkeypatch):
     real = DDPGLearner.update
@@ -125,7 +139,7 @@ def test_a_run_whose_loss_goes_nan_stops_and_is_not_finished(tmp_path, tiny_run,
 
     def poisoned(self, batch):
         calls["n"] += 1
-        if calls["n"] == 5:                           # a weight goes NaN, as a 1e30 learning rate does
+        if calls["n"] == 5:  # a weight goes NaN, as a 1e30 learning rate does
             with torch.no_grad():
                 next(self.actor.parameters()).fill_(float("nan"))
         return real(self, batch)
@@ -147,6 +161,7 @@ def test_non_finite_weights_are_named(tmp_path):
 
 
 # ---- --out: only folders that are the run's --------------------------------------------------
+
 
 def test_out_on_a_users_folder_is_refused_and_left_intact(tmp_path, tiny_run):
     out = tmp_path / "mine"
@@ -179,7 +194,7 @@ def test_a_run_removes_only_its_own_checkpoint_files(tmp_path, tiny_run):
     out = tmp_path / "run"
     cfg = tiny_run(steps=1000, eval_every=500, ckpt_every=400)
     out.mkdir()
-    (out / "config.json").write_text(json.dumps(cfg.to_dict()))      # the same run: accepted
+    (out / "config.json").write_text(json.dumps(cfg.to_dict()))  # the same run: accepted
     (out / "ckpt").mkdir()
     (out / "ckpt" / "notes.txt").write_text("keep me")
     train(cfg, out, progress=False)
@@ -201,9 +216,18 @@ def test_out_that_cannot_be_a_folder_is_one_error_line(tmp_path, target):
 def test_a_folder_another_process_runs_is_refused(tmp_path, tiny_run):
     out = tmp_path / "run"
     out.mkdir()
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from pipeline.core.io import folder_lock\n"
-                               "with folder_lock(sys.argv[1]):\n print('held', flush=True); time.sleep(60)", str(out)],
-                              cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    holder = subprocess.Popen(
+        [
+            sys.executable,
+            "-c",
+            "import sys, time; from pipeline.core.io import folder_lock\n"
+            "with folder_lock(sys.argv[1]):\n print('held', flush=True); time.sleep(60)",
+            str(out),
+        ],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         assert holder.stdout.readline().strip() == "held"
         with pytest.raises(FolderBusy, match="in use by another running process"):
@@ -212,7 +236,7 @@ def test_a_folder_another_process_runs_is_refused(tmp_path, tiny_run):
         holder.kill()
         holder.wait()
     assert [p.name for p in out.iterdir()] == [".lock"]
-    with folder_lock(out):              # released by the kernel when the holder died
+    with folder_lock(out):  # released by the kernel when the holder died
         pass
 
 

@@ -46,7 +46,7 @@ def test_detected_enemy_gives_chase_and_escape_only_to_the_detector(make_state):
     # blue 2 1000 m ahead of red 0, flying away north: detected, not in any sector, no danger.
     m = mask_of(make_state, [[-1000, 0], [-1000, 2500], [0, 0], FAR], heading_deg=[0, 0, 90, 180])
     assert np.array_equal(m[0], row(CRUISE, CHASE, ESCAPE))
-    assert np.array_equal(m[1], row(CRUISE))          # 2693 m from blue 2: not detected
+    assert np.array_equal(m[1], row(CRUISE))  # 2693 m from blue 2: not detected
 
 
 def test_detection_is_strictly_inside_the_range(make_state):
@@ -57,14 +57,14 @@ def test_detection_is_strictly_inside_the_range(make_state):
 
 
 def test_fire_needs_a_target_in_the_sector_and_ammo(make_state):
-    pos = [[-500, 0], [-3000, 3000], [0, 0], FAR]     # blue 2 500 m dead ahead of red 0
+    pos = [[-500, 0], [-3000, 3000], [0, 0], FAR]  # blue 2 500 m dead ahead of red 0
     m = mask_of(make_state, pos, heading_deg=[0, 0, 90, 0])
     assert m[0, FIRE] == 1
     m = mask_of(make_state, pos, heading_deg=[0, 0, 90, 0], ammo=[0, 10, 10, 10])
     assert m[0, FIRE] == 0 and m[0, CHASE] == 1
-    m = mask_of(make_state, pos, heading_deg=[45, 0, 90, 0])   # 45 deg off the nose: outside 60/2
+    m = mask_of(make_state, pos, heading_deg=[45, 0, 90, 0])  # 45 deg off the nose: outside 60/2
     assert m[0, FIRE] == 0
-    far = [[-700, 0], [-3000, 3000], [0, 0], FAR]              # dead ahead but beyond R = 600
+    far = [[-700, 0], [-3000, 3000], [0, 0], FAR]  # dead ahead but beyond R = 600
     assert mask_of(make_state, far, heading_deg=[0, 0, 90, 0])[0, FIRE] == 0
 
 
@@ -74,8 +74,8 @@ def test_support_needs_an_ally_in_danger(make_state):
     state = make_state(CFG, pos, heading_deg=[90, 0, 180, 0])
     assert in_danger(CFG, state)[0].tolist() == [True, False]
     m = macro_mask(CFG, state)[0]
-    assert np.array_equal(m[1], row(CRUISE, SUPPORT))           # support without detecting anything
-    assert m[0, SUPPORT] == 0                                   # I am in danger, no ally is
+    assert np.array_equal(m[1], row(CRUISE, SUPPORT))  # support without detecting anything
+    assert m[0, SUPPORT] == 0  # I am in danger, no ally is
     # Within R of a blue that does not point at it: still in danger.
     state = make_state(CFG, pos, heading_deg=[90, 0, 90, 0])
     assert in_danger(CFG, state)[0].tolist() == [True, False]
@@ -89,11 +89,11 @@ def test_support_needs_an_ally_in_danger(make_state):
 
 
 def test_dead_agents_have_only_cruise_and_are_not_supported(make_state):
-    pos = [[-500, 0], [-800, 0], [0, 0], FAR]                   # both reds in blue 2's sector
+    pos = [[-500, 0], [-800, 0], [0, 0], FAR]  # both reds in blue 2's sector
     m = mask_of(make_state, pos, heading_deg=[0, 0, 180, 0], alive=[False, True, True, True])
     assert np.array_equal(m[0], row(CRUISE))
-    assert m[1, SUPPORT] == 0                                   # the endangered ally is dead
-    assert m[1, CHASE] == 1 and m[1, FIRE] == 0                 # 800 m: detected, out of range
+    assert m[1, SUPPORT] == 0  # the endangered ally is dead
+    assert m[1, CHASE] == 1 and m[1, FIRE] == 0  # 800 m: detected, out of range
 
 
 def test_low_level_mask_is_subset_and_action_mask():
@@ -106,17 +106,18 @@ def test_low_level_mask_is_subset_and_action_mask():
 
 # ---- targets ---------------------------------------------------------------------------------------
 
+
 def test_targets_nearest_aimed_in_sector(make_state):
     # Red 0 at the origin flying +x. Blue 2 300 m ahead flying north: nearest, in my sector,
     # not aiming at me. Blue 3 580 m to my right flying north: I am dead ahead of it.
     pos = [[0, 0], [-3000, -3000], [300, 0], [0, -580]]
     t = macro_targets(CFG, make_state(CFG, pos, heading_deg=[0, 0, 90, 90]))
     assert t.chase[0, 0] == 2
-    assert t.escape[0, 0] == 3                                  # the one that has me in its sector
+    assert t.escape[0, 0] == 3  # the one that has me in its sector
     assert t.fire[0, 0] == 2
     assert t.support[0, 0] == -1
-    assert t.chase[0, 1] == t.escape[0, 1] == t.fire[0, 1] == -1   # red 1 sees nothing
-    assert t.support[0, 1] == 0                                 # red 0 is in danger
+    assert t.chase[0, 1] == t.escape[0, 1] == t.fire[0, 1] == -1  # red 1 sees nothing
+    assert t.support[0, 1] == 0  # red 0 is in danger
     assert np.array_equal(t.destination[0], [[CFG.x_max, 0.0]] * 2)
 
 

@@ -1,0 +1,70 @@
+"""Shared fixtures: tiny scenarios, tiny run configs and synthetic batches (learner and training tests).
+
+tiny_run(**changes) -> TrainConfig   a 2v2 run of a few thousand env steps (seconds)
+random_batch(learner, size=8, seed=0, alive=None) -> Batch   random inputs of the right shapes
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import pytest
+import torch
+
+from pipeline.agents.base import DDPGConfig
+from pipeline.agents.buffer import Batch
+from pipeline.env import SwarmConfig
+from pipeline.training.config import TrainConfig
+
+
+@pytest.fixture
+def tiny_run():
+    def make(**changes) -> TrainConfig:
+        learner = changes.pop("learner", {})
+        env = changes.pop("env", {})
+        base = TrainConfig(
+            algo="maddpg",
+            seed=3,
+            steps=3000,
+            num_envs=8,
+            eval_every=1500,
+            eval_episodes=8,
+            ckpt_every=800,
+            record=False,
+            env=SwarmConfig(n_per_team=2, max_steps=40, x_min=-700.0, x_max=700.0).replace(**env),
+            learner=DDPGConfig(
+                **{"learning_starts": 200, "update_every": 10, "batch_size": 16, "buffer_size": 1200, **learner}
+            ),
+        )
+        return dataclasses.replace(base, **changes)
+
+    return make
+
+
+@pytest.fixture
+def random_batch():
+    def make(learner, size: int = 8, seed: int = 0, alive=None) -> Batch:
+        g = torch.Generator().manual_seed(seed)
+        n, a = learner.n, learner.n_actions
+        alive = (
+            torch.ones(size, n, dtype=torch.bool) if alive is None else torch.as_tensor(alive).expand(size, n).clone()
+        )
+        mask = torch.rand(size, n, a, generator=g) < 0.6
+        mask[..., 0] = True  # no-op is always available
+        action = torch.stack([torch.multinomial(m.float(), 1, generator=g)[:, 0] for m in mask])
+        state = (lambda: torch.randn(size, n, learner.state_dim, generator=g)) if learner.uses_state else (lambda: None)
+        return Batch(
+            obs=torch.randn(size, n, learner.obs_dim, generator=g),
+            state=state(),
+            action=action,
+            action_mask=mask,
+            alive=alive,
+            reward=torch.randn(size, n, generator=g),
+            done=(torch.rand(size, generator=g) < 0.2).float(),
+            next_obs=torch.randn(size, n, learner.obs_dim, generator=g),
+            next_state=state(),
+            next_action_mask=torch.ones(size, n, a, dtype=torch.bool),
+            next_alive=alive.clone(),
+        )
+
+    return make
