@@ -16,10 +16,7 @@ from ._common import PRETRAIN, Profile, RunSpec, Stage, publish_recordings
 
 def skills_run(profile: Profile, seed: int) -> RunSpec:
     """The skills of `seed`: every h-MADDPG run and reference of that seed consumes this run."""
-
-    base = PretrainConfig().to_dict()
-    del base["seed"]
-    config = profile.apply(base, steps="skill_env_steps", quality_episodes="eval_episodes")
+    config = profile.apply(PretrainConfig(), steps="skill_env_steps", quality_episodes="eval_episodes")
     return STAGE.run(f"skills_s{seed}", PRETRAIN, config, seed)
 
 

@@ -45,7 +45,7 @@ HIGH_LEVEL_LEARNER = {"logit_reg": 1e-2}
 softmax exploratory: every h-MADDPG run starts on a plateau near 50% wins where the greedy
 high level flies Cruise and Chase and never Escape, and with 1e-3 some seeds never leave it
 within 1M env steps. Chosen on training seeds 10-13 (never the reported 0-4) from their
-training win rate; the runs are in the README."""
+training win rate; the runs are results/studies/tuning_logit_reg.csv (docs/deviations.md)."""
 
 
 @strict_init
@@ -97,10 +97,6 @@ class HMADDPG(MADDPG):
         if b.steps is None:
             raise ValueError("smdp_discount needs the steps of each transition in the batch")
         return self.cfg.gamma ** b.steps.float() * (1.0 - b.done)
-
-    def act_macro(self, view: MacroView, explore: bool) -> np.ndarray:
-        """Macros [E, n] for a MacroView."""
-        return self.act(high_view(view), explore)
 
 
 def high_view(view: MacroView) -> RedView:

@@ -26,5 +26,6 @@ class MADDPG(DDPGLearner):
 
     def critic_input(self, obs: torch.Tensor, state: torch.Tensor | None, joint: torch.Tensor) -> list[torch.Tensor]:
         """(s_i, a_1, ..., a_n): the joint action flattened in agent order."""
+        assert state is not None  # uses_state: the replay buffer keeps the state
         b, rows, n, a = joint.shape
         return [state, joint.reshape(b, rows, n * a)]

@@ -44,7 +44,6 @@ import pandas as pd
 
 from pipeline.engine import build_plan, load_stages
 from pipeline.engine.profiles import get_profile, parse_overrides
-from pipeline.report import stats
 from pipeline.report.io import write_parquet
 from pipeline.report.table import (
     METRICS,
@@ -57,6 +56,7 @@ from pipeline.report.table import (
     load_runs,
     merge_tables,
 )
+from pipeline.report.table1 import RATE_COLUMNS, learner_rates, reference_rates
 
 RUN_FUNCTIONS = ("train_learner", "evaluate_reference")
 KEYS = ["algorithm", "scale", "obstacles", "variant", "env_steps"]
@@ -103,21 +103,15 @@ def finals(
 
 
 def final_rates(runs: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
-    """One row per configuration (KEYS): its seeds' final rates, mean and 95% CI."""
-    rows = []
+    """One row per configuration (KEYS): its seeds' final rates, mean and 95% CI (Table 1's
+    rates, with a learner run's budget among the keys)."""
+    learners = pd.DataFrame(columns=KEYS + RATE_COLUMNS)
     if not runs.empty:
         budget = runs.groupby(["run_key"])["env_steps"].transform("max")
-        scores = stats.final_scores(runs.assign(budget=budget), KEYS[:-1] + ["budget"])
-        for key, part in scores.groupby(KEYS[:-1] + ["budget"], sort=True):
-            rows.append(_row(dict(zip(KEYS, key)), part.sort_values("seed")))
-    for key, part in refs.groupby(["algorithm", "scale", "obstacles"], sort=True):
-        rows.append(
-            _row(
-                {**dict(zip(KEYS[:3], key)), "variant": "reference", "env_steps": 0},
-                part.sort_values("seed").rename(columns={"win_rate": "score"}),
-            )
-        )
-    return pd.DataFrame(rows, columns=KEYS + ["seeds", "per_seed", "mean", "ci95_low", "ci95_high"])
+        learners = learner_rates(runs.assign(budget=budget), KEYS[:-1] + ["budget"])
+    references = reference_rates(refs, KEYS[:3]).assign(variant="reference", env_steps=0)
+    rows = learners.rename(columns={"budget": "env_steps"}).to_dict("records") + references.to_dict("records")
+    return pd.DataFrame(rows, columns=KEYS + RATE_COLUMNS)
 
 
 def check_against(results: Path, published: Path, keys: Iterable[str] | None = None) -> pd.DataFrame:
@@ -182,12 +176,6 @@ def check_summary(report: pd.DataFrame, published: Path) -> str:
             f"{r.variant} seed {r.seed} ({r.run_key}): {r.detail}"
         )
     return "\n".join(lines) + "\n"
-
-
-def _row(labels: dict, part: pd.DataFrame) -> dict:
-    mean, low, high, n = stats.t_interval(part["score"].to_numpy())
-    per_seed = " / ".join(f"{s}:{v:.2f}" for s, v in zip(part["seed"], part["score"]))
-    return {**labels, "seeds": n, "per_seed": per_seed, "mean": mean, "ci95_low": low, "ci95_high": high}
 
 
 def to_markdown(df: pd.DataFrame) -> str:

@@ -9,7 +9,7 @@ taken from episodes other than the ones the published win rate comes from.
 Their command (`pipeline.cli.tables.publish_table`) writes the table over the finished runs of
 a profile's graph to results/tables/<name>.csv and .md. With `--merge` the published rows of
 runs the cache does not hold are kept (`merge_published`: the paper profile is published a
-part at a time, from caches that do not outlive a session: README, "Reproduce the paper").
+part at a time, from caches that do not outlive a session: docs/pipeline.md).
 """
 
 from __future__ import annotations

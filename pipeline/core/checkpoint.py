@@ -9,12 +9,16 @@ Replay rows go to separate chunk files (`.npz` of plain arrays, read with
 `allow_pickle=False`), each written once, when its rows are new, and named with its SHA-256
 and size in the checkpoint that refers to it; so a checkpoint writes only what changed.
 
+`dump_dataclass`/`restore_dataclass` turn a simulator's state dataclasses into such contents
+and back.
+
 Writes go to a temporary file in the same folder, are fsync'ed, and are renamed onto the
 target with `os.replace`, so a reader sees the old file or the new one, never a part.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import io
 import os
@@ -103,3 +107,24 @@ def to_tensors(arrays: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
 
 def to_arrays(tensors: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
     return {k: v.numpy() for k, v in tensors.items()}
+
+
+def dump_dataclass(obj: Any) -> Any:
+    """A (nested) dataclass of numpy arrays and plain scalars -> nested dict of tensors/scalars."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: dump_dataclass(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, (bool, int, float, str, np.generic)):
+        return obj.item() if isinstance(obj, np.generic) else obj
+    if isinstance(obj, np.ndarray):
+        return torch.from_numpy(np.array(obj))
+    raise TypeError(f"cannot checkpoint a {type(obj).__name__} field")
+
+
+def restore_dataclass(template: Any, d: Any) -> Any:
+    """Inverse of `dump_dataclass`, using `template`'s (nested) dataclass types."""
+    if dataclasses.is_dataclass(template) and not isinstance(template, type):
+        fields = dataclasses.fields(template)
+        return type(template)(**{f.name: restore_dataclass(getattr(template, f.name), d[f.name]) for f in fields})
+    if isinstance(template, np.ndarray):
+        return d.numpy()
+    return type(template)(d)

@@ -403,6 +403,16 @@ def set_path(d: dict, key: str, value: Any, create: bool = True) -> bool:
     return True
 
 
+def has_path(d: Mapping[str, Any], key: str) -> bool:
+    """Whether the dotted key "a.b" names an entry `d[a][b]` (of any value)."""
+    node: Any = d
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return False
+        node = node[part]
+    return True
+
+
 def dotted(values: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
     """Nested mappings as dotted keys: {"env": {"dt": 2}} -> {"env.dt": 2}."""
     out: dict[str, Any] = {}

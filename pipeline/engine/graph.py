@@ -32,9 +32,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Iterable, TextIO
 
+from pipeline.core.fields import has_path
 from pipeline.engine import cache, walltime
 from pipeline.engine.executors import Executor, make_executor
-from pipeline.engine.profiles import BUDGET_KEYS, Profile, has_path
+from pipeline.engine.profiles import BUDGET_KEYS, Profile
 from pipeline.engine.progress import Progress
 from pipeline.engine.spec import RunSpec, Stage, StageContext, resolve
 from pipeline.engine.worker import Job, RunResult

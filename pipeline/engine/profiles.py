@@ -10,7 +10,8 @@ every key its run function reads, then calls `profile.apply(base)`:
     2. every `--set KEY=VALUE` override whose KEY is in the config takes VALUE
        (KEY may be dotted, `learner.lr_actor`, to reach into a nested dict).
 
-Keys are replaced, never added. `profile.seeds` is the list of seeds a grid spans.
+Keys are replaced, never added (`pipeline.core.fields.apply_overrides` on a plain dict); a
+config instance as `base` stands for its `to_dict()` less its seed. `profile.seeds` is the list of seeds a grid spans.
 An unknown profile, budget key or override key is a ValueError that names it; the graph
 checks override keys against every run's config before anything is written.
 """
@@ -21,7 +22,7 @@ import copy
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-from pipeline.core.fields import parse_set
+from pipeline.core.fields import Config, apply_overrides, has_path, parse_set
 
 # budget key -> what it means (every profile sets every key)
 BUDGET_KEYS: dict[str, str] = {
@@ -110,8 +111,12 @@ class Profile:
         """The overrides that are not budget keys (those went into `budget`)."""
         return {k: v for k, v in self.overrides.items() if k not in BUDGET_KEYS}
 
-    def apply(self, base: Mapping[str, Any], **aliases: str) -> dict[str, Any]:
-        """`base` with its budget keys and the overrides it names replaced (module docstring)."""
+    def apply(self, base: Mapping[str, Any] | Config, **aliases: str) -> dict[str, Any]:
+        """`base` with its budget keys and the overrides it names replaced (module docstring),
+        by `apply_overrides` on a copy. A config instance stands for its `to_dict()` less
+        its `seed`: a run's seed is its spec's, never its config's."""
+        if isinstance(base, Config):
+            base = {k: v for k, v in base.to_dict().items() if k != "seed"}
         for config_key, budget_key in aliases.items():
             if budget_key not in self.budget:
                 raise ValueError(
@@ -120,40 +125,14 @@ class Profile:
                 )
             if not has_path(base, config_key):
                 raise ValueError(f"apply({config_key}={budget_key!r}): the base config has no key {config_key!r}")
-        config = copy.deepcopy(dict(base))
-        for key in config:
-            budget_key = aliases.get(key, key)
-            if budget_key in self.budget and budget_key != "seeds":
-                config[key] = self.budget[budget_key]
-        for dotted, budget_key in aliases.items():
-            if "." in dotted:
-                _set_path(config, dotted, self.budget[budget_key])
-        for dotted, value in self.config_overrides.items():
-            _set_path(config, dotted, value)
-        return config
-
-
-def _set_path(config: dict, dotted: str, value: Any) -> bool:
-    """Set `config[a][b]` for "a.b" when that path exists; report whether it did."""
-    *parents, last = dotted.split(".")
-    node: Any = config
-    for part in parents:
-        if not isinstance(node, dict) or part not in node:
-            return False
-        node = node[part]
-    if not isinstance(node, dict) or last not in node:
-        return False
-    node[last] = copy.deepcopy(value)
-    return True
-
-
-def has_path(config: Mapping[str, Any], dotted: str) -> bool:
-    node: Any = config
-    for part in dotted.split("."):
-        if not isinstance(node, Mapping) or part not in node:
-            return False
-        node = node[part]
-    return True
+        changes = {}
+        for key in base:
+            name = aliases.get(key, key)
+            if name in self.budget and name != "seeds":
+                changes[key] = self.budget[name]
+        changes.update({key: self.budget[name] for key, name in aliases.items() if "." in key})
+        # the overrides come last, so they win over the budget; copied, as configs must not share them
+        return apply_overrides(dict(base), {**changes, **copy.deepcopy(self.config_overrides)})
 
 
 def get_profile(

@@ -1,6 +1,6 @@
 """The scenario's numbers, with their units (DESIGN.md section 3; paper section 3.1, 5.1).
 
-Values the paper does not give are marked [ours] and listed in the README's deviations table.
+Values the paper does not give are marked [ours] and listed in docs/deviations.md.
 Each field declares its physically meaningful range beside its default (`bounded(...)`, wide
 enough for 1000 vs 1000 UAVs, arenas up to 2,000 km across, steps up to 10 s), checked on
 construction with the cross-field rules below; a bad field raises `ConfigError` naming it.

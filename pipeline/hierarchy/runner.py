@@ -147,16 +147,18 @@ class MacroBatch:
 
     @property
     def state(self) -> SwarmState:
-        return self.sim.state
+        state = self.sim.state
+        assert state is not None, "MacroBatch used before reset"
+        return state
 
     def reset(self) -> MacroView:
         """Every arena at its episode 0."""
-        self.view = self._view(self.sim.reset(), self.sim.state)
+        self.view = self._view(self.sim.reset(), self.state)
         return self.view
 
     def observe(self) -> MacroView:
         """The view of the current state, e.g. after `self.sim.state` was replaced by hand."""
-        self.view = self._view(red_view(self.cfg, self.sim.state), self.sim.state)
+        self.view = self._view(red_view(self.cfg, self.state), self.state)
         return self.view
 
     def _view(self, red: RedView, state: SwarmState) -> MacroView:
@@ -185,11 +187,11 @@ class MacroBatch:
         steps = np.zeros(e, np.int32)
         done = np.zeros(e, bool)
         truncated = np.zeros(e, bool)
-        state = self.sim.state
+        state = self.state
         running = self.timing.running(macro, state)
         targets = macro_targets(cfg, state)
         x = intrinsic_observation(cfg, state, running, targets)
-        out = None
+        out: StepOut | None = None
         for k in range(self.timing.interval):
             active = ~episode_over(cfg, state)
             if k and not active.any():
@@ -198,7 +200,7 @@ class MacroBatch:
             actions = np.asarray(low_level(cfg, state, running, targets, x, low))
             self._check_subset(running, actions)
             out = self.sim.step(actions, observe=False)  # the view is needed only at the end
-            after = self.sim.state
+            after = self.state
             r_int = intrinsic_reward(
                 cfg,
                 state,
@@ -240,11 +242,12 @@ class MacroBatch:
             changed = (new_running != running).any()
             running = new_running
             x = intrinsic_observation(cfg, state, running, targets) if changed else x_after
+        assert out is not None  # the interval's first step always runs (interval >= 1)
 
         final = self._view(red_view(cfg, state), state)
         view = final
         if self.autoreset and done.any():
-            view = self._view(self.sim.reset(done), self.sim.state)
+            view = self._view(self.sim.reset(done), self.state)
         self.view = view
         return MacroStepOut(
             view=view,
@@ -302,6 +305,7 @@ class MacroTiming:
         ok = np.take_along_axis(mask, chosen[..., None], 2)[..., 0] > 0
         macro = np.where(ok, chosen, CRUISE)
         if due is not None:
+            assert held is not None, "`due` needs the `held` macros"
             macro = np.where(due[:, None], macro, held)
         return macro, ~ok
 
@@ -345,16 +349,19 @@ class MacroTeam:
     def running(self, state: SwarmState) -> np.ndarray:
         """The macros running in `state` [E, n], deciding in the arenas where it is time to."""
         clock = np.stack([state.episode, state.t.astype(state.episode.dtype)])
-        seen = self._clock is not None and self._clock.shape == clock.shape
-        if seen and np.array_equal(clock, self._clock):
+        # the last call's clock, where it was over the same arenas
+        last = self._clock if self._clock is not None and self._clock.shape == clock.shape else None
+        if last is not None and np.array_equal(clock, last):
+            assert self._running is not None  # set together with `_clock`
             return self._running
-        if not seen:
+        if last is None:
             self.macro = np.full((clock.shape[1], self.cfg.n_per_team), CRUISE, np.int64)
-        due = self.timing.due(state) & ((clock != self._clock).any(0) if seen else True)
+        due = self.timing.due(state) & ((clock != last).any(0) if last is not None else True)
         if due.any():
             mask = macro_mask(self.cfg, state)
             chosen = np.asarray(self.macro_policy(self.cfg, state, mask), np.int64)
             self.macro, _ = self.timing.decide(chosen, mask, held=self.macro, due=due)
+        assert self.macro is not None  # set above when `last` is None, by an earlier call otherwise
         self._clock, self._running = clock, self.timing.running(self.macro, state)
         return self._running
 

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Callable, Iterator, Sequence
 
 import numpy as np
+import numpy.typing as npt
 import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
@@ -379,7 +380,7 @@ def episode_blueprint(cfg: SwarmConfig, recording_id: str):
     logs = rrb.Tabs(events, labels, config, active_tab=0, name="log")
     side = rrb.Vertical(outcome, alive, logs, row_shares=[1.2, 1.3, 2.0], name="summary")
     root = rrb.Horizontal(arena, side, column_shares=[2.0, 1.0], name="episode")
-    parts = {
+    parts: dict[str, rrb.View | rrb.Container] = {
         "arena": arena,
         "outcome": outcome,
         "alive": alive,
@@ -445,7 +446,7 @@ def _steps(count: int, start: int = 0):
     return [rr.TimeColumn(STEP, sequence=np.arange(start, start + count))]
 
 
-def _screen(xy: np.ndarray) -> np.ndarray:
+def _screen(xy: npt.ArrayLike) -> np.ndarray:
     """Arena (y up) to Rerun's 2D view, which draws y down and cannot be told otherwise
     (rerun issue #1387): flip y, so left turns look like left turns."""
     return np.asarray(xy, np.float64) * np.array([1.0, -1.0])
@@ -569,22 +570,20 @@ def _point_labels(trace: EpisodeTrace, team: str) -> list[str]:
 def _send_events(rec, trace: EpisodeTrace) -> None:
     """Kills and crashes as markers at the victims' positions and as one text line each,
     followed by the outcome line."""
-    lines = []  # (step, level, text)
+    lines: list[tuple[int, str, str]] = []  # (step, level, text)
     for kind, path, mask in (("kill", KILLS, trace.shot_down), ("crash", CRASHES, trace.crashed)):
         rows, victims = np.nonzero(mask)  # sorted by step
         if len(rows):
+            events = list(zip(rows.tolist(), victims.tolist()))
             _send_markers(
                 rec,
                 trace,
                 path,
                 rows + 1,
                 victims,
-                [_event_text(trace, kind, k, m, short=True) for k, m in zip(rows, victims)],
+                [_event_text(trace, kind, k, m, short=True) for k, m in events],
             )
-            lines += [
-                (k + 1, "WARN" if m < trace.n else "INFO", _event_text(trace, kind, k, m))
-                for k, m in zip(rows, victims)
-            ]
+            lines += [(k + 1, "WARN" if m < trace.n else "INFO", _event_text(trace, kind, k, m)) for k, m in events]
     lines.append((trace.length, "INFO", _outcome_text(trace)))
     lines.sort(key=lambda line: line[0])
     rec.send_columns(
@@ -620,7 +619,7 @@ def _event_text(trace: EpisodeTrace, kind: str, row: int, victim: int, short: bo
     step, name = row + 1, trace.uav_name(victim)
     if kind == "crash":
         return f"{name} crashed t={step}" if short else f"step {step}: {name} crashed into an obstacle"
-    by = ", ".join(trace.uav_name(s) for s in np.flatnonzero(trace.target[row] == victim)) or "?"
+    by = ", ".join(trace.uav_name(s) for s in np.flatnonzero(trace.target[row] == victim).tolist()) or "?"
     return f"{name} shot by {by} t={step}" if short else f"step {step}: {by} shot down {name}"
 
 

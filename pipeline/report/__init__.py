@@ -9,7 +9,9 @@ them back (`python -m pipeline figures`, `pipeline/cli/figures.py`).
   probability of improvement with stratified bootstrap intervals;
 - `figures`: Fig. 3-9 (PNG + CSV of the plotted numbers);
 - `recording`: the Fig. 4 episode read back from its .rrd file;
-- `table1`: Table 1 beside the paper's numbers, and the aggregate across tasks.
+- `table1`: Table 1 beside the paper's numbers, and the aggregate across tasks;
+- `markdown`, `blocks`: the generated tables of results/REPORT.md, results/TABLES.md and the
+  README (`markdown` rewrites the marked blocks, `blocks` builds each table).
 """
 
 from pipeline.report.table import (

@@ -181,68 +181,74 @@ def curve_figure(
     subset = runs[runs["obstacles"] == obstacles]
     scales = sorted(set(SCALES) | set(int(s) for s in subset["scale"].unique()))
     levels = _reference_levels(refs, obstacles)
+    setting = "with obstacles" if obstacles else "without obstacles"
     fig, axes = _figure(len(scales))
     rows, drawn = [], set()
-    setting = "with obstacles" if obstacles else "without obstacles"
     for ax, scale in zip(axes, scales):
         here = subset[subset["scale"] == scale]
-        xmax = 0
-        for s in series:
-            c = stats.curves(s.select(here), [])
-            if c.empty:
-                continue
-            drawn.add(s.label)
-            x = c["env_steps"].to_numpy(float)
-            xmax = max(xmax, x.max())
-            ax.plot(x, c["mean"], color=s.color, linewidth=1.4, label=s.label, zorder=3)
-            ax.fill_between(
-                x,
-                c["ci_low"].to_numpy(float),
-                c["ci_high"].to_numpy(float),
-                color=s.color,
-                alpha=0.2,
-                linewidth=0,
-                zorder=2,
-            )
-            for r in c.itertuples(index=False):
-                rows.append(
-                    {
-                        "algorithm": s.algorithm,
-                        "variant": s.variant,
-                        "scale": scale,
-                        "env_steps": r.env_steps,
-                        "mean": r.mean,
-                        "ci_low": r.ci_low,
-                        "ci_high": r.ci_high,
-                        "seeds": r.seeds,
-                    }
-                )
-        for r in levels[levels["scale"] == scale].itertuples(index=False):
-            label, color = REFERENCES[r.algorithm]
-            ax.axhline(r.mean, color=color, linestyle="--", linewidth=1.0, label=label, zorder=2.5)
-            rows.append(
-                {
-                    "algorithm": r.algorithm,
-                    "variant": "",
-                    "scale": scale,
-                    "env_steps": pd.NA,
-                    "mean": r.mean,
-                    "ci_low": r.ci_low,
-                    "ci_high": r.ci_high,
-                    "seeds": r.seeds,
-                }
-            )
-        if xmax == 0:
-            _no_data(ax, f"no {scale}v{scale} runs {setting} yet")
-            ax.set_xticks([])
-        ax.set_xlim(0, xmax if xmax > 0 else 1)
-        ax.set_ylim(0, 1)
-        ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
-        ax.set_title(f"{scale} vs. {scale}", fontsize=10)
-        ax.set_xlabel("environment steps", fontsize=9)
-        ax.tick_params(labelsize=8)
-        ax.grid(True, color="0.9", linewidth=0.6)
+        panel_rows, panel_drawn = _curve_panel(ax, scale, here, series, levels[levels["scale"] == scale], setting)
+        rows += panel_rows
+        drawn |= panel_drawn
     axes[0].set_ylabel("win rate", fontsize=9)
+    _curve_legend(fig, series, drawn, levels)
+    fig.suptitle(title, fontsize=11)
+    return fig, _curve_table(rows, variant_csv), _absent_warnings(name, setting, series, drawn)
+
+
+def _curve_panel(
+    ax, scale: int, here: pd.DataFrame, series: list[Series], levels: pd.DataFrame, setting: str
+) -> tuple[list[dict], set[str]]:
+    """One scale's panel: each series' mean curve and band, then the reference lines at their
+    levels; returns its CSV rows and the labels of the series it drew."""
+    rows, drawn, xmax = [], set(), 0
+    for s in series:
+        c = stats.curves(s.select(here), [])
+        if c.empty:
+            continue
+        drawn.add(s.label)
+        x = c["env_steps"].to_numpy(float)
+        xmax = max(xmax, x.max())
+        ax.plot(x, c["mean"], color=s.color, linewidth=1.4, label=s.label, zorder=3)
+        low, high = c["ci_low"].to_numpy(float), c["ci_high"].to_numpy(float)
+        ax.fill_between(x, low, high, color=s.color, alpha=0.2, linewidth=0, zorder=2)
+        rows += [_csv_row(s.algorithm, s.variant, scale, r.env_steps, r) for r in c.itertuples(index=False)]
+    for r in levels.itertuples(index=False):
+        label, color = REFERENCES[r.algorithm]
+        ax.axhline(r.mean, color=color, linestyle="--", linewidth=1.0, label=label, zorder=2.5)
+        rows.append(_csv_row(r.algorithm, "", scale, pd.NA, r))
+    _style_panel(ax, scale, xmax, setting)
+    return rows, drawn
+
+
+def _csv_row(algorithm: str, variant: str, scale: int, env_steps, r) -> dict:
+    """A plotted number: a curve's point (or a reference level, without env steps) and its band."""
+    return {
+        "algorithm": algorithm,
+        "variant": variant,
+        "scale": scale,
+        "env_steps": env_steps,
+        "mean": r.mean,
+        "ci_low": r.ci_low,
+        "ci_high": r.ci_high,
+        "seeds": r.seeds,
+    }
+
+
+def _style_panel(ax, scale: int, xmax: float, setting: str) -> None:
+    if xmax == 0:
+        _no_data(ax, f"no {scale}v{scale} runs {setting} yet")
+        ax.set_xticks([])
+    ax.set_xlim(0, xmax if xmax > 0 else 1)
+    ax.set_ylim(0, 1)
+    ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
+    ax.set_title(f"{scale} vs. {scale}", fontsize=10)
+    ax.set_xlabel("environment steps", fontsize=9)
+    ax.tick_params(labelsize=8)
+    ax.grid(True, color="0.9", linewidth=0.6)
+
+
+def _curve_legend(fig: Figure, series: list[Series], drawn: set[str], levels: pd.DataFrame) -> None:
+    """Every series (marked "(no runs)" where no panel drew it), then the reference policies."""
     handles = [Line2D([], [], color=s.color, linewidth=1.6) for s in series]
     labels = [s.label if s.label in drawn else f"{s.label} (no runs)" for s in series]
     for algo in sorted(set(levels["algorithm"])):
@@ -250,22 +256,21 @@ def curve_figure(
         handles.append(Line2D([], [], color=color, linestyle="--", linewidth=1.0))
         labels.append(label)
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=8, frameon=False)
-    fig.suptitle(title, fontsize=11)
+
+
+def _curve_table(rows: list[dict], variant_csv: bool) -> pd.DataFrame:
     table = pd.DataFrame(rows, columns=VARIANT_CSV)
     table["env_steps"] = table["env_steps"].astype("Int64")
     table["seeds"] = table["seeds"].astype("Int64")
-    if not variant_csv:
-        table = table[CURVE_CSV]
+    return table if variant_csv else table[CURVE_CSV]
+
+
+def _absent_warnings(name: str, setting: str, series: list[Series], drawn: set[str]) -> list[str]:
     absent = [s.label for s in series if s.label not in drawn]
-    warnings = (
-        [
-            f"{name}: no runs {setting} for {', '.join(absent)} in runs.parquet"
-            + ("; the figure says so" if len(absent) == len(series) else "; the figure leaves them out")
-        ]
-        if absent
-        else []
-    )
-    return fig, table, warnings
+    if not absent:
+        return []
+    told = "the figure says so" if len(absent) == len(series) else "the figure leaves them out"
+    return [f"{name}: no runs {setting} for {', '.join(absent)} in runs.parquet; {told}"]
 
 
 # ---- arena figures -----------------------------------------------------------------------
@@ -398,6 +403,22 @@ def fig5(seed: int = FIG5_SEED) -> tuple[Figure, pd.DataFrame, list[str]]:
 # ---- all of them -------------------------------------------------------------------------
 
 
+def _curve_specs(runs: pd.DataFrame) -> dict[str, tuple[str, bool, list[Series], bool]]:
+    """The win-rate figures: name -> (title, with obstacles, series, CSV with a variant column)."""
+    return {
+        "fig3": ("Fig. 3: win rate vs. environment steps, no obstacles", False, fig3_series(), False),
+        "fig6": ("Fig. 6: win rate vs. environment steps, with obstacles", True, fig3_series(), False),
+        "fig7": ("Fig. 7: action masking and death masking (h-MADDPG, no obstacles)", False, fig7_series(), True),
+        "fig8": (
+            "Fig. 8: agent-specific global state vs. concatenated observations (h-MADDPG, no obstacles)",
+            False,
+            fig8_series(),
+            True,
+        ),
+        "fig9": ("Fig. 9: macro action interval n (h-MADDPG, no obstacles)", False, fig9_series(runs), True),
+    }
+
+
 def build_figures(
     runs: pd.DataFrame,
     refs: pd.DataFrame | None,
@@ -418,74 +439,34 @@ def build_figures(
         built.paths.append(write_csv(out_dir / f"{name}.csv", table))
         built.warnings.extend(warnings)
 
-    save(
-        "fig3",
-        curve_figure(
-            "fig3",
-            "Fig. 3: win rate vs. environment steps, no obstacles",
-            runs,
-            refs,
-            False,
-            fig3_series(),
-            variant_csv=False,
-        ),
-    )
-    if fig4_recording is None and results is not None:
-        fig4_recording = find_fig4_recording(results, runs)
-    episode = None
-    if fig4_recording is not None:
-        try:
-            episode = read_episode(fig4_recording)
-        except Exception as err:  # a damaged recording costs Fig. 4 its panels, not the report
-            built.warnings.append(f"fig4: cannot read {fig4_recording} ({type(err).__name__}: {err})")
-    save("fig4", fig4(episode, str(fig4_recording or "")))
+    curves = _curve_specs(runs)
+
+    def save_curve(name: str) -> None:
+        title, obstacles, series, variant_csv = curves[name]
+        save(name, curve_figure(name, title, runs, refs, obstacles, series, variant_csv))
+
+    save_curve("fig3")
+    save("fig4", _fig4_from(runs, results, fig4_recording, built.warnings))
     save("fig5", fig5())
-    save(
-        "fig6",
-        curve_figure(
-            "fig6",
-            "Fig. 6: win rate vs. environment steps, with obstacles",
-            runs,
-            refs,
-            True,
-            fig3_series(),
-            variant_csv=False,
-        ),
-    )
-    save(
-        "fig7",
-        curve_figure(
-            "fig7",
-            "Fig. 7: action masking and death masking (h-MADDPG, no obstacles)",
-            runs,
-            refs,
-            False,
-            fig7_series(),
-            variant_csv=True,
-        ),
-    )
-    save(
-        "fig8",
-        curve_figure(
-            "fig8",
-            "Fig. 8: agent-specific global state vs. concatenated observations (h-MADDPG, no obstacles)",
-            runs,
-            refs,
-            False,
-            fig8_series(),
-            variant_csv=True,
-        ),
-    )
-    save(
-        "fig9",
-        curve_figure(
-            "fig9",
-            "Fig. 9: macro action interval n (h-MADDPG, no obstacles)",
-            runs,
-            refs,
-            False,
-            fig9_series(runs),
-            variant_csv=True,
-        ),
-    )
+    for name in ("fig6", "fig7", "fig8", "fig9"):
+        save_curve(name)
     return built
+
+
+def _fig4_from(
+    runs: pd.DataFrame,
+    results: str | os.PathLike | None,
+    recording: str | os.PathLike | None,
+    warnings: list[str],
+) -> tuple[Figure, pd.DataFrame, list[str]]:
+    """Fig. 4 from `recording`, or from the one recording.py finds under `results`; one that
+    cannot be read adds a line to `warnings`."""
+    if recording is None and results is not None:
+        recording = find_fig4_recording(results, runs)
+    episode = None
+    if recording is not None:
+        try:
+            episode = read_episode(recording)
+        except Exception as err:  # a damaged recording costs Fig. 4 its panels, not the report
+            warnings.append(f"fig4: cannot read {recording} ({type(err).__name__}: {err})")
+    return fig4(episode, str(recording or ""))

@@ -59,7 +59,7 @@ def moving_average(values: Sequence[float], window: int = WINDOW) -> np.ndarray:
 
 
 def t_interval(
-    values: Sequence[float], confidence: float = CONFIDENCE, bounds: Bounds = RATE_BOUNDS
+    values: Sequence[float] | np.ndarray, confidence: float = CONFIDENCE, bounds: Bounds = RATE_BOUNDS
 ) -> tuple[float, float, float, int]:
     """(mean, low, high, n) of the Student-t interval of the mean; n = 1 -> low = high = mean;
     n = 0 -> NaNs."""

@@ -6,9 +6,11 @@ order; exactly the columns
 
     scale, obstacles, algorithm, win_rate_mean, ci95_low, ci95_high, seeds, paper_win_rate
 
-Learners: the final win rate of variant "default" (`stats.final_rates`: per seed the mean of
-its last 3 evaluations, mean over seeds, Student-t 95% interval clipped to [0, 1]). References:
-the mean over reference seeds of their win rate with the same interval. Rates are fractions;
+Learners: the final win rate of variant "default" (`learner_rates`: per seed the mean of its
+last 3 evaluations, mean over seeds, Student-t 95% interval clipped to [0, 1]). References:
+the mean over reference seeds of their win rate with the same interval (`reference_rates`).
+The same rates, per variant and budget, make the `finals` command's table
+(`pipeline.analysis.finals`). Rates are fractions;
 win_rate_mean and the interval are empty and seeds 0 where there are no runs; paper_win_rate
 is empty where the paper gives no number (every obstacle row, the references).
 
@@ -23,7 +25,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import NamedTuple
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -67,32 +69,46 @@ AGGREGATE_COLUMNS = ["setting", "metric", "algorithm", "baseline", "value", "ci9
 SETTINGS = {"no_obstacles": (False,), "obstacles": (True,), "all": (False, True)}
 
 
-class _Rate(NamedTuple):
-    mean: float
-    ci_low: float
-    ci_high: float
-    seeds: int
+RATE_COLUMNS = ["seeds", "per_seed", "mean", "ci95_low", "ci95_high"]
+_NO_RUNS = SimpleNamespace(mean=np.nan, ci95_low=np.nan, ci95_high=np.nan, seeds=0)
 
 
-_NO_RUNS = _Rate(np.nan, np.nan, np.nan, 0)
+def learner_rates(runs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """keys + RATE_COLUMNS, one row per configuration (a group of `keys`, in order): a seed's
+    final rate is the mean of its last 3 evaluations (`stats.final_scores`)."""
+    return _rates(stats.final_scores(runs, keys), keys)
+
+
+def reference_rates(refs: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """`learner_rates` of the references, whose seeds have one evaluation each."""
+    return _rates(refs.rename(columns={"win_rate": "score"}), keys)
+
+
+def _rates(scores: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """The seeds' scores of each configuration ("seed:score" in seed order), their mean and
+    its Student-t 95% interval (`stats.t_interval`)."""
+    rows = []
+    for key, part in scores.groupby(keys, sort=True):
+        part = part.sort_values("seed")
+        mean, low, high, n = stats.t_interval(part["score"].to_numpy())
+        per_seed = " / ".join(f"{s}:{v:.2f}" for s, v in zip(part["seed"], part["score"]))
+        rows.append(
+            {**dict(zip(keys, key)), "seeds": n, "per_seed": per_seed, "mean": mean, "ci95_low": low, "ci95_high": high}
+        )
+    return pd.DataFrame(rows, columns=keys + RATE_COLUMNS)
 
 
 def table1(runs: pd.DataFrame, refs: pd.DataFrame | None) -> pd.DataFrame:
     """The Table 1 frame (module docstring)."""
     keys = ["algorithm", "scale", "obstacles"]
-    found = {
-        (r.algorithm, int(r.scale), bool(r.obstacles)): r
-        for r in stats.final_rates(runs[runs["variant"] == "default"], keys).itertuples(index=False)
-    }
+    rates = [learner_rates(runs[runs["variant"] == "default"], keys)]
     if refs is not None:
-        found.update(
-            {
-                (a, int(s), bool(o)): _Rate(*stats.t_interval(p["win_rate"].to_numpy()))
-                for (a, s, o), p in refs.groupby(keys, sort=True)
-            }
-        )
-    scales = set(SCALES) | {int(s) for s in runs["scale"]}
-    scales = sorted(scales | ({int(s) for s in refs["scale"]} if refs is not None else set()))
+        rates.append(reference_rates(refs, keys))
+    found = {
+        (r.algorithm, int(r.scale), bool(r.obstacles)): r for frame in rates for r in frame.itertuples(index=False)
+    }
+    seen = {int(s) for s in runs["scale"]} | ({int(s) for s in refs["scale"]} if refs is not None else set())
+    scales = sorted(set(SCALES) | seen)
     rows = []
     for obstacles in (False, True):
         for scale in scales:
@@ -104,8 +120,8 @@ def table1(runs: pd.DataFrame, refs: pd.DataFrame | None) -> pd.DataFrame:
                         "obstacles": obstacles,
                         "algorithm": algo,
                         "win_rate_mean": r.mean,
-                        "ci95_low": r.ci_low,
-                        "ci95_high": r.ci_high,
+                        "ci95_low": r.ci95_low,
+                        "ci95_high": r.ci95_high,
                         "seeds": int(r.seeds),
                         "paper_win_rate": PAPER_WIN_RATES.get((scale, obstacles, algo), np.nan),
                     }

@@ -27,17 +27,16 @@ policy the final recording flies (the hierarchy's labels each red UAV with its r
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
-import torch
 
 from pipeline.agents import LEARNERS
 from pipeline.agents.base import DDPGLearner
 from pipeline.agents.buffer import ReplayBuffer
-from pipeline.agents.hmaddpg import high_view, interval_reward
+from pipeline.agents.hmaddpg import HierarchyConfig, high_view, interval_reward
+from pipeline.core.checkpoint import dump_dataclass, restore_dataclass
 from pipeline.env import RedView, SwarmBatch
 from pipeline.env.observe import red_view
 from pipeline.env.rollout import play
@@ -77,6 +76,7 @@ class PrimitiveCollector:
         actions = learner.act(self.view, explore=True)
         out = self.sim.step(actions)
         buffer.add(self.view, actions, out.reward, out.done)
+        assert out.view is not None  # the step observed (its default)
         self.view = out.view
         return Collected(self.cfg.num_envs, out.done, out.outcome)
 
@@ -107,12 +107,12 @@ class PrimitiveCollector:
         return policy, None
 
     def state_dict(self) -> dict:
-        return {"sim": _dump(self.sim.state), "view": _dump(self.view)}
+        return {"sim": dump_dataclass(self.sim.state), "view": dump_dataclass(self.view)}
 
     def load_state_dict(self, d: dict) -> None:
         """Put a checkpoint's simulator state and view back."""
-        self.sim.state = _restore(self.sim.state, d["sim"])
-        self.view = _restore(self.view, d["view"])
+        self.sim.state = restore_dataclass(self.sim.state, d["sim"])
+        self.view = restore_dataclass(self.view, d["view"])
 
 
 class MacroCollector:
@@ -121,7 +121,7 @@ class MacroCollector:
     keeps_steps = True
 
     def __init__(self, cfg: TrainConfig, sim_seed: int):
-        self.cfg, self.hcfg = cfg, cfg.hierarchy
+        self.cfg, self.hcfg = cfg, _hierarchy(cfg)
         h = self.hcfg
         self.low_level = low_level_of(h.skills, h.obstacle_guard)
         self.sim = MacroBatch(
@@ -136,7 +136,7 @@ class MacroCollector:
 
     @staticmethod
     def learner_options(cfg: TrainConfig) -> dict:
-        return {"smdp_discount": cfg.hierarchy.smdp_discount}
+        return {"smdp_discount": _hierarchy(cfg).smdp_discount}
 
     def collect(self, learner: DDPGLearner, buffer: ReplayBuffer) -> Collected:
         """One macro interval of every arena (Algorithm 1 lines 6-14), one transition per arena."""
@@ -158,8 +158,7 @@ class MacroCollector:
     ) -> dict:
         """`policy` (macros) over the run's low level on its evaluation episodes, as
         `evaluate_macro` plays them."""
-        h = cfg.hierarchy
-        assert h is not None  # a macro learner's config always has one (TrainConfig)
+        h = _hierarchy(cfg)
         sim = macro_evaluation_batch(cfg.env, cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt)
         return play(sim, policy, on_step, on_decision=on_decision, low_level=low_level_of(h.skills, h.obstacle_guard))
 
@@ -167,7 +166,7 @@ class MacroCollector:
         h = self.hcfg
         return evaluate_macro(
             self.cfg.env,
-            lambda v: learner.act_macro(v, explore=False),
+            self.greedy(learner),
             self.low_level,
             self.cfg.eval_episodes,
             interval=h.interval,
@@ -189,11 +188,11 @@ class MacroCollector:
         return team.red_policy(), team.labels
 
     def state_dict(self) -> dict:
-        return {"sim": _dump(self.sim.state), "view": _dump(self.view)}
+        return {"sim": dump_dataclass(self.sim.state), "view": dump_dataclass(self.view)}
 
     def load_state_dict(self, d: dict) -> None:
-        self.sim.sim.state = _restore(self.sim.state, d["sim"])
-        self.view = self.sim.view = _restore(self.view, d["view"])
+        self.sim.sim.state = restore_dataclass(self.sim.state, d["sim"])
+        self.view = self.sim.view = restore_dataclass(self.view, d["view"])
 
 
 Collector = PrimitiveCollector | MacroCollector
@@ -207,28 +206,14 @@ def collector_for(algo: str) -> type[Collector]:
     return COLLECTORS[LEARNERS[algo].collector]
 
 
+def _hierarchy(cfg: TrainConfig) -> HierarchyConfig:
+    h = cfg.hierarchy
+    assert h is not None  # a macro learner's config always has one (TrainConfig.__post_init__)
+    return h
+
+
 def low_level_of(skills: str | None, obstacle_guard: bool = False):
     """The frozen low level: the skills file's networks, or the scripted controller for None;
     with `obstacle_guard`, under the scripted obstacle swerve (`HierarchyConfig.obstacle_guard`)."""
     low = scripted_low_level if skills is None else load_skills(skills)
     return with_obstacle_guard(low) if obstacle_guard else low
-
-
-def _dump(obj):
-    """A (nested) dataclass of numpy arrays and plain scalars -> nested dict of tensors/scalars."""
-    if dataclasses.is_dataclass(obj):
-        return {f.name: _dump(getattr(obj, f.name)) for f in fields(obj)}
-    if isinstance(obj, (bool, int, float, str, np.generic)):
-        return obj.item() if isinstance(obj, np.generic) else obj
-    if isinstance(obj, np.ndarray):
-        return torch.from_numpy(np.array(obj))
-    raise TypeError(f"cannot checkpoint a {type(obj).__name__} field")
-
-
-def _restore(template, d):
-    """Inverse of `_dump`, using `template`'s (nested) dataclass types."""
-    if dataclasses.is_dataclass(template):
-        return type(template)(**{f.name: _restore(getattr(template, f.name), d[f.name]) for f in fields(template)})
-    if isinstance(template, np.ndarray):
-        return d.numpy()
-    return type(template)(d)

@@ -59,6 +59,7 @@ from pipeline.hierarchy import (
     NUM_MACROS,
     SUBSETS,
     MacroBatch,
+    PrimitiveStep,
     random_policy,
     scripted_low_level,
 )
@@ -227,6 +228,10 @@ def pretrain(
         return _pretrain_claimed(cfg, out, progress, quality, on_progress)
 
 
+LOG_EVERY = 25_000
+"""Arena-steps between rows of pretrain.parquet (and its last row at the end)."""
+
+
 def _pretrain_claimed(
     cfg: PretrainConfig, out: Path, progress: bool, quality: bool, on_progress: Callable[[int], None] | None
 ) -> tuple[Path, pd.DataFrame | None]:
@@ -236,128 +241,189 @@ def _pretrain_claimed(
             return path, (pd.read_parquet(qpath) if quality else None)
     (out / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
     torch.set_num_threads(cfg.threads)
-    t0 = time.perf_counter()
-    learner = SkillLearner(cfg)
-    skills = Skills(learner.net)
-    replay = SkillReplay(cfg.buffer_per_macro)
-    g = np.random.default_rng([cfg.seed, 3])
-    env = cfg.env
-    sim = MacroBatch(
-        env,
-        num_envs=cfg.num_envs,
-        seed=pretrain_sim_seed(cfg.seed),
-        interval=cfg.interval,
-        reward_form=cfg.reward_form,
-        death_penalty=cfg.death_penalty,
-        fire_interrupt=cfg.fire_interrupt,
-    )
-    view = sim.reset()
-    draw = random_policy(salt=7)
-    n = env.n_per_team
-    counters = {"env_steps": 0, "credit": 0, "updates": 0}
-    log, window = [], {"loss": 0.0, "q": 0.0, "updates": 0, "r": np.zeros(NUM_MACROS), "count": np.zeros(NUM_MACROS)}
+    run = _Pretraining(cfg)
+    run.train(progress, on_progress)
+    pd.DataFrame(run.log).to_parquet(out / "pretrain.parquet", index=False)
+    run.freeze(path)
+    if not quality:
+        return path, None
+    table = quality_table(cfg, path)
+    table.to_parquet(qpath, index=False)
+    return path, table
 
-    def epsilon() -> float:
-        frac = min(counters["env_steps"] / max(cfg.eps_decay * cfg.steps, 1), 1.0)
+
+@dataclass
+class _LogWindow:
+    """What the next pretrain.parquet row averages: the updates since the last row and the
+    intrinsic rewards of the transitions stored since then, per macro."""
+
+    loss: float = 0.0
+    q: float = 0.0
+    updates: int = 0
+    r: np.ndarray = field(default_factory=lambda: np.zeros(NUM_MACROS))  # [5] summed intrinsic reward
+    count: np.ndarray = field(default_factory=lambda: np.zeros(NUM_MACROS))  # [5] transitions
+
+    def add_update(self, metrics: dict[str, float]) -> None:
+        self.loss += metrics["loss"]
+        self.q += metrics["q"]
+        self.updates += 1
+
+    def add_transitions(self, macro: np.ndarray, r: np.ndarray) -> None:
+        np.add.at(self.r, macro, r)
+        np.add.at(self.count, macro, 1)
+
+
+class _Pretraining:
+    """One pretraining in progress (module docstring): random macros over the skills being
+    learned, every live UAV's primitive transitions into its macro's replay ring, and double
+    DQN updates at `update_every` arena-steps once `learning_starts` have been collected."""
+
+    def __init__(self, cfg: PretrainConfig):
+        self.cfg, self.env = cfg, cfg.env
+        self.t0 = time.perf_counter()
+        self.learner = SkillLearner(cfg)
+        self.skills = Skills(self.learner.net)
+        self.replay = SkillReplay(cfg.buffer_per_macro)
+        self.g = np.random.default_rng([cfg.seed, 3])  # exploration, then replay sampling
+        self.sim = MacroBatch(
+            cfg.env,
+            num_envs=cfg.num_envs,
+            seed=pretrain_sim_seed(cfg.seed),
+            interval=cfg.interval,
+            reward_form=cfg.reward_form,
+            death_penalty=cfg.death_penalty,
+            fire_interrupt=cfg.fire_interrupt,
+        )
+        self.view = self.sim.reset()
+        self.draw = random_policy(salt=7)
+        self.env_steps = self.credit = self.updates = 0
+        self.log: list[dict] = []
+        self.window = _LogWindow()
+
+    def train(self, progress: bool, on_progress: Callable[[int], None] | None) -> None:
+        """Collect and learn for `cfg.steps` arena-steps, one macro interval at a time."""
+        cfg, n = self.cfg, self.env.n_per_team
+        bar = tqdm(
+            total=cfg.steps,
+            unit="step",
+            unit_scale=True,
+            disable=not progress,
+            dynamic_ncols=True,
+            desc=f"pretrain skills {n}v{n}",
+        )
+        next_log = LOG_EVERY
+        while self.env_steps < cfg.steps:
+            self.learn(self.collect())
+            bar.update(min(self.env_steps, cfg.steps) - bar.n)
+            if on_progress is not None:
+                on_progress(self.env_steps)
+            if self.env_steps >= next_log or self.env_steps >= cfg.steps:
+                next_log += LOG_EVERY
+                row = self.log_row()
+                bar.set_postfix(loss=f"{row['loss']:.3f}", eps=f"{row['epsilon']:.2f}")
+        bar.close()
+
+    def epsilon(self) -> float:
+        """The behaviour policy's epsilon now: linear from eps_start to eps_end over eps_decay of the steps."""
+        cfg = self.cfg
+        frac = min(self.env_steps / max(cfg.eps_decay * cfg.steps, 1), 1.0)
         return cfg.eps_start + frac * (cfg.eps_end - cfg.eps_start)
 
-    def low_level(*args):
-        return skills(*args, epsilon=epsilon(), explore_rng=g)
+    def collect(self) -> int:
+        """One interval of uniformly random macros flown by the epsilon-greedy skills, every
+        primitive step stored (`store`); returns the arena-steps it took."""
+        before, view = self.env_steps, self.view
+        macros = self.draw(self.env, view.swarm, view.macro_mask)
+        self.view = self.sim.step(macros, self.explore, on_step=self.store).view
+        return self.env_steps - before
 
-    def on_step(p) -> None:
+    def explore(self, cfg: SwarmConfig, state, macro, targets, intrinsic_obs, low_mask) -> np.ndarray:
+        """The low level while collecting (a `LowLevel`): the skills, epsilon-greedy inside the
+        low-level mask."""
+        return self.skills(
+            cfg, state, macro, targets, intrinsic_obs, low_mask, epsilon=self.epsilon(), explore_rng=self.g
+        )
+
+    def store(self, p: PrimitiveStep) -> None:
+        """Each live UAV's (x, macro, a, shaped r, x', low_mask', terminal) of one primitive step
+        into its macro's ring: terminal where the UAV died or its Chase reached the sector."""
+        env, n = self.env, self.env.n_per_team
         live = p.before.alive[:, :n] & p.active[:, None]
         after = p.out.transition.state
         reached = (p.macro == CHASE) & target_in_sector(env, after, p.targets.chase)
         terminal = (live & ~after.alive[:, :n]) | reached
         mask2 = SUBSETS[p.macro] & action_mask(env, after)
         m = p.macro[live]
-        r = p.intrinsic_reward[live]
-        replay.add(
+        self.replay.add(
             m,
             p.intrinsic_obs[live],
             p.actions[live],
-            shaped_reward(cfg, p, reached)[live],
+            shaped_reward(self.cfg, p, reached)[live],
             p.next_intrinsic_obs[live],
             mask2[live] > 0,
             terminal[live].astype(np.float32),
         )
-        np.add.at(window["r"], m, r)
-        np.add.at(window["count"], m, 1)
-        counters["env_steps"] += int(p.active.sum())
+        self.window.add_transitions(m, p.intrinsic_reward[live])
+        self.env_steps += int(p.active.sum())
 
-    bar = tqdm(
-        total=cfg.steps,
-        unit="step",
-        unit_scale=True,
-        disable=not progress,
-        dynamic_ncols=True,
-        desc=f"pretrain skills {n}v{n}",
-    )
-    next_log = 25_000
-    while counters["env_steps"] < cfg.steps:
-        before = counters["env_steps"]
-        view = sim.step(draw(env, view.swarm, view.macro_mask), low_level, on_step=on_step).view
-        due, counters["credit"] = updates_due(
-            counters["credit"],
-            counters["env_steps"] - before,
-            cfg.update_every,
-            started=counters["env_steps"] > cfg.learning_starts,
+    def learn(self, taken: int) -> None:
+        """The gradient updates `taken` new arena-steps pay for, then the acting copy refreshed."""
+        cfg = self.cfg
+        due, self.credit = updates_due(
+            self.credit, taken, cfg.update_every, started=self.env_steps > cfg.learning_starts
         )
         for _ in range(due):
-            metrics = learner.update(replay.sample(cfg.batch_per_macro, g))
-            counters["updates"] += 1
-            check_finite_metrics(metrics, counters["env_steps"], counters["updates"])
-            window["loss"] += metrics["loss"]
-            window["q"] += metrics["q"]
-            window["updates"] += 1
-        skills.refresh()
-        bar.update(min(counters["env_steps"], cfg.steps) - bar.n)
-        if on_progress is not None:
-            on_progress(counters["env_steps"])
-        if counters["env_steps"] >= next_log or counters["env_steps"] >= cfg.steps:
-            next_log += 25_000
-            u = max(window["updates"], 1)
-            row = {
-                "env_steps": counters["env_steps"],
-                "updates": counters["updates"],
-                "epsilon": epsilon(),
-                "loss": window["loss"] / u,
-                "q": window["q"] / u,
-                "wall_time_s": time.perf_counter() - t0,
-            }
-            row.update(
-                {f"r_int/{name}": window["r"][k] / max(window["count"][k], 1) for k, name in enumerate(MACRO_NAMES)}
+            metrics = self.learner.update(self.replay.sample(cfg.batch_per_macro, self.g))
+            self.updates += 1
+            check_finite_metrics(metrics, self.env_steps, self.updates)
+            self.window.add_update(metrics)
+        self.skills.refresh()
+
+    def log_row(self) -> dict:
+        """Close the log window into a pretrain.parquet row."""
+        w = self.window
+        u = max(w.updates, 1)
+        row = {
+            "env_steps": self.env_steps,
+            "updates": self.updates,
+            "epsilon": self.epsilon(),
+            "loss": w.loss / u,
+            "q": w.q / u,
+            "wall_time_s": time.perf_counter() - self.t0,
+        }
+        row.update({f"r_int/{name}": w.r[k] / max(w.count[k], 1) for k, name in enumerate(MACRO_NAMES)})
+        self.log.append(row)
+        self.window = _LogWindow()
+        return row
+
+    def freeze(self, path: Path) -> None:
+        """Write the learned networks, frozen, as the skills file `path`."""
+        check_finite_weights(self.learner.net.state_dict(), self.env_steps)
+        self.learner.net.requires_grad_(False)
+        # no timing in the skills file: a rebuild of the same config gives the same bytes, so the
+        # runs that fly it (matched by its SHA-256) resume; the wall time is in pretrain.parquet
+        header = {
+            "config": self.cfg.to_dict(),
+            "env_steps": self.env_steps,
+            "updates": self.updates,
+            "transitions": self.replay.written.tolist(),
+        }
+        save_skills(self.learner.net, header, path)
+
+
+def quality_table(cfg: PretrainConfig, path: Path) -> pd.DataFrame:
+    """The skill-quality report of skills file `path` against the scripted and the random low
+    level, without and with obstacles (`skill_quality`)."""
+    levels = {"pretrained": load_skills(path), "scripted": scripted_low_level, "random": random_low_level()}
+    return pd.concat(
+        [
+            skill_quality(
+                cfg.env.replace(obstacles=obstacles), levels, episodes=cfg.quality_episodes, interval=cfg.interval
             )
-            log.append(row)
-            bar.set_postfix(loss=f"{row['loss']:.3f}", eps=f"{row['epsilon']:.2f}")
-            window = {"loss": 0.0, "q": 0.0, "updates": 0, "r": np.zeros(NUM_MACROS), "count": np.zeros(NUM_MACROS)}
-    bar.close()
-    pd.DataFrame(log).to_parquet(out / "pretrain.parquet", index=False)
-    check_finite_weights(learner.net.state_dict(), counters["env_steps"])
-    learner.net.requires_grad_(False)
-    # no timing in the skills file: a rebuild of the same config gives the same bytes, so the
-    # runs that fly it (matched by its SHA-256) resume; the wall time is in pretrain.parquet
-    header = {
-        "config": cfg.to_dict(),
-        "env_steps": counters["env_steps"],
-        "updates": counters["updates"],
-        "transitions": replay.written.tolist(),
-    }
-    save_skills(learner.net, header, path)
-    table = None
-    if quality:
-        levels = {"pretrained": load_skills(path), "scripted": scripted_low_level, "random": random_low_level()}
-        table = pd.concat(
-            [
-                skill_quality(
-                    env.replace(obstacles=obstacles), levels, episodes=cfg.quality_episodes, interval=cfg.interval
-                )
-                for obstacles in (False, True)
-            ],
-            ignore_index=True,
-        )
-        table.to_parquet(qpath, index=False)
-    return path, table
+            for obstacles in (False, True)
+        ],
+        ignore_index=True,
+    )
 
 
 def shaped_reward(cfg: PretrainConfig, p, reached: np.ndarray) -> np.ndarray:

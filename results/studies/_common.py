@@ -6,6 +6,10 @@ results/studies/runs/<budget>/ (ignored by git, like results/runs). A finished r
 reused and a partial one resumes (the commands' own rule for `--out`), so a killed study
 continues where it stopped. The table is written last, atomically.
 
+A study names its runs and what differs between them: `train` builds the rest of the command,
+`skills_of` pretrains the skills the h-MADDPG runs fly, `in_parallel` runs them `--jobs` at a
+time, `evaluation_table` stacks their evaluation tables.
+
 `--budget tiny` runs every configuration of the study with a few thousand env steps: a check
 that the script still runs end to end, in minutes. Its table goes to runs/tiny/, never over the
 committed one.
@@ -21,13 +25,22 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable, Iterable, Sequence, TypeVar
 
 import pandas as pd
+
+from pipeline.report.table import METRICS
 
 STUDIES = Path(__file__).resolve().parent
 REPO = STUDIES.parents[1]
 RUNS = STUDIES / "runs"
 CSV_FLOAT = "%.4f"  # the committed study tables' format
+# a run's labels and its evaluation's statistics, as the Dec 14 tables hold them
+EVALUATION = ["algo", "n_per_team", "seed", "env_steps", *METRICS]
+# the high level's logit penalty of the Dec 14 runs (HIGH_LEVEL_LEARNER is 1e-2 since Dec 15)
+LOGIT_REG_DEC14 = ("--set", "logit_reg=0.001")
+T = TypeVar("T")
+R = TypeVar("R")
 
 
 @dataclass(frozen=True)
@@ -83,12 +96,12 @@ def pipeline(*argv: object) -> None:
         raise SystemExit(f"study stopped: `{' '.join(cmd[1:])}` exited with status {code}")
 
 
-def in_parallel(jobs: int, calls: list) -> list:
-    """Run the zero-argument `calls` with at most `jobs` at once, in order of their results."""
+def in_parallel(jobs: int, fn: Callable[[T], R], items: Iterable[T]) -> list[R]:
+    """`fn` of each item, at most `jobs` at once; the results in the items' order."""
     if jobs <= 1:
-        return [call() for call in calls]
+        return [fn(item) for item in items]
     with ThreadPoolExecutor(jobs) as pool:
-        return list(pool.map(lambda call: call(), calls))
+        return list(pool.map(fn, items))
 
 
 def skills(args: argparse.Namespace, seed: int) -> Path:
@@ -101,22 +114,38 @@ def skills(args: argparse.Namespace, seed: int) -> Path:
     return out / "skills.pt"
 
 
-def train(args: argparse.Namespace, run: str, steps: int, eval_every: int, *flags: object) -> Path:
-    """One `python -m pipeline train` run in the study's folder; returns the run folder."""
+def skills_of(args: argparse.Namespace, seeds: Iterable[int]) -> dict[int, Path]:
+    """{seed: its skills} for every seed (`skills`), `--jobs` pretrainings at a time."""
+    seeds = sorted(set(seeds))
+    return dict(zip(seeds, in_parallel(args.jobs, lambda seed: skills(args, seed), seeds)))
+
+
+def train(
+    args: argparse.Namespace,
+    run: str,
+    steps: int,
+    eval_every: int,
+    algo: str,
+    scale: int,
+    seed: int,
+    *flags: object,
+    obstacles: bool = False,
+    skills: Path | None = None,
+) -> Path:
+    """One `python -m pipeline train` run in the study's folder (`run` names it), with the
+    budget's steps and evaluations where it sets them; returns the run folder."""
     out = args.work / args.name / run
     b = args.b
     pipeline(
         "train",
+        *("--algo", algo, "--scale", scale),
+        *(("--obstacles",) if obstacles else ()),
+        *("--seed", seed),
+        *(("--skills", skills) if skills is not None else ()),
         *flags,
-        "--steps",
-        b.steps or steps,
-        "--eval-every",
-        b.eval_every or eval_every,
+        *("--steps", b.steps or steps, "--eval-every", b.eval_every or eval_every),
         *(("--eval-episodes", b.eval_episodes) if b.eval_episodes else ()),
-        "--no-record",
-        "--no-progress",
-        "--out",
-        out,
+        *("--no-record", "--no-progress", "--out", out),
     )
     return out
 
@@ -124,6 +153,12 @@ def train(args: argparse.Namespace, run: str, steps: int, eval_every: int, *flag
 def evaluations(run_dir: Path) -> pd.DataFrame:
     """The run's evaluation table (eval.parquet: one row per evaluation)."""
     return pd.read_parquet(run_dir / "eval.parquet")
+
+
+def evaluation_table(run_dirs: Iterable[Path], columns: Sequence[str]) -> pd.DataFrame:
+    """The runs' evaluation tables one after the other, `run` (the folder's name) on every
+    row, as `columns`."""
+    return pd.concat([evaluations(d).assign(run=d.name) for d in run_dirs], ignore_index=True)[list(columns)]
 
 
 def write_table(args: argparse.Namespace, df: pd.DataFrame) -> Path:

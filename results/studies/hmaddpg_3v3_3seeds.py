@@ -12,49 +12,19 @@ env_steps and the evaluation's win_rate, draw_rate, loss_rate, mean_return, kill
 from __future__ import annotations
 
 import _common as c
-import pandas as pd
 
 SEEDS, STEPS, EVAL_EVERY = (0, 1, 2), 1_000_000, 100_000
-COLUMNS = [
-    "algo",
-    "n_per_team",
-    "seed",
-    "env_steps",
-    "win_rate",
-    "draw_rate",
-    "loss_rate",
-    "mean_return",
-    "kills",
-    "losses",
-]
 
 
 def main() -> None:
     args = c.arguments("hmaddpg_3v3_3seeds", __doc__)
-    skills = dict(zip(SEEDS, c.in_parallel(args.jobs, [lambda s=s: c.skills(args, s) for s in SEEDS])))
-    dirs = c.in_parallel(
-        args.jobs,
-        [
-            lambda seed=seed: c.train(
-                args,
-                f"hmaddpg_3v3_s{seed}",
-                STEPS,
-                EVAL_EVERY,
-                "--algo",
-                "hmaddpg",
-                "--scale",
-                3,
-                "--seed",
-                seed,
-                "--skills",
-                skills[seed],
-                "--set",
-                "logit_reg=0.001",
-            )
-            for seed in SEEDS
-        ],
-    )
-    c.write_table(args, pd.concat([c.evaluations(d) for d in dirs], ignore_index=True)[COLUMNS])
+    skills = c.skills_of(args, SEEDS)
+
+    def run(seed: int):
+        name = f"hmaddpg_3v3_s{seed}"
+        return c.train(args, name, STEPS, EVAL_EVERY, "hmaddpg", 3, seed, *c.LOGIT_REG_DEC14, skills=skills[seed])
+
+    c.write_table(args, c.evaluation_table(c.in_parallel(args.jobs, run, SEEDS), c.EVALUATION))
 
 
 if __name__ == "__main__":

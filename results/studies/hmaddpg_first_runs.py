@@ -18,57 +18,24 @@ seed, env_steps and the evaluation's win_rate, draw_rate, loss_rate, mean_return
 from __future__ import annotations
 
 import _common as c
-import pandas as pd
 
 SEED, EVAL_EVERY = 0, 100_000
-RUNS = {
+RUNS = {  # run: scale, env steps, flags
     "A_agent": (3, 1_500_000, ()),
     "B_upd25": (3, 700_000, ("--set", "update_every=25")),
     "C_5v5": (5, 1_100_000, ()),
 }
-COLUMNS = [
-    "run",
-    "algo",
-    "n_per_team",
-    "seed",
-    "env_steps",
-    "win_rate",
-    "draw_rate",
-    "loss_rate",
-    "mean_return",
-    "kills",
-    "losses",
-]
 
 
 def main() -> None:
     args = c.arguments("hmaddpg_first_runs", __doc__)
     skills = c.skills(args, SEED)
-    dirs = c.in_parallel(
-        args.jobs,
-        [
-            lambda run=run, scale=scale, steps=steps, extra=extra: c.train(
-                args,
-                run,
-                steps,
-                EVAL_EVERY,
-                "--algo",
-                "hmaddpg",
-                "--scale",
-                scale,
-                "--seed",
-                SEED,
-                "--skills",
-                skills,
-                "--set",
-                "logit_reg=0.001",
-                *extra,
-            )
-            for run, (scale, steps, extra) in RUNS.items()
-        ],
-    )
-    parts = [c.evaluations(d).assign(run=run) for run, d in zip(RUNS, dirs)]
-    c.write_table(args, pd.concat(parts, ignore_index=True)[COLUMNS])
+
+    def run(name: str):
+        scale, steps, flags = RUNS[name]
+        return c.train(args, name, steps, EVAL_EVERY, "hmaddpg", scale, SEED, *c.LOGIT_REG_DEC14, *flags, skills=skills)
+
+    c.write_table(args, c.evaluation_table(c.in_parallel(args.jobs, run, RUNS), ["run", *c.EVALUATION]))
 
 
 if __name__ == "__main__":

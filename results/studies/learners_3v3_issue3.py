@@ -13,17 +13,11 @@ columns are timings and differ on every rerun.
 from __future__ import annotations
 
 import _common as c
-import pandas as pd
 
 ALGOS, SEEDS, STEPS, EVAL_EVERY = ("iddpg", "maddpg"), (0, 1, 2), 1_000_000, 50_000
-COLUMNS = [
+COLUMNS = [  # eval.parquet's columns of the day, in its order
     "env_steps",
-    "win_rate",
-    "draw_rate",
-    "loss_rate",
-    "mean_return",
-    "kills",
-    "losses",
+    *c.METRICS,
     "mean_length",
     "train_episodes",
     "train_win_rate",
@@ -42,17 +36,13 @@ COLUMNS = [
 
 def main() -> None:
     args = c.arguments("learners_3v3_issue3", __doc__)
+
+    def run(config: tuple[str, int]):
+        algo, seed = config
+        return c.train(args, f"{algo}_3v3_s{seed}", STEPS, EVAL_EVERY, algo, 3, seed)
+
     configs = [(algo, seed) for algo in ALGOS for seed in SEEDS]
-    dirs = c.in_parallel(
-        args.jobs,
-        [
-            lambda algo=algo, seed=seed: c.train(
-                args, f"{algo}_3v3_s{seed}", STEPS, EVAL_EVERY, "--algo", algo, "--scale", 3, "--seed", seed
-            )
-            for algo, seed in configs
-        ],
-    )
-    c.write_table(args, pd.concat([c.evaluations(d) for d in dirs], ignore_index=True)[COLUMNS])
+    c.write_table(args, c.evaluation_table(c.in_parallel(args.jobs, run, configs), COLUMNS))
 
 
 if __name__ == "__main__":

@@ -22,6 +22,11 @@ import _common as c
 import numpy as np
 import pandas as pd
 
+from pipeline.analysis.replay import load_final
+from pipeline.hierarchy import with_obstacle_guard
+from pipeline.hierarchy.skills import load_skills
+from pipeline.training.evaluate import evaluate_macro
+
 SEEDS = (10, 11, 12)
 STEPS, EVAL_EVERY = 1_000_000, 25_000
 CALIBRATION_SEED, CALIBRATION_EPISODES = 20_000, 200
@@ -31,11 +36,6 @@ LOW_LEVELS = {False: "skills", True: "guarded skills"}
 def calibrate(run_dir, skills, guard: bool, episodes: int) -> dict:
     """The run's final greedy high level over the skills (guarded or not) on the calibration
     episodes: win rate, red UAVs crashed and lost per episode."""
-    from pipeline.analysis.replay import load_final
-    from pipeline.hierarchy import with_obstacle_guard
-    from pipeline.hierarchy.skills import load_skills
-    from pipeline.training.evaluate import evaluate_macro
-
     run = load_final(run_dir)
     h, n = run.cfg.hierarchy, run.cfg.env.n_per_team
     low = load_skills(str(skills))
@@ -63,35 +63,16 @@ def calibrate(run_dir, skills, guard: bool, episodes: int) -> dict:
 
 def main() -> None:
     args = c.arguments("study_obstacle_guard", __doc__)
-    skills = dict(zip(SEEDS, c.in_parallel(args.jobs, [lambda s=s: c.skills(args, s) for s in SEEDS])))
+    skills = c.skills_of(args, SEEDS)
+
+    def run(config: tuple[bool, int]):
+        guard, seed = config
+        name = f"hmaddpg_3v3_obstacles_s{seed}{'_guard' if guard else ''}"
+        flags = ("--obstacle-guard",) if guard else ()
+        return c.train(args, name, STEPS, EVAL_EVERY, "hmaddpg", 3, seed, *flags, obstacles=True, skills=skills[seed])
+
     configs = [(guard, seed) for guard in (True, False) for seed in SEEDS]
-    dirs = dict(
-        zip(
-            configs,
-            c.in_parallel(
-                args.jobs,
-                [
-                    lambda guard=guard, seed=seed: c.train(
-                        args,
-                        f"hmaddpg_3v3_obstacles_s{seed}{'_guard' if guard else ''}",
-                        STEPS,
-                        EVAL_EVERY,
-                        "--algo",
-                        "hmaddpg",
-                        "--scale",
-                        3,
-                        "--obstacles",
-                        "--seed",
-                        seed,
-                        "--skills",
-                        skills[seed],
-                        *(("--obstacle-guard",) if guard else ()),
-                    )
-                    for guard, seed in configs
-                ],
-            ),
-        )
-    )
+    dirs = dict(zip(configs, c.in_parallel(args.jobs, run, configs)))
     episodes = args.b.calibration_episodes or CALIBRATION_EPISODES
     # the published order: the guarded runs, then each unguarded run over both low levels
     plays = [(True, seed, True) for seed in SEEDS] + [(False, seed, g) for seed in SEEDS for g in (False, True)]

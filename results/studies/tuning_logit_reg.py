@@ -26,33 +26,18 @@ STEPS, EVAL_EVERY = 400_000, 25_000
 
 def main() -> None:
     args = c.arguments("tuning_logit_reg", __doc__)
-    seeds = sorted({seed for _, seed in RUNS})
-    skills = dict(zip(seeds, c.in_parallel(args.jobs, [lambda s=s: c.skills(args, s) for s in seeds])))
+    skills = c.skills_of(args, [seed for _, seed in RUNS])
+
+    def run(config: tuple[int, int, float]):
+        scale, seed, reg = config
+        name = f"hmaddpg_{scale}v{scale}_s{seed}_logit_reg_{reg:g}"
+        return c.train(
+            args, name, STEPS, EVAL_EVERY, "hmaddpg", scale, seed, "--set", f"logit_reg={reg}", skills=skills[seed]
+        )
+
     configs = [(scale, seed, reg) for scale, seed in RUNS for reg in LOGIT_REGS]
-    dirs = c.in_parallel(
-        args.jobs,
-        [
-            lambda scale=scale, seed=seed, reg=reg: c.train(
-                args,
-                f"hmaddpg_{scale}v{scale}_s{seed}_logit_reg_{reg:g}",
-                STEPS,
-                EVAL_EVERY,
-                "--algo",
-                "hmaddpg",
-                "--scale",
-                scale,
-                "--seed",
-                seed,
-                "--skills",
-                skills[seed],
-                "--set",
-                f"logit_reg={reg}",
-            )
-            for scale, seed, reg in configs
-        ],
-    )
     parts = []
-    for (scale, seed, reg), run_dir in zip(configs, dirs):
+    for (scale, seed, reg), run_dir in zip(configs, c.in_parallel(args.jobs, run, configs)):
         e = c.evaluations(run_dir)
         parts.append(
             pd.DataFrame(

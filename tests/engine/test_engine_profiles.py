@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import io
 import shutil
+from dataclasses import dataclass, field
 
 import pytest
 
 from pipeline.cli import main
+from pipeline.core.fields import Config
 from pipeline.engine import BUDGET_KEYS, PROFILES, build_plan, check_configs, get_profile
 from pipeline.engine.profiles import parse_overrides
 from pipeline.engine.toy import toy_stages
@@ -43,6 +45,21 @@ def test_apply_replaces_budget_keys_and_overrides_never_adds():
         p.apply({"net": {}}, **{"net.nope": "learning_starts"})
     assert p.apply({"x": 1}) == {"x": 1}
     assert get_profile("smoke", {"seeds": 3}).seeds == [0, 1, 2]
+
+
+@dataclass(frozen=True)
+class _RunConfig(Config):
+    seed: int = 0
+    steps: int = 1
+    lr: float = 1.0
+    hidden: list = field(default_factory=lambda: [8])
+
+
+def test_apply_to_a_config_gives_its_dict_without_the_seed():
+    p = get_profile("smoke", {"lr": 0.5, "hidden": [4, 4]})
+    out = p.apply(_RunConfig(), steps="env_steps")
+    assert out == {"steps": PROFILES["smoke"]["env_steps"], "lr": 0.5, "hidden": [4, 4]}
+    assert p.apply(_RunConfig())["hidden"] is not out["hidden"]  # no two configs share a value
 
 
 def test_profiles_shape_the_grid_by_budget_only():

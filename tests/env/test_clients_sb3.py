@@ -39,7 +39,7 @@ def one_thread():
 
 
 def supersuit_chain(num_vec_envs=ARENAS, **kw):
-    """The README recipe, as a user writes it: no flattening, no observation_lambda."""
+    """The docs/clients.md recipe, as a user writes it: no flattening, no observation_lambda."""
     env = uav_swarm_v0.parallel_env(obs_format="flat", dead_agents="keep", **KW, **kw)
     venv = ss.pettingzoo_env_to_vec_env_v1(env)
     return ss.concat_vec_envs_v1(venv, num_vec_envs, num_cpus=0, base_class="stable_baselines3")

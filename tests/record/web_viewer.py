@@ -1,6 +1,6 @@
 """Rerun's web viewer in headless Chromium: serve a recording, load it, take a screenshot.
 
-Used by test_web_viewer.py, and as the script that writes the README's screenshot:
+Used by test_web_viewer.py, and as the script that writes the screenshot of docs/usage.md:
 
     .venv/bin/python tests/record/web_viewer.py [results/recordings/examples/viewer.png]
 
@@ -114,7 +114,7 @@ class Viewer:
 
 
 def viewer_command(rrd: str | os.PathLike, web_port: int = 9090, grpc_port: int = 9876) -> list[str]:
-    """The README's command: serve `rrd` to the web viewer on local ports only."""
+    """The command of docs/usage.md: serve `rrd` to the web viewer on local ports only."""
     return [
         str(RERUN),
         str(rrd),

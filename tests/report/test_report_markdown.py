@@ -1,6 +1,7 @@
-"""The report's generated tables (`pipeline.report.markdown`) on a tiny made-up results folder:
-blocks filled between their markers from the committed table, byte-stable reruns, stale blocks,
-typed results and uncited tables found, files without a writer reported."""
+"""The report's generated tables (`pipeline.report.markdown`, `pipeline.report.blocks`) on a
+tiny made-up results folder: blocks filled between their markers from the committed table,
+byte-stable reruns, stale blocks, typed results and uncited tables found, files without a writer
+reported."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ import os
 import pandas as pd
 import pytest
 
+from pipeline.report import blocks
 from pipeline.report import markdown as md
 from pipeline.report.table import ReportError
 
@@ -150,4 +152,6 @@ def test_every_block_is_labelled_once_and_names_known_writers():
     for name, block in md.BLOCKS.items():
         for source in block.sources:
             assert md.writer_of(source) is not None, (name, source)
-    assert md._steps(25_000) == "25k" and md._steps(1_000_000) == "1M" and md._steps(1_000_113) == "1,000,113"
+    assert (
+        blocks._steps(25_000) == "25k" and blocks._steps(1_000_000) == "1M" and blocks._steps(1_000_113) == "1,000,113"
+    )

@@ -8,7 +8,17 @@ import pytest
 from report_synth import synthetic_references, synthetic_runs
 
 from pipeline.report import stats
-from pipeline.report.table1 import AGGREGATE_COLUMNS, TABLE1_COLUMNS, aggregate, build_tables, table1, table1_markdown
+from pipeline.report.table1 import (
+    AGGREGATE_COLUMNS,
+    RATE_COLUMNS,
+    TABLE1_COLUMNS,
+    aggregate,
+    build_tables,
+    learner_rates,
+    reference_rates,
+    table1,
+    table1_markdown,
+)
 
 PAPER = {
     (3, "hmaddpg"): 0.87,
@@ -55,6 +65,20 @@ def test_table1_rates_are_the_final_rates(data):
     assert t1.loc[(5, True, "maddpg"), "win_rate_mean"] == pytest.approx(f["mean"].iloc[0])
     r = refs[(refs["algorithm"] == "expert") & (refs["scale"] == 10) & ~refs["obstacles"]]
     assert t1.loc[(10, False, "expert"), "win_rate_mean"] == pytest.approx(r["win_rate"].mean())
+
+
+def test_rates_per_configuration_list_each_seed(data):
+    runs, refs = data
+    part = runs[(runs["variant"] == "default") & (runs["algorithm"] == "iddpg")]
+    rates = learner_rates(part, ["scale", "obstacles"])
+    assert list(rates.columns) == ["scale", "obstacles", *RATE_COLUMNS] and len(rates) == 6
+    scores = stats.final_scores(part[(part["scale"] == 3) & ~part["obstacles"]], ["algorithm"])
+    first = rates.iloc[0]
+    assert (first["scale"], first["obstacles"], first["seeds"]) == (3, False, 5)
+    assert first["per_seed"] == " / ".join(f"{s}:{v:.2f}" for s, v in zip(scores["seed"], scores["score"]))
+    assert first["mean"] == pytest.approx(scores["score"].mean())
+    references = reference_rates(refs, ["algorithm", "scale", "obstacles"])
+    assert len(references) == 2 * 3 * 2 and (references["seeds"] == 5).all()
 
 
 def test_csv_leaves_missing_numbers_empty(tmp_path, data):

@@ -1,6 +1,7 @@
 """Checkpoints: atomic, verified, resumable to the same weights, corrupt files refused."""
 
 import argparse
+import dataclasses
 import os
 import signal
 import subprocess
@@ -8,6 +9,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 from run_helpers import Stop, assert_same_learner, weights
@@ -15,6 +17,7 @@ from run_helpers import Stop, assert_same_learner, weights
 from pipeline.cli import train as cli
 from pipeline.cli.train import add_arguments
 from pipeline.core import checkpoint as ckpt
+from pipeline.env import SwarmBatch, SwarmConfig
 from pipeline.training.train import train
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -28,6 +31,27 @@ def test_round_trip_and_weights_only_loading(tmp_path):
     frame = torch.load(tmp_path / "x.pt", weights_only=True)  # the outer frame itself
     assert frame["format"] == ckpt.FORMAT and frame["length"] == frame["payload"].numel()
     assert [p.name for p in tmp_path.iterdir()] == ["x.pt"]  # no temporary left behind
+
+
+def test_simulator_state_round_trips_through_a_checkpoint(tmp_path):
+    sim = SwarmBatch(SwarmConfig(n_per_team=2), num_envs=3, seed=4)
+    view = sim.reset()
+    ckpt.save({"sim": ckpt.dump_dataclass(sim.state), "view": ckpt.dump_dataclass(view)}, tmp_path / "s.pt")
+    back = ckpt.load(tmp_path / "s.pt")
+    state, again = ckpt.restore_dataclass(sim.state, back["sim"]), ckpt.restore_dataclass(view, back["view"])
+    for a, b in [(sim.state, state), (view, again)]:
+        _assert_same_dataclass(a, b)
+
+
+def _assert_same_dataclass(a, b, where: str = "") -> None:
+    assert type(a) is type(b), where
+    if dataclasses.is_dataclass(a):
+        for f in dataclasses.fields(a):
+            _assert_same_dataclass(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+    elif isinstance(a, np.ndarray):
+        assert a.dtype == b.dtype and np.array_equal(a, b), where
+    else:
+        assert a == b, where
 
 
 @pytest.mark.parametrize("damage", ["flip", "truncate", "empty"])
@@ -47,8 +71,6 @@ def test_corrupt_checkpoint_is_detected_and_not_loaded(tmp_path, damage):
 
 
 def test_corrupt_buffer_chunk_is_detected(tmp_path):
-    import numpy as np
-
     entry = ckpt.save_arrays({"obs": np.arange(100, dtype=np.float16)}, tmp_path / "buffer_0.npz")
     assert ckpt.load_arrays(tmp_path, entry)["obs"][7] == 7
     path = tmp_path / "buffer_0.npz"
