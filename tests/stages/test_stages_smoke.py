@@ -13,6 +13,8 @@ import pandas as pd
 import pytest
 
 from pipeline.analysis import crashes
+from pipeline.cli import crashes as cli_crashes
+from pipeline.cli import main
 from pipeline.training import collectors
 
 REPO = Path(__file__).resolve().parents[2]
@@ -241,11 +243,13 @@ def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkey
     assert len(expert) == 6 and (expert["win_rate"] == expert["win_rate_recorded"]).all()
     assert (table["red_crashed"] <= table["red_lost"]).all() and (table["blue_crashed"] <= table["blue_lost"]).all()
     assert "| 10v10 | hmaddpg | 2 |" in out.stdout
-    # --merge keeps a published row of a run this cache does not hold, and replaces the others
+    # --merge keeps a published row of a run this cache does not hold, and replaces the others.
+    # The command runs in-process with its replays answered by the table just replayed: the
+    # replays are checked above, the merge is what is checked here (half a minute saved).
     published = table.iloc[:1].assign(run_key="0123456789abcdef", seed=7, win_rate=0.5)
     pd.concat([published, table.assign(win_rate=0.25)]).to_csv(results / "tables" / "crashes.csv", index=False)
-    merged_out = pipeline("crashes", "--results", str(results), "--profile", "smoke", "--merge")
-    assert merged_out.returncode == 0, merged_out.stderr[-2000:]
+    monkeypatch.setattr(cli_crashes, "crash_table", lambda *_: table)
+    assert main(["crashes", "--results", str(results), "--profile", "smoke", "--merge"]) == 0
     merged = pd.read_csv(results / "tables" / "crashes.csv")
     assert len(merged) == len(table) + 1
     assert merged.loc[merged["run_key"] == "0123456789abcdef", "win_rate"].tolist() == [0.5]
