@@ -99,14 +99,15 @@ def add_flags(parser: Any, root: Any, flags: tuple[Flag, ...]) -> None:
         parser.add_argument(name, help=text, **kwargs)
 
 
-def add_set(parser: Any, example: str) -> None:
-    """The repeatable `--set KEY=VALUE` of a command's config (dotted keys)."""
+def add_set(parser: Any, example: str = "", help: str = "", dest: str = "set") -> None:
+    """The repeatable `--set KEY=VALUE` (dotted keys) of every command that takes one."""
     parser.add_argument(
         "--set",
+        dest=dest,
         action="append",
         default=[],
         metavar="KEY=VALUE",
-        help=f"override any config field by its dotted key, e.g. --set {example} (repeatable)",
+        help=help or f"override any config field by its dotted key, e.g. --set {example} (repeatable)",
     )
 
 

@@ -16,6 +16,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from pipeline.cli.flags import add_set
 from pipeline.core.errors import UserError
 from pipeline.engine import graph
 from pipeline.engine.executors import _import_ray, make_executor
@@ -46,14 +47,11 @@ def add_common_arguments(p: argparse.ArgumentParser, profile_default: str = "pap
         "they consume), e.g. 'obstacles/iddpg_*'; the keys stay the full graph's",
     )
     p.add_argument("--results", type=Path, default=DEFAULT_RESULTS, help="results directory (default results/)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
+    add_set(
+        p,
         help="override a config value in every run that has KEY (dotted for nested keys, "
         "a budget key changes the budget); repeatable",
+        dest="overrides",
     )
     p.add_argument(
         "--stages-module",

@@ -11,6 +11,7 @@ from typing import Callable
 from pipeline.analysis.finals import profile_keys
 from pipeline.analysis.replay import merge_published
 from pipeline.core import checkpoint as ckpt
+from pipeline.cli.flags import add_set
 from pipeline.core.errors import UserError
 from pipeline.report.io import write_bytes
 
@@ -19,14 +20,7 @@ def add_graph_arguments(p: argparse.ArgumentParser) -> None:
     """--results, --profile and --set: which cache, and which graph's runs in it."""
     p.add_argument("--results", type=Path, default=Path("results"), help="the results folder (default: results)")
     p.add_argument("--profile", default="paper", help="whose runs (default paper)")
-    p.add_argument(
-        "--set",
-        dest="overrides",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="as for reproduce: the graph whose runs are read",
-    )
+    add_set(p, help="as for reproduce: the graph whose runs are read", dest="overrides")
 
 
 def graph_of(args: argparse.Namespace) -> tuple[Path, list[str]]:

@@ -121,9 +121,7 @@ def transition(cfg: SwarmConfig, state: SwarmState, actions: np.ndarray) -> Tran
     target_dist = np.where(geo.in_sector, geo.dist, np.inf)
     target = np.argmin(target_dist, axis=2)  # [E, M]
     has_target = np.take_along_axis(target_dist, target[..., None], 2)[..., 0] < np.inf
-    u = rng.uniform(
-        state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None], np.arange(m)[None, :], rng.SHOT
-    )
+    u = rng.per_uav(state, m, rng.SHOT)
     hit = fired & has_target & (u < cfg.p_kill)
     hits_on = (hit[:, :, None] & (target[:, :, None] == np.arange(m))).sum(1)  # [E, M(target)]
     shot_down = hits_on > 0

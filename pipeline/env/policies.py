@@ -134,12 +134,5 @@ def uniform_random(cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray
     """Uniform primitive actions, from the arena's own stream so runs stay reproducible."""
     own, _ = _sides(cfg, side)
     m = state.alive[:, own].shape[1]
-    u = rng.uniform(
-        state.seed,
-        state.arena[:, None],
-        state.episode[:, None],
-        state.t[:, None],
-        np.arange(m)[None, :],
-        rng.TEAM_POLICY + side,
-    )
+    u = rng.per_uav(state, m, rng.TEAM_POLICY + side)
     return np.minimum((u * NUM_ACTIONS).astype(np.int64), NUM_ACTIONS - 1)

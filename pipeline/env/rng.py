@@ -103,6 +103,22 @@ def uniform(seed: int, arena, episode, step, slot, purpose: int) -> np.ndarray:
     return (key >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))
 
 
+def per_uav(state, count: int, purpose: int) -> np.ndarray:
+    """One uniform draw per arena and UAV slot [E, count] at `state`'s (episode, step): the
+    stream of a scripted or random policy acting in that state."""
+    return uniform(
+        state.seed, state.arena[:, None], state.episode[:, None], state.t[:, None], np.arange(count)[None, :], purpose
+    )
+
+
+def kth_allowed(mask: np.ndarray, u: np.ndarray) -> np.ndarray:
+    """A uniform pick among the allowed choices of each row of `mask` [..., A]: the k-th allowed
+    one with k = floor(u * count), for uniform draws `u` [...]."""
+    count = mask.sum(-1)
+    pick = np.minimum((u * count).astype(np.int64), count - 1)
+    return np.argmax(np.cumsum(mask, axis=-1) > pick[..., None], axis=-1)
+
+
 def normal(seed: int, arena, episode, step, slot, purpose: int) -> np.ndarray:
     """Standard normal draws (Box-Muller over two independent uniform streams)."""
     u1 = 1.0 - uniform(seed, arena, episode, step, slot, purpose)  # (0, 1], log is finite

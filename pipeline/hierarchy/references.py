@@ -172,18 +172,8 @@ def random_policy(salt: int = 0) -> MacroPolicy:
 
     def policy(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> np.ndarray:
         n = mask.shape[1]
-        u = rng.uniform(
-            state.seed,
-            state.arena[:, None],
-            state.episode[:, None],
-            state.t[:, None],
-            np.arange(n)[None, :],
-            rng.MACRO_POLICY + 100 * salt,
-        )
-        count = mask.sum(2)
-        pick = np.minimum((u * count).astype(np.int64), count - 1)  # k-th available
-        out = np.argmax(np.cumsum(mask, axis=2) > pick[..., None], axis=2)
-        return _checked(out, mask)
+        u = rng.per_uav(state, n, rng.MACRO_POLICY + 100 * salt)
+        return _checked(rng.kth_allowed(mask, u), mask)
 
     policy.__name__ = f"random_{salt}"
     return policy

@@ -142,15 +142,8 @@ class Skills:
         if epsilon > 0:
             assert explore_rng is not None, "exploring (epsilon > 0) needs explore_rng"
             u = explore_rng.random(actions.shape)
-            actions = np.where(u < epsilon, _uniform_in(low_mask, explore_rng.random(actions.shape)), actions)
+            actions = np.where(u < epsilon, rng.kth_allowed(low_mask, explore_rng.random(actions.shape)), actions)
         return actions.astype(np.int64)
-
-
-def _uniform_in(mask: np.ndarray, u: np.ndarray) -> np.ndarray:
-    """The k-th allowed action with k = floor(u * count), per row of mask [..., A]."""
-    count = mask.sum(-1)
-    pick = np.minimum((u * count).astype(np.int64), count - 1)
-    return np.argmax(np.cumsum(mask, axis=-1) > pick[..., None], axis=-1)
 
 
 def random_low_level(salt: int = 0):
@@ -159,15 +152,8 @@ def random_low_level(salt: int = 0):
 
     def low_level(cfg, state, macro, targets, intrinsic_obs, low_mask):
         n = low_mask.shape[1]
-        u = rng.uniform(
-            state.seed,
-            state.arena[:, None],
-            state.episode[:, None],
-            state.t[:, None],
-            np.arange(n)[None, :],
-            rng.RANDOM_LOW_LEVEL + 100 * salt,
-        )
-        return _uniform_in(np.asarray(low_mask), u).astype(np.int64)
+        u = rng.per_uav(state, n, rng.RANDOM_LOW_LEVEL + 100 * salt)
+        return rng.kth_allowed(np.asarray(low_mask), u).astype(np.int64)
 
     low_level.__name__ = "random"
     return low_level
