@@ -6,6 +6,10 @@
     evaluate_reference the expert or random macro policy over the pretrained skills of its
                        `skills` input, on the learners' evaluation episodes
     collect_results    the tidy tables (runs.parquet, references.parquet) of its inputs
+    export_policy      a learner run's final greedy policy as a published policy file
+                       (pipeline.zoo), its skills beside it
+    crossplay          one red team (a published policy, a macro reference or a scripted team)
+                       against every opponent of its config, on the cross-play episodes
 
 Each writes only into `ctx.run_dir`; the engine marks the run done after it returns. Each
 but collect_results also has a `digest(run_dir) -> str` (pipeline.engine.cache): what its
@@ -19,6 +23,7 @@ recording `*.rrd` in its run directory; the stages publish them under results/re
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 from pathlib import Path
@@ -28,16 +33,20 @@ import numpy as np
 import pandas as pd
 
 from pipeline.core import checkpoint as ckpt
+from pipeline import zoo
 from pipeline.core.io import timing_columns
 from pipeline.engine.cache import RunContext
-from pipeline.env import SwarmConfig
+from pipeline.env import SwarmConfig, get_enemy, rollout
+from pipeline.env.rng import crossplay_seed
+from pipeline.agents.hmaddpg import HierarchyConfig
 from pipeline.hierarchy import REFERENCES, MacroTeam
 from pipeline.hierarchy.skills import load_skills
 from pipeline.record import play_episode, write_recording
 from pipeline.report.io import write_parquet
 from pipeline.report.table import collect
 from pipeline.training.config import TrainConfig
-from pipeline.training.evaluate import eval_seed, evaluate_references
+from pipeline.training.collectors import low_level_of
+from pipeline.training.evaluate import eval_seed, evaluate_macro, evaluate_references, reference_policy
 from pipeline.training.pretrain import PretrainConfig, pretrain
 from pipeline.training.train import train
 
@@ -283,3 +292,104 @@ def collect_results(config: dict, seed: int, ctx: RunContext) -> None:
     if quality:
         write_parquet(ctx.run_dir / "skill_quality.parquet", pd.concat(quality, ignore_index=True))
     ctx.report_progress(1, total=1)
+
+
+# ---- published policies ------------------------------------------------------------------
+
+EXPORT_KEYS = {"profile", "stage", "run"}
+
+
+def export_policy(config: dict, seed: int, ctx: RunContext) -> None:
+    """policy.pt (and skills/<sha256>.pt) of the learner run `ctx.inputs["run"]`; the config
+    names the profile, stage and run it came from, which the file's `source` records."""
+    _check_export(config)
+    run = ctx.inputs["run"]
+    zoo.export_policy(run, ctx.run_dir, {**config, "run_key": run.name})
+    ctx.report_progress(1, total=1)
+
+
+def _check_export(config: dict) -> None:
+    if set(config) != EXPORT_KEYS:
+        raise ValueError(f"export config: keys must be {sorted(EXPORT_KEYS)}, got {sorted(config)}")
+
+
+def _digest_export(run_dir: Path) -> str:
+    """The policy file's and the skills' bytes (all a consumer reads)."""
+
+    def files(h) -> None:
+        for path in [run_dir / zoo.POLICY_FILE, *sorted((run_dir / "skills").glob("*.pt"))]:
+            _feed(h, [path.name, path.read_bytes().hex()])
+
+    return _digest_of("export_policy/1", [files])
+
+
+export_policy.check_config = _check_export  # type: ignore[attr-defined]
+export_policy.digest = _digest_export  # type: ignore[attr-defined]
+
+
+# ---- cross-play --------------------------------------------------------------------------
+
+CROSSPLAY_KEYS = {"red", "policy", "env", "opponents", "crossplay_episodes"}
+CROSSPLAY_FILE = "crossplay.parquet"
+
+
+def _red_team(red: dict, env: SwarmConfig):
+    """evaluate(cfg, episodes, seed) -> statistics, for the red entry of a cross-play config:
+    {"policy": sha256} | {"macro": name, "skills": sha256 or None} | {"scripted": name}."""
+    if "policy" in red:
+        policy = zoo.load_policy(zoo.find_policy(red["policy"]))
+        return policy.evaluate
+    if "macro" in red:  # as evaluate_reference plays it: the hierarchy's default clock
+        low = low_level_of(str(zoo.find_skills(red["skills"])) if red["skills"] else None)
+        h = HierarchyConfig()
+
+        def macro(cfg: SwarmConfig, episodes: int, seed: int) -> dict:
+            policy = reference_policy(cfg, red["macro"])
+            return evaluate_macro(cfg, policy, low, episodes, seed, h.interval, h.fire_interrupt)
+
+        return macro
+    team = get_enemy(red["scripted"])
+    return lambda cfg, episodes, seed: rollout.play_team(cfg, team, episodes, seed)
+
+
+def crossplay(config: dict, seed: int, ctx: RunContext) -> None:
+    """crossplay.parquet: one row per opponent, the red team's rates on the scale's cross-play
+    episodes (`crossplay_seed`) against it; `seed` is the red team's training seed (a label)."""
+    _check_crossplay(config)
+    env = SwarmConfig.from_dict(config["env"])
+    evaluate_red = _red_team(config["red"], env)
+    episodes, stream = int(config["crossplay_episodes"]), crossplay_seed(env)
+    rows = []
+    for k, opponent in enumerate(config["opponents"]):
+        ctx.report_progress(k, total=len(config["opponents"]))
+        stats = evaluate_red(dataclasses.replace(env, enemy=opponent["enemy"]), episodes, stream)
+        rows.append(
+            {
+                "policy": config["policy"],
+                "seed": seed,
+                "opponent": opponent["label"],
+                "scale": env.n_per_team,
+                "obstacles": env.obstacles,
+                **{key: float(stats[key]) for key in ("win_rate", "draw_rate", "loss_rate", "kills", "losses")},
+                "episodes": episodes,
+                "episode_seed": stream,
+            }
+        )
+    write_parquet(ctx.run_dir / CROSSPLAY_FILE, pd.DataFrame(rows))
+    ctx.report_progress(len(rows), total=len(rows))
+
+
+def _check_crossplay(config: dict) -> None:
+    if set(config) != CROSSPLAY_KEYS:
+        raise ValueError(f"cross-play config: keys must be {sorted(CROSSPLAY_KEYS)}, got {sorted(config)}")
+    env = SwarmConfig.from_dict(config["env"])
+    for opponent in config["opponents"]:
+        dataclasses.replace(env, enemy=opponent["enemy"])  # a registered or loadable name
+
+
+def _digest_crossplay(run_dir: Path) -> str:
+    return _digest_of("crossplay/1", [lambda h: _feed_table(h, run_dir / CROSSPLAY_FILE)])
+
+
+crossplay.check_config = _check_crossplay  # type: ignore[attr-defined]
+crossplay.digest = _digest_crossplay  # type: ignore[attr-defined]

@@ -29,6 +29,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "pretrain": ("pipeline.cli.pretrain", "pretrain the low-level skills of the hierarchy"),
     "train": ("pipeline.cli.train", "train one learner run"),
     "record": ("pipeline.cli.record", "record one episode to a Rerun .rrd file"),
+    "play": ("pipeline.cli.play", "a published policy against a blue team: win, draw and loss rates"),
     "reproduce": ("pipeline.cli.reproduce", "run every stage not cached yet (profiles smoke, quick, paper)"),
     "status": ("pipeline.cli.status", "done, partial and missing runs per stage"),
     "figures": ("pipeline.cli.figures", "regenerate every figure and table from results/"),

@@ -5,6 +5,8 @@ one 3v3 h-MADDPG episode recording under results/ (see recording.py); writes
 
     results/figures/fig3.png .. fig9.png, each with fig<k>.csv of the plotted numbers
     results/tables/table1.csv, table1.md, aggregate.csv, aggregate.md
+    results/figures/crossplay_<scale>v<scale>.png, from results/tables/crossplay.csv where
+    the cross-play stage wrote one
 
 each atomically. Trains nothing, runs no evaluation (Fig. 5 draws the scenario's initial
 scene from the simulator).
@@ -19,6 +21,7 @@ from pathlib import Path
 import matplotlib
 
 from pipeline.core.errors import UserError
+from pipeline.report.crossplay import draw_heatmaps
 from pipeline.report.figures import build_figures
 from pipeline.report.markdown import write_report
 from pipeline.report.table import ReportError, load_references, load_runs
@@ -51,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
             f"{'is a directory' if args.fig4_recording.is_dir() else 'does not exist'}"
         )
     built = build_figures(runs, refs, results / "figures", results=results, fig4_recording=args.fig4_recording)
-    paths = built.paths + build_tables(runs, refs, results / "tables")
+    paths = built.paths + build_tables(runs, refs, results / "tables") + draw_heatmaps(results)
     try:  # the generated tables of REPORT.md, TABLES.md and the README, from the tables just written
         paths += write_report(results)
     except ReportError as err:

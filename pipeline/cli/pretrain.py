@@ -27,6 +27,7 @@ FLAGS = (
     Flag("seed"),
     Flag("env.n_per_team", "--scale", "UAVs per team of the training arenas"),
     Flag("env.obstacles"),
+    Flag("env.enemy", "--opponents", "blue team of the training arenas: a registered name or mix:NAME+NAME*W"),
     Flag("num_envs"),
     Flag("interval"),
     Flag("threads"),

@@ -37,7 +37,12 @@ FLAGS = (
     Flag("ckpt_every"),
     Flag("threads"),
     Flag("env.state_mode", "--state"),
-    Flag("env.enemy"),
+    Flag(
+        "env.enemy",
+        "--opponents",
+        "blue team: a registered name (default heuristic), mix:NAME+NAME*W (a population: each arena's "
+        "episode is flown by one member, drawn by weight) or policy:<sha256> (a published policy)",
+    ),
     Flag("learner.action_mask"),
     Flag("learner.death_mask"),
     Flag("record"),

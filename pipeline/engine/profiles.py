@@ -33,6 +33,7 @@ BUDGET_KEYS: dict[str, str] = {
     "eval_episodes": "episodes per evaluation, on the fixed evaluation seeds",
     "sweep_env_steps": "environment steps of one ablation or interval-sweep run",
     "learning_starts": "environment steps collected before a learner's first update",
+    "crossplay_episodes": "episodes of each policy-opponent pair of the cross-play stage",
 }
 
 # [ours] The paper's x-axes end near 1M environment steps; quick keeps every figure's shape
@@ -46,6 +47,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_every": 1_000,
         "eval_episodes": 4,
         "learning_starts": 500,
+        "crossplay_episodes": 2,
     },
     "quick": {
         "seeds": 5,
@@ -55,6 +57,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_every": 5_000,
         "eval_episodes": 20,
         "learning_starts": 2_000,
+        "crossplay_episodes": 50,
     },
     "paper": {
         "seeds": 5,
@@ -64,6 +67,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_every": 25_000,
         "eval_episodes": 100,
         "learning_starts": 5_000,
+        "crossplay_episodes": 200,
     },
 }
 

@@ -4,6 +4,7 @@ from pipeline.env.batch import StepOut, SwarmBatch
 from pipeline.env.config import ACTION_NAMES, NUM_ACTIONS, SCALES, SwarmConfig
 from pipeline.env.observe import RedView, obs_dim, state_dim
 from pipeline.env.policies import ENEMY_POLICIES, get_enemy, register_enemy
+from pipeline.env import population, tactics  # noqa: F401  (register the panel's tactics and the mix: loader)
 
 
 def parallel_env(cfg: SwarmConfig | None = None, render_mode: str | None = None, **kwargs):

@@ -10,7 +10,7 @@ from pipeline.env.config import NUM_ACTIONS, SwarmConfig
 from pipeline.env.dynamics import Transition, initial_state, restart, transition
 from pipeline.env.observe import RedView, red_view
 from pipeline.env.policies import get_enemy
-from pipeline.env.state import SwarmState
+from pipeline.env.state import SwarmState, select_arenas
 
 
 @dataclass(frozen=True)
@@ -51,7 +51,7 @@ class SwarmBatch:
         self.num_envs = int(num_envs)
         self.seed = int(seed)
         self.autoreset = autoreset
-        self.enemy = get_enemy(cfg.enemy)
+        self.enemy = get_enemy(cfg.enemy, cfg)
         self.arenas = int(first_arena) + np.arange(self.num_envs)
         self.state: SwarmState | None = None
 
@@ -133,16 +133,7 @@ def check_choices(values, shape: tuple[int, int], count: int, what: str) -> np.n
 
 def red_view_rows(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> RedView:
     """The red view of only the arenas in `mask`, computed on that subset."""
-    idx = np.flatnonzero(mask)
-    sub = SwarmState(
-        **{
-            name: getattr(state, name)[idx]
-            for name in ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode", "arena")
-        },
-        seed=state.seed,
-        geometry=type(state.geometry)(**{k: v[idx] for k, v in vars(state.geometry).items()}),
-    )
-    return red_view(cfg, sub)
+    return red_view(cfg, select_arenas(state, np.flatnonzero(mask)))
 
 
 def _rows_replaced(base: RedView, rows: RedView, mask: np.ndarray) -> RedView:

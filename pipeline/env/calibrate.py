@@ -5,10 +5,7 @@ Each arena of one batch plays one episode, so 1,000 episodes are one batch run t
 
 from __future__ import annotations
 
-import numpy as np
-
 from pipeline.env import rollout
-from pipeline.env.batch import SwarmBatch
 from pipeline.env.config import SwarmConfig
 from pipeline.env.policies import get_enemy
 from pipeline.env.rng import CALIBRATION_SEED
@@ -16,14 +13,7 @@ from pipeline.env.rng import CALIBRATION_SEED
 
 def play(cfg: SwarmConfig, red_policy: str, episodes: int, seed: int = CALIBRATION_SEED) -> dict:
     """Play `episodes` episodes with a registered team policy flying red; return rates."""
-    sim = SwarmBatch(cfg, num_envs=episodes, seed=seed, autoreset=False)
-    team = get_enemy(red_policy)
-
-    def policy(view) -> np.ndarray:
-        assert sim.state is not None  # play resets the batch before its first decision
-        return team(cfg, sim.state, 0)
-
-    stats = rollout.play(sim, policy)
+    stats = rollout.play_team(cfg, get_enemy(red_policy), episodes, seed)
     return {
         "red_policy": red_policy,
         "enemy": cfg.enemy,

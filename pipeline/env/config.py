@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 from pipeline.core.errors import ConfigError
 from pipeline.core.fields import Config, bounded, check_fields, strict_init
-from pipeline.env.registry import ENEMY_POLICIES
+from pipeline.env.registry import ENEMY_POLICIES, LOADABLE, is_enemy
 
 # Primitive actions, in the order of DESIGN.md section 3.
 NOOP, LEFT, RIGHT, ACCEL, DECEL, FIRE = range(6)
@@ -94,7 +94,8 @@ class SwarmConfig(Config):
     """Bonus to every red member when red wins (paper section 5.1)."""
 
     enemy: str = "heuristic"
-    """Name of the blue team's policy in `pipeline.env.policies.ENEMY_POLICIES`."""
+    """Name of the blue team's policy in `pipeline.env.policies.ENEMY_POLICIES`, or
+    `policy:<sha256>`, a published learned policy flying blue (`pipeline.zoo`)."""
     enemy_turn_threshold_deg: float = bounded(15.0, ge=0, le=180.0)
     """The heuristic turns only when its bearing error exceeds this, deg [ours]."""
     enemy_lookahead_steps: int = bounded(3, ge=0, le=10_000)
@@ -119,10 +120,11 @@ class SwarmConfig(Config):
                 )
         if half_line >= self.arena_half:
             raise ConfigError("SwarmConfig.dy: the start line does not fit in the arena")
-        if self.enemy not in ENEMY_POLICIES:
+        if not isinstance(self.enemy, str) or not is_enemy(self.enemy):
             raise ConfigError(
                 f"SwarmConfig.enemy={self.enemy!r} is not a registered enemy policy; "
-                f"registered: {sorted(ENEMY_POLICIES)}"
+                f"registered: {sorted(ENEMY_POLICIES)}, or {' or '.join(f'{p}:<ref>' for p in LOADABLE)} "
+                "(a published policy by the SHA-256 of its file)"
             )
         if self.obstacles and self.x_min + self.obstacle_x_margin > self.x_max - self.obstacle_x_margin:
             raise ConfigError("SwarmConfig.obstacle_x_margin leaves no room between the start lines")

@@ -15,7 +15,7 @@ from functools import lru_cache
 import numpy as np
 
 from pipeline.env.config import FIRE, NOOP, NUM_ACTIONS, SwarmConfig
-from pipeline.env.state import SwarmState
+from pipeline.env.state import SwarmState, select_arenas
 
 OWN = 8  # x, y, cos h, sin h, speed, ammo, alive, t/T
 PAIR = 12  # present, enemy, rel x, rel y, dist, cos dh, sin dh, bearing, its bearing to me,
@@ -227,20 +227,7 @@ BLOCK = 128
 
 def arena_block(s: SwarmState, lo: int, hi: int) -> SwarmState:
     """Arenas lo..hi-1 of a state, as views (no copy)."""
-    g = s.geometry
-    return SwarmState(
-        pos=s.pos[lo:hi],
-        heading=s.heading[lo:hi],
-        speed=s.speed[lo:hi],
-        alive=s.alive[lo:hi],
-        ammo=s.ammo[lo:hi],
-        obstacles=s.obstacles[lo:hi],
-        t=s.t[lo:hi],
-        episode=s.episode[lo:hi],
-        arena=s.arena[lo:hi],
-        seed=s.seed,
-        geometry=type(g)(**{k: v[lo:hi] for k, v in vars(g).items()}),
-    )
+    return select_arenas(s, slice(lo, hi))
 
 
 def red_view(cfg: SwarmConfig, s: SwarmState) -> RedView:

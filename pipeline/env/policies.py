@@ -13,7 +13,7 @@ import numpy as np
 
 from pipeline.env import rng
 from pipeline.env.config import FIRE, LEFT, NOOP, NUM_ACTIONS, RIGHT, SwarmConfig
-from pipeline.env.registry import ENEMY_POLICIES
+from pipeline.env.registry import ENEMY_LOADERS, ENEMY_POLICIES, loadable
 from pipeline.env.state import SwarmState
 
 TeamPolicy = Callable[[SwarmConfig, SwarmState, int], np.ndarray]
@@ -29,14 +29,22 @@ def register_enemy(name: str, fn: TeamPolicy | None = None):
     return add(fn) if fn is not None else add
 
 
-def get_enemy(name: str) -> TeamPolicy:
-    try:
+def get_enemy(name: str, cfg: SwarmConfig | None = None) -> TeamPolicy:
+    """The team policy `name`; a loadable name (`policy:<sha256>`) is loaded for scenario
+    `cfg`, a fresh policy on every call (it may keep per-arena state)."""
+    if name in ENEMY_POLICIES:
         return ENEMY_POLICIES[name]
-    except KeyError:
-        raise ValueError(f"unknown enemy policy {name!r}; registered: {sorted(ENEMY_POLICIES)}") from None
+    ref = loadable(name)
+    if ref is None:
+        raise ValueError(f"unknown enemy policy {name!r}; registered: {sorted(ENEMY_POLICIES)}")
+    prefix, reference = ref
+    if prefix not in ENEMY_LOADERS:
+        raise ValueError(f"enemy {name!r} needs a loader for {prefix!r} names: import pipeline.zoo first")
+    return ENEMY_LOADERS[prefix](reference, cfg)
 
 
-def _sides(cfg: SwarmConfig, side: int) -> tuple[slice, slice]:
+def sides(cfg: SwarmConfig, side: int) -> tuple[slice, slice]:
+    """(own, other) UAV index slices of `side` (0 red, 1 blue)."""
     n = cfg.n_per_team
     own, other = slice(0, n), slice(n, 2 * n)
     return (own, other) if side == 0 else (other, own)
@@ -96,15 +104,21 @@ def away_from_obstacle(state: SwarmState, members: slice) -> np.ndarray:
 def pursue(cfg: SwarmConfig, state: SwarmState, side: int, engage_range: float) -> np.ndarray:
     """Fire at anything in the sector, else turn toward the nearest enemy within
     `engage_range`, else fly toward the enemy's start line; swerve left from obstacles."""
-    own, other = _sides(cfg, side)
+    own, other = sides(cfg, side)
     geo = state.geometry
-    can_fire = geo.in_sector[:, own, other].any(axis=2) & (state.ammo[:, own] > 0)
     d = np.where(state.alive[:, None, other], geo.dist[:, own, other], np.inf)  # [E, n, n]
     nearest = np.argmin(d, axis=2)
     engaged = np.take_along_axis(d, nearest[..., None], 2)[..., 0] < engage_range
     to_enemy = np.take_along_axis(geo.bearing[:, own, other], nearest[..., None], 2)[..., 0]
     to_home = bearing_to_point(state, own, home_of_enemy(cfg, side))
-    actions = steer(cfg, np.where(engaged, to_enemy, to_home))
+    return fire_and_swerve(cfg, state, side, steer(cfg, np.where(engaged, to_enemy, to_home)))
+
+
+def fire_and_swerve(cfg: SwarmConfig, state: SwarmState, side: int, actions: np.ndarray) -> np.ndarray:
+    """`actions` with FIRE wherever an enemy is in the sector and ammunition is left, then a
+    swerve wherever the course would meet an obstacle: the last lines of every scripted team."""
+    own, other = sides(cfg, side)
+    can_fire = state.geometry.in_sector[:, own, other].any(axis=2) & (state.ammo[:, own] > 0)
     actions = np.where(can_fire, FIRE, actions)
     if state.obstacles.shape[1] == 0:
         return actions
@@ -126,13 +140,13 @@ def pursuit(cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray:
 @register_enemy("idle")
 def idle(cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray:
     """Fly straight and never fire: a target for sanity checks of learners."""
-    return np.zeros(state.alive[:, _sides(cfg, side)[0]].shape, np.int64)
+    return np.zeros(state.alive[:, sides(cfg, side)[0]].shape, np.int64)
 
 
 @register_enemy("random")
 def uniform_random(cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray:
     """Uniform primitive actions, from the arena's own stream so runs stay reproducible."""
-    own, _ = _sides(cfg, side)
+    own, _ = sides(cfg, side)
     m = state.alive[:, own].shape[1]
     u = rng.per_uav(state, m, rng.TEAM_POLICY + side)
     return np.minimum((u * NUM_ACTIONS).astype(np.int64), NUM_ACTIONS - 1)

@@ -22,6 +22,7 @@ import numpy as np
 #   evaluation episodes       EVAL_SEED_BASE + n_per_team       10_003, 10_005, 10_010
 #   calibration tables        CALIBRATION_SEED                  20_000
 #   skill-quality episodes    SKILL_EVAL_SEED_BASE + n_per_team 30_003, 30_005, 30_010
+#   cross-play episodes       CROSSPLAY_SEED_BASE + n_per_team  50_003, 50_005, 50_010
 #
 # For run seeds 0..9 the training and pretraining seeds stay below 10_000, so no run trains
 # on the episodes it is evaluated on, nor on those of the calibration tables.
@@ -32,6 +33,7 @@ PRETRAIN_SEED_STRIDE = 1000
 EVAL_SEED_BASE = 10_000
 CALIBRATION_SEED = 20_000
 SKILL_EVAL_SEED_BASE = 30_000
+CROSSPLAY_SEED_BASE = 50_000
 
 
 def train_sim_seed(seed: int) -> int:
@@ -42,6 +44,22 @@ def train_sim_seed(seed: int) -> int:
 def pretrain_sim_seed(seed: int) -> int:
     """The pretraining simulator's seed of run seed `seed`."""
     return PRETRAIN_SEED_STRIDE * seed + 2
+
+
+def crossplay_seed(cfg) -> int:
+    """The fixed seed of a scale's cross-play episodes (policies against the opponent panel),
+    disjoint from training's, evaluation's and the skills' episodes."""
+    return CROSSPLAY_SEED_BASE + cfg.n_per_team
+
+
+MIRROR_SEED_OFFSET = 1 << 40
+"""Added to a state's seed when it is seen from blue (`pipeline.env.mirror`): red-side code
+flying blue draws from streams no red-side code flying red shares (run seeds stay far below)."""
+
+
+def mirrored_seed(seed: int) -> int:
+    """The seed of a state mirrored to the blue side (and back: the offset is an xor)."""
+    return seed ^ MIRROR_SEED_OFFSET
 
 
 def eval_seed(cfg) -> int:
@@ -62,6 +80,7 @@ JITTER_X, JITTER_Y, JITTER_HEADING, OBSTACLE_X, OBSTACLE_Y, SHOT = range(1, 7)  
 TEAM_POLICY = 10  # + side (0 red, 1 blue): scripted random team policies
 MACRO_POLICY = 40  # + 100 * salt: the random macro policy (hierarchy.references)
 RANDOM_LOW_LEVEL = 50  # + 100 * salt: the random low level (hierarchy.skills)
+OPPONENT = 60  # which member of a population flies an arena's episode (env.population)
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)

@@ -26,7 +26,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from pipeline.env.batch import StepOut
+from pipeline.env.batch import StepOut, SwarmBatch
 
 STATISTICS = (
     "win_rate",
@@ -140,3 +140,15 @@ class _Episodes:
             "red_crashed": float(self.crashed[:, 0].mean()),
             "blue_crashed": float(self.crashed[:, 1].mean()),
         }
+
+
+def play_team(cfg, team: Callable, episodes: int, seed: int) -> dict[str, float]:
+    """A team policy `team(cfg, state, side)` flying red against `cfg.enemy`, on episode 0 of
+    arenas 0..episodes-1 of stream `seed`: `play`'s statistics."""
+    sim = SwarmBatch(cfg, num_envs=episodes, seed=seed, autoreset=False)
+
+    def policy(view) -> np.ndarray:
+        assert sim.state is not None  # play resets the batch before its first decision
+        return team(cfg, sim.state, 0)
+
+    return play(sim, policy)

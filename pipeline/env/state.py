@@ -49,6 +49,19 @@ class SwarmState:
         return self.pos.shape[0]
 
 
+ARENA_FIELDS = ("pos", "heading", "speed", "alive", "ammo", "obstacles", "t", "episode", "arena")
+
+
+def select_arenas(s: SwarmState, idx: slice | np.ndarray) -> SwarmState:
+    """The arenas `idx` of a state (a slice gives views, an index array copies), geometry included."""
+    g = s.geometry
+    return SwarmState(
+        **{name: getattr(s, name)[idx] for name in ARENA_FIELDS},
+        seed=s.seed,
+        geometry=type(g)(**{k: v[idx] for k, v in vars(g).items()}),
+    )
+
+
 def team_of(cfg: SwarmConfig) -> np.ndarray:
     """[M] i8 team of each UAV index, red first."""
     return np.repeat(np.array([RED, BLUE], np.int8), cfg.n_per_team)

@@ -326,7 +326,9 @@ class MacroTeam:
     Each arena keeps its own clock: it decides when it reaches an (episode, t) not seen
     before with t a multiple of `interval`, with `MacroBatch`'s fallback and fire interrupt
     (`MacroTiming`), so an episode played through it is the one MacroBatch plays. Calling it
-    (or `labels`) again for the same arena time decides nothing new. `labels(view, state)`
+    (or `labels`) again for the same arena time decides nothing new. The memory is keyed by
+    arena id (`state.arena`), so it may be called with changing sets of arenas (a population
+    member flies only the arenas that drew it, `pipeline.env.population`). `labels(view, state)`
     names arena 0's running macros (the recorder's labels_fn); `red_policy()` is the team as
     the recorder's `policy(view, state)`.
     """
@@ -344,19 +346,18 @@ class MacroTeam:
         self.macro: np.ndarray | None = None  # [E, n] held macros (after the fallback)
         self._clock: np.ndarray | None = None  # [2, E] (episode, t) `_running` belongs to
         self._running: np.ndarray | None = None  # [E, n] macros running at `_clock`
+        self._arena: np.ndarray | None = None  # [E] the arena ids the rows above belong to
         self.__name__ = f"macro:{getattr(macro_policy, '__name__', type(macro_policy).__name__)}"
 
     def running(self, state: SwarmState) -> np.ndarray:
         """The macros running in `state` [E, n], deciding in the arenas where it is time to."""
         clock = np.stack([state.episode, state.t.astype(state.episode.dtype)])
-        # the last call's clock, where it was over the same arenas
-        last = self._clock if self._clock is not None and self._clock.shape == clock.shape else None
-        if last is not None and np.array_equal(clock, last):
-            assert self._running is not None  # set together with `_clock`
+        self._align(state.arena)
+        last = self._clock  # the last call's clock of these arenas, -1 where they are new
+        assert last is not None and self._running is not None  # set by _align
+        if np.array_equal(clock, last):
             return self._running
-        if last is None:
-            self.macro = np.full((clock.shape[1], self.cfg.n_per_team), CRUISE, np.int64)
-        due = self.timing.due(state) & ((clock != last).any(0) if last is not None else True)
+        due = self.timing.due(state) & (clock != last).any(0)
         if due.any():
             mask = macro_mask(self.cfg, state)
             chosen = np.asarray(self.macro_policy(self.cfg, state, mask), np.int64)
@@ -364,6 +365,23 @@ class MacroTeam:
         assert self.macro is not None  # set above when `last` is None, by an earlier call otherwise
         self._clock, self._running = clock, self.timing.running(self.macro, state)
         return self._running
+
+    def _align(self, arena: np.ndarray) -> None:
+        """Rows for exactly these arenas: their held macros and clocks where seen before, else
+        Cruise and no clock (so they decide at their next decision point)."""
+        if self._arena is not None and np.array_equal(arena, self._arena):
+            return
+        e, n = len(arena), self.cfg.n_per_team
+        macro, running = np.full((e, n), CRUISE, np.int64), np.full((e, n), CRUISE, np.int64)
+        clock = np.full((2, e), -1, np.int64)
+        if self._arena is not None and len(self._arena):
+            assert self.macro is not None and self._clock is not None and self._running is not None
+            order = np.argsort(self._arena, kind="stable")
+            at = np.minimum(np.searchsorted(self._arena[order], arena), len(order) - 1)
+            seen = self._arena[order][at] == arena
+            src = order[at[seen]]
+            macro[seen], running[seen], clock[:, seen] = self.macro[src], self._running[src], self._clock[:, src]
+        self._arena, self.macro, self._running, self._clock = arena.copy(), macro, running, clock
 
     def __call__(self, cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray:
         if side != 0:

@@ -733,3 +733,87 @@ def _early_runs(t: Tables) -> str:
         "win rate from 1M on"
     )
     return markdown_table(header, rows)
+
+
+# ---- cross-play (stage crossplay) -----------------------------------------------------------
+
+CROSSPLAY_NAMES = {
+    **NAMES,
+    "expert_macro": "expert macros",
+    "random_macro": "random macros",
+    "expert_macro_scripted": "expert macros, scripted low level",
+    "random_macro_scripted": "random macros, scripted low level",
+    "heuristic": "heuristic (red)",
+    "pursuit": "pursuit (red)",
+}
+CROSSPLAY_ROWS = LEARNERS + (
+    "expert_macro",
+    "random_macro",
+    "expert_macro_scripted",
+    "random_macro_scripted",
+    "heuristic",
+    "pursuit",
+)
+
+
+def _crossplay(t: Tables, rel: str = "tables/crossplay.csv") -> dict[tuple, Any]:
+    """(policy, opponent, scale, obstacles) -> the row, its rate as `mean` (for `_rate`)."""
+    c = t.frame(rel).rename(columns={"win_rate_mean": "mean"})
+    return {(r.policy, r.opponent, int(r.scale), bool(r.obstacles)): r for r in c.itertuples(index=False)}
+
+
+def _crossplay_rows(policies: set[str]) -> list[str]:
+    return [p for p in CROSSPLAY_ROWS if p in policies] + sorted(policies - set(CROSSPLAY_ROWS))
+
+
+def _scripted(opponents: set[str]) -> list[str]:
+    """The scripted panel, the training opponent first (learned opponents are `<algo>_<n>v<n>_s<k>`)."""
+    names = sorted(o for o in opponents if not re.search(r"_\d+v\d+", o))
+    return [o for o in ("heuristic",) if o in names] + [o for o in names if o != "heuristic"]
+
+
+@_block(
+    "crossplay",
+    "Table R20",
+    "Cross-play without obstacles: red's win rate against each scripted blue team of the panel (mean over "
+    "seeds [95% CI]; one run: Wilson interval over the episodes), and its mean against the published policies "
+    "flying blue",
+    "tables/crossplay.csv",
+)
+def _crossplay_block(t: Tables) -> str:
+    c = {k: r for k, r in _crossplay(t).items() if not k[3]}
+    opponents = _scripted({k[1] for k in c})
+    rows = []
+    for scale in sorted({k[2] for k in c}):
+        at = {k: r for k, r in c.items() if k[2] == scale}
+        for policy in _crossplay_rows({k[0] for k in at}):
+            mine = {k[1]: r for k, r in at.items() if k[0] == policy}
+            learned = [r.mean for o, r in mine.items() if o not in opponents]
+            rows.append(
+                [_vs(scale), CROSSPLAY_NAMES.get(policy, policy), str(max(r.seeds for r in mine.values()))]
+                + [_rate(mine.get(o)) if o in mine else "-" for o in opponents]
+                + [_pct(float(np.mean(learned))) if learned else "-"]
+            )
+    header = ["scale", "red team", "seeds"] + [f"vs {o}" for o in opponents] + ["vs learned (mean)"]
+    return markdown_table(header, rows)
+
+
+@_block(
+    "crossplay_worst",
+    "Table R21",
+    "Each red team's worst opponent at each scale (lowest mean win rate over the whole panel, learned "
+    "opponents included), beside its win rate against the heuristic it trained against",
+    "tables/crossplay.csv",
+    "tables/crossplay_worst.csv",
+)
+def _crossplay_worst(t: Tables) -> str:
+    c = _crossplay(t)
+    worst = _crossplay(t, "tables/crossplay_worst.csv")
+    order = {p: k for k, p in enumerate(CROSSPLAY_ROWS)}
+    rows = []
+    for (policy, opponent, scale, obstacles), r in sorted(
+        worst.items(), key=lambda kv: (kv[0][3], kv[0][2], order.get(kv[0][0], len(order)), kv[0][0])
+    ):
+        home = c.get((policy, "heuristic", scale, obstacles))
+        rows.append([_vs(scale), _yes(obstacles), CROSSPLAY_NAMES.get(policy, policy), _rate(home), opponent, _rate(r)])
+    return markdown_table("scale | obstacles | red team | vs heuristic | worst opponent | its win rate", rows)

@@ -55,6 +55,12 @@ WRITERS: tuple[tuple[str, str], ...] = (
         "`python -m pipeline reproduce` (figures stage), or `python -m pipeline finals --tables --merge`",
     ),
     ("figures/fig*", "`python -m pipeline figures`"),
+    ("figures/crossplay_*", "`python -m pipeline figures` (from tables/crossplay.csv)"),
+    ("tables/crossplay*", "`python -m pipeline reproduce --stages crossplay` (crossplay stage)"),
+    (
+        "policies/*",
+        "`python -m pipeline reproduce --stages policies` (policies stage: the learner runs, exported)",
+    ),
     ("tables/table1.*", "`python -m pipeline figures`"),
     ("tables/aggregate.*", "`python -m pipeline figures`"),
     ("tables/skill_quality.csv", "`python -m pipeline reproduce` (figures stage, from the skills runs)"),
@@ -91,6 +97,7 @@ WRITERS: tuple[tuple[str, str], ...] = (
 # What the index covers: these folders, recursively, and the files directly in INDEXED_TOP.
 INDEXED_DIRS = (
     "tables",
+    "policies",
     "studies",
     "figures",
     "logs",

@@ -37,9 +37,10 @@ from pipeline.agents.base import DDPGLearner
 from pipeline.agents.buffer import ReplayBuffer
 from pipeline.agents.hmaddpg import HierarchyConfig, high_view, interval_reward
 from pipeline.core.checkpoint import dump_dataclass, restore_dataclass
-from pipeline.env import RedView, SwarmBatch
+from pipeline.env import RedView, SwarmBatch, SwarmConfig
 from pipeline.env.observe import red_view
 from pipeline.env.rollout import play
+from pipeline.env.state import SwarmState
 from pipeline.hierarchy import MacroBatch, MacroTeam, scripted_low_level, with_obstacle_guard
 from pipeline.hierarchy.skills import load_skills
 from pipeline.training.config import TrainConfig
@@ -95,6 +96,19 @@ class PrimitiveCollector:
     def greedy_evaluation(self, learner: DDPGLearner) -> dict:
         """The greedy policy on the fixed evaluation episodes (`evaluate.py`)."""
         return evaluate(self.cfg.env, lambda v: learner.act(v, explore=False), self.cfg.eval_episodes)
+
+    @staticmethod
+    def red_team(
+        cfg: TrainConfig, learner: DDPGLearner, low_level=None
+    ) -> Callable[[SwarmConfig, SwarmState], np.ndarray]:
+        """The greedy policy as a red team `fn(env, state) -> actions [E, n]` (`low_level` is
+        the hierarchy's; unused here), for code that steps a SwarmBatch itself (`pipeline.zoo`)."""
+
+        def team(env: SwarmConfig, state: SwarmState) -> np.ndarray:
+            return learner.act(red_view(env, state), explore=False)
+
+        team.__name__ = cfg.algo
+        return team
 
     def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable | None]:
         """(policy, labels_fn) for `pipeline.record.play_episode`: the greedy policy, and
@@ -175,17 +189,37 @@ class MacroCollector:
 
     def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable]:
         """The greedy hierarchy as a primitive policy, labelled with each UAV's running macro."""
-        h = self.hcfg
+        team = self.macro_team(self.cfg, learner, self.low_level)
+        return team.red_policy(), team.labels
 
-        def macro_policy(cfg, state, mask) -> np.ndarray:
-            red = red_view(cfg, state)
+    @staticmethod
+    def macro_team(cfg: TrainConfig, learner: DDPGLearner, low_level, env: SwarmConfig | None = None) -> MacroTeam:
+        """The greedy high level over `low_level` as a `MacroTeam` flying red in scenario `env`
+        (default the run's): each arena keeps its macros between decisions."""
+        h = _hierarchy(cfg)
+
+        def macro_policy(env, state, mask) -> np.ndarray:
+            red = red_view(env, state)
             return learner.act(RedView(obs=red.obs, state=red.state, action_mask=mask, alive=red.alive), explore=False)
 
-        macro_policy.__name__ = self.cfg.algo
-        team = MacroTeam(
-            self.cfg.env, macro_policy, self.low_level, interval=h.interval, fire_interrupt=h.fire_interrupt
-        )
-        return team.red_policy(), team.labels
+        macro_policy.__name__ = cfg.algo
+        return MacroTeam(env or cfg.env, macro_policy, low_level, interval=h.interval, fire_interrupt=h.fire_interrupt)
+
+    @classmethod
+    def red_team(
+        cls, cfg: TrainConfig, learner: DDPGLearner, low_level
+    ) -> Callable[[SwarmConfig, SwarmState], np.ndarray]:
+        """The greedy hierarchy as a red team `fn(env, state) -> actions [E, n]`; a fresh
+        `MacroTeam` per scenario it is called with."""
+        teams: dict[SwarmConfig, MacroTeam] = {}
+
+        def team(env: SwarmConfig, state: SwarmState) -> np.ndarray:
+            if env not in teams:
+                teams[env] = cls.macro_team(cfg, learner, low_level, env)
+            return teams[env](env, state, 0)
+
+        team.__name__ = cfg.algo
+        return team
 
     def state_dict(self) -> dict:
         return {"sim": dump_dataclass(self.sim.state), "view": dump_dataclass(self.view)}

@@ -96,6 +96,12 @@ def evaluate_macro(
     }
 
 
+def reference_policy(cfg: SwarmConfig, name: str) -> Callable:
+    """The reference macro policy `name` (`pipeline.hierarchy.REFERENCES`) on a MacroView."""
+    ref = REFERENCES[name]
+    return lambda view: ref(cfg, view.swarm, view.macro_mask)
+
+
 def evaluate_references(
     cfg: SwarmConfig,
     skills: "str | os.PathLike | None" = None,
@@ -114,11 +120,8 @@ def evaluate_references(
     seed = eval_seed(cfg) if seed is None else seed
     rows = []
     for name in policies:
-        ref = REFERENCES[name]
         for low_name, low in lows.items():
-            stats = evaluate_macro(
-                cfg, lambda v: ref(cfg, v.swarm, v.macro_mask), low, episodes, seed, interval, fire_interrupt
-            )
+            stats = evaluate_macro(cfg, reference_policy(cfg, name), low, episodes, seed, interval, fire_interrupt)
             rows.append(
                 {
                     "policy": name,

@@ -9,7 +9,17 @@ from pipeline.engine import build_plan, check_configs, get_profile, load_stages
 from pipeline.report.table import labels_from_spec
 from stages import interval_sweep, pretrain_skills, train_high
 
-STAGE_NAMES = ["pretrain_skills", "train_high", "baselines", "obstacles", "ablations", "interval_sweep", "figures"]
+STAGE_NAMES = [
+    "pretrain_skills",
+    "train_high",
+    "baselines",
+    "obstacles",
+    "ablations",
+    "interval_sweep",
+    "figures",
+    "policies",
+    "crossplay",
+]
 
 
 def plan(profile="smoke", **overrides):
@@ -20,13 +30,16 @@ def by_label(p):
     return {spec.label: spec for spec in p.runs.values()}
 
 
-def test_registry_is_the_seven_stages_in_order():
+def test_registry_is_the_stages_in_order():
     assert [s.name for s in load_stages("stages")] == STAGE_NAMES
-    assert len(stages.ALL) == 7
+    assert len(stages.ALL) == 9
 
 
 @pytest.mark.parametrize("profile", ["smoke", "quick", "paper"])
-def test_every_profile_builds_the_same_graph_shape(profile):
+def test_every_profile_builds_the_same_graph_shape(profile, monkeypatch, tmp_path):
+    # crossplay's red teams are the policies published for the profile: none in an empty store
+    monkeypatch.setattr("pipeline.zoo.policy.REPO_STORE", tmp_path)
+    monkeypatch.delenv("PIPELINE_POLICIES", raising=False)
     p = plan(profile)
     check_configs(p)
     seeds = get_profile(profile).budget["seeds"]
@@ -41,9 +54,11 @@ def test_every_profile_builds_the_same_graph_shape(profile):
         "ablations": 9 * seeds,
         "interval_sweep": 15 * seeds,
         "figures": 1,
+        "policies": 18 * seeds,  # every learner run of train_high, baselines and obstacles, exported
+        "crossplay": 3 * 4,  # per scale: expert and random macros (scripted low level), heuristic, pursuit
     }
     # the interval sweep's n = 5 runs are train_high's: 12 of its 15 per seed are its own
-    assert len(p.runs) == seeds * (1 + 9 + 6 + 15 + 9 + 12) + 1
+    assert len(p.runs) == seeds * (1 + 9 + 6 + 15 + 9 + 12 + 18) + 1 + 12
 
 
 def test_interval_five_is_train_highs_run():
@@ -128,7 +143,8 @@ def test_a_changed_value_reaches_exactly_the_runs_that_use_it():
     lr = {s.label: s.key() for s in plan(**{"learner.lr_actor": 1e-4}).runs.values()}
     changed = {label for label in base if base[label] != lr[label]}
     learners = {s.label for s in plan().runs.values() if s.fn == "stages.runs:train_learner"}
-    assert changed == learners | {"figures/collect"}  # not the skills, not the references
+    exports = {s.label for s in plan().runs.values() if s.fn == "stages.runs:export_policy"}
+    assert changed == learners | exports | {"figures/collect"}  # not the skills, not the references
     skills = {s.label: s.key() for s in plan(skill_env_steps=1_500).runs.values()}
     changed = {label for label in base if base[label] != skills[label]}
     assert not any(label.startswith("baselines/") for label in changed)

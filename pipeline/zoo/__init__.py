@@ -1,0 +1,40 @@
+"""Published policies (`policy.py`): export a finished run's greedy policy, load it, fly it
+as red or blue, and name it as an enemy (`SwarmConfig(enemy="policy:<sha256>")`, resolved by
+the loader this package registers with the scenario)."""
+
+from pipeline.env.registry import ENEMY_LOADERS
+from pipeline.zoo.policy import (
+    POLICY_FILE,
+    POLICY_FORMAT,
+    Entry,
+    Policy,
+    PolicyError,
+    catalog,
+    export_policy,
+    find_policy,
+    find_skills,
+    load_enemy,
+    load_policy,
+    published,
+    stores,
+    with_enemy,
+)
+
+ENEMY_LOADERS["policy"] = load_enemy
+
+__all__ = [
+    "POLICY_FILE",
+    "POLICY_FORMAT",
+    "Entry",
+    "Policy",
+    "PolicyError",
+    "catalog",
+    "export_policy",
+    "find_policy",
+    "find_skills",
+    "load_enemy",
+    "load_policy",
+    "published",
+    "stores",
+    "with_enemy",
+]

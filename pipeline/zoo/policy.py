@@ -1,0 +1,371 @@
+"""Published policies: a finished learner run's final greedy policy in a small file that
+`torch.load(weights_only=True)` reads, and the API that flies it.
+
+    from pipeline.zoo import load_policy
+    p = load_policy("results/policies/train_high/hmaddpg_3v3_s0")   # folder, file or "policy:<sha256>"
+    p.config                      # the run's TrainConfig (scale, obstacles: p.config.env)
+    p.evaluate(dataclasses.replace(p.config.env, enemy="pursuit"), episodes=500, seed=77000)
+    team = p.team_policy()        # fn(cfg, state, side): flies red, or blue mirrored
+
+A policy file (`policy.pt`) is a plain `torch.save` of
+
+    format          POLICY_FORMAT
+    algo            the learner ("iddpg", "maddpg", "hmaddpg")
+    config          the run's TrainConfig as a dict, hierarchy.skills left empty
+    actor           the actor's state dict (the only weights a greedy policy needs)
+    skills_sha256   h-MADDPG: the SHA-256 of the skills file it flies (stored once per seed
+                    under <store>/skills/<sha256>.pt, the pretraining's own file); else None
+    source          where it came from: stage, run, run key, env steps, the run's final
+                    evaluation, the CPU it was trained on
+
+and is named by the SHA-256 of its bytes (`policy:<sha256>` as an enemy name). Stores are
+searched in this order: the folders of $PIPELINE_POLICIES (os.pathsep-separated), then the
+repository's results/policies.
+
+Greedy play is the run's own: `collectors.collector_for(algo).greedy` on the same views, the
+same low level and macro clock, so `p.evaluate(p.config.env, p.config.eval_episodes,
+eval_seed(p.config.env))` is the run's final evaluation.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import os
+import platform
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+from typing import Any, Callable
+
+import torch
+
+from pipeline.agents import make_learner
+from pipeline.agents.base import DDPGLearner
+from pipeline.core import checkpoint as ckpt
+from pipeline.core.errors import UserError
+from pipeline.core.io import atomic_write, sha256_file
+from pipeline.env import SwarmConfig, obs_dim
+from pipeline.env.mirror import either_side
+from pipeline.env.rng import eval_seed
+from pipeline.training.collectors import MacroCollector, collector_for, low_level_of
+from pipeline.training.config import TrainConfig
+from pipeline.training.evaluate import evaluate, evaluate_macro
+
+POLICY_FORMAT = "uav-swarm-policy/1"
+POLICY_FILE = "policy.pt"
+SKILLS_DIR = "skills"
+REPO_STORE = Path(__file__).resolve().parents[2] / "results" / "policies"
+STORE_ENV = "PIPELINE_POLICIES"
+
+
+class PolicyError(UserError):
+    """A policy file or reference is missing, corrupt, or not a published policy."""
+
+
+# ---- the stores ------------------------------------------------------------------------
+
+
+def stores() -> list[Path]:
+    """The folders searched for policies and skills, first match wins (module docstring)."""
+    extra = [Path(p) for p in os.environ.get(STORE_ENV, "").split(os.pathsep) if p]
+    return [*extra, REPO_STORE]
+
+
+@lru_cache(maxsize=256)
+def _sha256_of(path: str, size: int, mtime_ns: int) -> str:
+    return sha256_file(path)
+
+
+def file_sha256(path: Path) -> str:
+    """SHA-256 of a file, cached by (path, size, mtime)."""
+    st = path.stat()
+    return _sha256_of(str(path), st.st_size, st.st_mtime_ns)
+
+
+def published(store: Path | None = None) -> list[Path]:
+    """Every policy file under the stores (or one store), sorted by path."""
+    roots = [store] if store is not None else stores()
+    return sorted(p for root in roots if root.is_dir() for p in root.rglob(POLICY_FILE))
+
+
+def find_policy(sha256: str) -> Path:
+    """The policy file whose bytes hash to `sha256`, from the stores."""
+    for path in published():
+        if file_sha256(path) == sha256:
+            return path
+    raise PolicyError(f"no published policy with SHA-256 {sha256} under {', '.join(map(str, stores()))}")
+
+
+def find_skills(sha256: str, near: Path | None = None) -> Path:
+    """The skills file `skills/<sha256>.pt` beside the policy file's folder `near` (an export
+    run's layout) or in a store, whose bytes hash to `sha256`."""
+    for root in ([near] if near is not None else []) + stores():
+        path = root / SKILLS_DIR / f"{sha256}.pt"
+        if path.is_file():
+            if file_sha256(path) != sha256:
+                raise PolicyError(f"skills file {path} does not hash to its name (altered or truncated)")
+            return path
+    raise PolicyError(f"no skills file {sha256}.pt under {', '.join(str(r / SKILLS_DIR) for r in stores())}")
+
+
+@dataclass(frozen=True)
+class Entry:
+    """What a store's index says of one policy file, without loading its networks."""
+
+    path: Path
+    sha256: str
+    name: str  # <algorithm>_<scale>[_obstacles]_s<seed>
+    algo: str
+    scale: int
+    obstacles: bool
+    seed: int
+    skills_sha256: str | None
+    source: dict[str, Any]
+
+
+def policy_name(algo: str, scale: int, obstacles: bool, seed: int) -> str:
+    return "_".join([algo, f"{scale}v{scale}", *(["obstacles"] if obstacles else []), f"s{seed}"])
+
+
+@lru_cache(maxsize=1024)
+def _entry(path: str, sha256: str) -> Entry:
+    d = _read(Path(path))
+    env, seed = d["config"]["env"], int(d["config"]["seed"])
+    scale, obstacles = int(env["n_per_team"]), bool(env["obstacles"])
+    return Entry(
+        Path(path),
+        sha256,
+        policy_name(d["algo"], scale, obstacles, seed),
+        d["algo"],
+        scale,
+        obstacles,
+        seed,
+        d["skills_sha256"],
+        dict(d["source"]),
+    )
+
+
+def catalog(profile: str | None = None) -> list[Entry]:
+    """The published policies of the stores (of one profile: `source.profile`), one per
+    content, in path order; the first store holding a name wins."""
+    seen: dict[str, Entry] = {}
+    for path in (p for root in stores() for p in published(root)):
+        entry = _entry(str(path), file_sha256(path))
+        if profile is not None and entry.source.get("profile") != profile:
+            continue
+        seen.setdefault(entry.name, entry)
+    return list(seen.values())
+
+
+# ---- export ------------------------------------------------------------------------------
+
+
+def cpu_model() -> str:
+    """The CPU's model name (float results are bit-exact only on the same kind of CPU)."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def export_policy(run_dir: Path, out_dir: Path, source: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write a finished learner run's policy file (and, for h-MADDPG, a copy of its skills
+    file under out_dir/skills/) into `out_dir`; returns {"policy": sha256, "skills": sha256|None}."""
+    final = ckpt.load(run_dir / "final.pt")
+    cfg = TrainConfig.from_dict(final["config"])
+    skills_sha = None
+    config = cfg.to_dict()
+    if cfg.hierarchy is not None and cfg.hierarchy.skills:
+        skills = Path(cfg.hierarchy.skills)
+        skills_sha = sha256_file(skills)
+        dst = out_dir / SKILLS_DIR / f"{skills_sha}.pt"
+        atomic_write(dst, lambda f: f.write(skills.read_bytes()))
+        config["hierarchy"] = {**config["hierarchy"], "skills": None}
+    last = final["table"][-1]
+    obj = {
+        "format": POLICY_FORMAT,
+        "algo": cfg.algo,
+        "config": config,
+        "actor": {k: v.detach().clone() for k, v in final["learner"]["actor"].items()},
+        "skills_sha256": skills_sha,
+        "source": {
+            **(source or {}),
+            "env_steps": int(final["env_steps"]),
+            "final": {k: float(last[k]) for k in ("win_rate", "draw_rate", "loss_rate")},
+            "cpu": cpu_model(),
+        },
+    }
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write(out_dir / POLICY_FILE, lambda f: f.write(buf.getvalue()))
+    return {"policy": sha256_file(out_dir / POLICY_FILE), "skills": skills_sha}
+
+
+# ---- loading and flying -------------------------------------------------------------------
+
+
+@dataclass
+class Policy:
+    """A published policy, loaded: its config, the learner holding its actor, and its low level."""
+
+    path: Path
+    sha256: str
+    config: TrainConfig
+    source: dict[str, Any]
+    learner: DDPGLearner
+    low_level: Any  # h-MADDPG: the skills (under the obstacle guard where the run had it); else None
+
+    @property
+    def algo(self) -> str:
+        return self.config.algo
+
+    @property
+    def name(self) -> str:
+        """`<algorithm>_<scale>_s<seed>` (with `_obstacles` for an obstacle run)."""
+        env = self.config.env
+        return "_".join(
+            [
+                self.algo,
+                f"{env.n_per_team}v{env.n_per_team}",
+                *(["obstacles"] if env.obstacles else []),
+                f"s{self.config.seed}",
+            ]
+        )
+
+    @property
+    def hierarchical(self) -> bool:
+        return collector_for(self.algo) is MacroCollector
+
+    def check_scenario(self, cfg: SwarmConfig) -> None:
+        """A scenario this policy can fly: the scale (and observation size) it was trained at."""
+        if not isinstance(cfg, SwarmConfig):
+            raise TypeError(f"cfg must be a SwarmConfig, got {type(cfg).__name__}")
+        mine = self.config.env
+        if cfg.n_per_team != mine.n_per_team or obs_dim(cfg) != obs_dim(mine):
+            raise ValueError(
+                f"policy {self.name} flies {mine.n_per_team}v{mine.n_per_team} with {mine.n_obstacles} obstacle "
+                f"slots, not {cfg.n_per_team}v{cfg.n_per_team} with {cfg.n_obstacles}"
+            )
+
+    def greedy(self) -> Callable:
+        """The greedy choice for a view (actions; macros for h-MADDPG), as the run evaluated it."""
+        return collector_for(self.algo).greedy(self.learner)
+
+    def evaluate(self, cfg: SwarmConfig, episodes: int, seed: int) -> dict[str, float]:
+        """Red flies this policy against `cfg.enemy` on episode 0 of arenas 0..episodes-1 of a
+        SwarmBatch seeded with `seed` (the evaluation's episodes): win_rate, draw_rate,
+        loss_rate and the other statistics of `pipeline.training.evaluate`."""
+        self.check_scenario(cfg)
+        if not self.hierarchical:
+            return evaluate(cfg, self.greedy(), episodes, seed)
+        h = self.config.hierarchy
+        assert h is not None  # a hierarchical config always has one
+        return evaluate_macro(cfg, self.greedy(), self.low_level, episodes, seed, h.interval, h.fire_interrupt)
+
+    def evaluate_as_run(self) -> dict[str, float]:
+        """The run's own final evaluation, played again (its config's episodes and seed)."""
+        return self.evaluate(self.config.env, self.config.eval_episodes, eval_seed(self.config.env))
+
+    def red_team(self) -> Callable:
+        """A fresh red-side team `fn(env, state) -> actions [E, n]` (h-MADDPG: its own macro clock)."""
+        team = collector_for(self.algo).red_team(self.config, self.learner, self.low_level)
+
+        def fly(env: SwarmConfig, state) -> Any:
+            self.check_scenario(env)
+            return team(env, state)
+
+        fly.__name__ = self.name
+        return fly
+
+    def team_policy(self) -> Callable:
+        """A fresh stateful team policy `fn(cfg, state, side)`: red as trained, blue by the
+        mirror (`pipeline.env.mirror`); h-MADDPG holds each arena's macros between decisions."""
+        return either_side(self.red_team(), self.name)
+
+    def recorder_policy(self) -> tuple[Callable, Callable | None]:
+        """(policy(view, state), labels_fn) for `pipeline.record.play_episode` flying red."""
+        if not self.hierarchical:
+            team = self.red_team()
+            return (lambda view, state: team(self.config.env, state)), None
+        macro = MacroCollector.macro_team(self.config, self.learner, self.low_level)
+        return macro.red_policy(), macro.labels
+
+
+def _read(path: Path) -> dict:
+    try:
+        d = torch.load(path, weights_only=True)
+    except Exception as exc:  # torch raises many kinds for a file that is not one of its own
+        raise PolicyError(
+            f"{path} is not a readable policy file (corrupt or truncated: {exc.__class__.__name__})"
+        ) from None
+    if not isinstance(d, dict) or d.get("format") != POLICY_FORMAT:
+        raise PolicyError(f"{path} is not a published policy (format {POLICY_FORMAT!r} expected)")
+    missing = sorted({"algo", "config", "actor", "skills_sha256", "source"} - d.keys())
+    if missing:
+        raise PolicyError(f"{path}: policy file lacks {', '.join(missing)}")
+    return d
+
+
+def resolve(ref: str | os.PathLike) -> Path:
+    """A policy file from a path (the file or its folder), `policy:<sha256>` or a bare SHA-256."""
+    text = str(ref)
+    sha = text.removeprefix("policy:")
+    if len(sha) == 64 and all(c in "0123456789abcdef" for c in sha) and not Path(text).exists():
+        return find_policy(sha)
+    path = Path(ref)
+    if path.is_dir():
+        path = path / POLICY_FILE
+    if not path.is_file():
+        raise PolicyError(f"policy {text}: no such file (a policy.pt, its folder, or policy:<sha256>)")
+    return path
+
+
+@lru_cache(maxsize=64)
+def _load(path: str, sha256: str) -> Policy:
+    d = _read(Path(path))
+    config = d["config"]
+    low_level = None
+    if d["skills_sha256"] is not None:
+        config = {
+            **config,
+            "hierarchy": {**config["hierarchy"], "skills": str(find_skills(d["skills_sha256"], Path(path).parent))},
+        }
+    try:
+        cfg = TrainConfig.from_dict(config)
+    except (TypeError, ValueError) as exc:
+        raise PolicyError(f"{path}: its config is not one this version reads ({exc})") from None
+    kind = collector_for(cfg.algo)
+    learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **kind.learner_options(cfg))
+    try:
+        learner.actor.load_state_dict(d["actor"])
+    except (RuntimeError, TypeError) as exc:
+        raise PolicyError(f"{path}: actor weights of the wrong shape ({exc})") from None
+    learner.actor.requires_grad_(False)
+    if cfg.hierarchy is not None:
+        low_level = low_level_of(cfg.hierarchy.skills, cfg.hierarchy.obstacle_guard)
+    return Policy(Path(path), sha256, cfg, dict(d["source"]), learner, low_level)
+
+
+def load_policy(ref: str | os.PathLike) -> Policy:
+    """The published policy at `ref` (module docstring). Loaded once per file content."""
+    path = resolve(ref)
+    return _load(str(path.resolve()), file_sha256(path))
+
+
+def load_enemy(sha256: str, cfg: SwarmConfig | None) -> Callable:
+    """The loader of `policy:<sha256>` enemy names (`pipeline.env.registry.ENEMY_LOADERS`):
+    a fresh team policy over the published policy of that content."""
+    policy = load_policy(find_policy(sha256))
+    if cfg is not None:
+        policy.check_scenario(cfg)
+    return policy.team_policy()
+
+
+def with_enemy(cfg: SwarmConfig, enemy: str | Policy) -> SwarmConfig:
+    """`cfg` against `enemy`: a registered name, or a published policy (as `policy:<sha256>`)."""
+    name = f"policy:{enemy.sha256}" if isinstance(enemy, Policy) else enemy
+    return dataclasses.replace(cfg, enemy=name)

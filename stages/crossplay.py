@@ -1,0 +1,77 @@
+"""crossplay: every published policy and the references against the opponent panel, each at
+its own scale (issue 22): how far the learned swarms generalise beyond the blue team they
+trained against.
+
+Runs     one per red team and scale: the published policies of this profile (pipeline.zoo,
+         read from the policy stores when the graph is built: the graph is a function of the
+         committed files, named by SHA-256, so it runs on a fresh clone without training);
+         the expert and random macro references over each published h-MADDPG seed's skills
+         and over the scripted low level; the scripted red teams heuristic and pursuit.
+         Without obstacles, and with obstacles where obstacle policies are published.
+Opponents every registered scripted team (the panel: docs/panel.md) and every published
+         policy of the scale flying blue (mirrored, pipeline.env.mirror), one entry each.
+Episodes `crossplay_episodes` fixed episodes of the scale's own stream (rng.crossplay_seed).
+Writes   (after hook) results/tables/crossplay.csv (mean over seeds, Student-t 95% CI;
+         Wilson over episodes for a red team without seeds), crossplay_seeds.csv (every run's
+         rows), crossplay_worst.csv (each policy's worst opponent) and
+         results/figures/crossplay_<scale>v<scale>[_obstacles].png (`pipeline figures` redraws
+         them from the CSV).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pandas as pd
+
+from pipeline import zoo
+from pipeline.env import ENEMY_POLICIES, SCALES, SwarmConfig
+from pipeline.report.crossplay import build_crossplay
+
+from ._common import REFERENCES, Profile, RunSpec, Stage, StageContext
+
+CROSSPLAY = "stages.runs:crossplay"
+RED_SCRIPTED = ("heuristic", "pursuit")
+
+
+def _tag(scale: int, obstacles: bool) -> str:
+    return f"{scale}v{scale}" + ("_obstacles" if obstacles else "")
+
+
+def _reds(entries: list[zoo.Entry], scale: int, obstacles: bool) -> list[tuple[dict[str, Any], str, str, int]]:
+    """(red entry, policy label, run name, seed) of every red team at one scale."""
+    tag = _tag(scale, obstacles)
+    reds: list[tuple[dict[str, Any], str, str, int]] = [({"policy": e.sha256}, e.algo, e.name, e.seed) for e in entries]
+    skills = sorted({(e.seed, e.skills_sha256) for e in entries if e.skills_sha256})
+    for macro in REFERENCES:
+        reds += [
+            ({"macro": macro, "skills": sha}, f"{macro}_macro", f"{macro}_macro_{tag}_s{s}", s) for s, sha in skills
+        ]
+        reds.append(({"macro": macro, "skills": None}, f"{macro}_macro_scripted", f"{macro}_macro_scripted_{tag}", 0))
+    reds += [({"scripted": name}, name, f"{name}_{tag}", 0) for name in RED_SCRIPTED]
+    return reds
+
+
+def runs(profile: Profile) -> list[RunSpec]:
+    entries = zoo.catalog(profile.name)
+    panel = [{"label": name, "enemy": name} for name in sorted(ENEMY_POLICIES)]
+    specs = []
+    for scale in SCALES:
+        for obstacles in (False, True):
+            mine = [e for e in entries if e.scale == scale and e.obstacles == obstacles]
+            if obstacles and not mine:
+                continue
+            env = SwarmConfig(n_per_team=scale, obstacles=obstacles).to_dict()
+            opponents = panel + [{"label": e.name, "enemy": f"policy:{e.sha256}"} for e in mine]
+            for red, label, name, seed in _reds(mine, scale, obstacles):
+                base = {"red": red, "policy": label, "env": env, "opponents": opponents, "crossplay_episodes": 0}
+                specs.append(STAGE.run(name, CROSSPLAY, profile.apply(base), seed))
+    return specs
+
+
+def after(ctx: StageContext) -> None:
+    rows = pd.concat([pd.read_parquet(rdir / "crossplay.parquet") for _, rdir in ctx.runs], ignore_index=True)
+    build_crossplay(rows, ctx.results)
+
+
+STAGE = Stage("crossplay", "1", runs, after=after, doc=__doc__.splitlines()[0])

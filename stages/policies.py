@@ -1,0 +1,44 @@
+"""policies: every learner run of train_high, baselines and obstacles exported as a published
+policy (pipeline.zoo): its final greedy actor, its config and, for h-MADDPG, its skills.
+
+Runs     one export per learner run (a separate run that consumes it, so the learner runs and
+         their keys are as published).
+Consumes the learner run.
+Writes   (after hook) <results>/policies/<stage>/<run>/policy.pt and, once per skills file,
+         <results>/policies/skills/<sha256>.pt; loadable with torch.load(weights_only=True).
+"""
+
+from __future__ import annotations
+
+from pipeline.core.io import copy_atomic
+from pipeline.zoo.policy import POLICY_FILE, SKILLS_DIR
+
+from . import baselines, obstacles, train_high
+from ._common import TRAIN, Profile, RunSpec, Stage, StageContext
+
+EXPORT = "stages.runs:export_policy"
+SOURCES = (train_high, baselines, obstacles)
+
+
+def export_run(profile: Profile, learner: RunSpec) -> RunSpec:
+    """The export of one learner run, named `<its stage>.<its name>`."""
+    config = {"profile": profile.name, "stage": learner.stage, "run": learner.name}
+    return STAGE.run(f"{learner.stage}.{learner.name}", EXPORT, config, learner.seed, inputs={"run": learner})
+
+
+def runs(profile: Profile) -> list[RunSpec]:
+    learners = [spec for module in SOURCES for spec in module.STAGE.runs(profile) if spec.fn == TRAIN]
+    return [export_run(profile, spec) for spec in learners]
+
+
+def publish(ctx: StageContext) -> None:
+    """Copy each export into <results>/policies/ (a copy: the cache stays the owner)."""
+    out = ctx.results / "policies"
+    for spec, rdir in ctx.runs:
+        copy_atomic(rdir / POLICY_FILE, out / spec.config["stage"] / spec.config["run"] / POLICY_FILE)
+        for skills in sorted((rdir / SKILLS_DIR).glob("*.pt")):
+            if not (out / SKILLS_DIR / skills.name).exists():
+                copy_atomic(skills, out / SKILLS_DIR / skills.name)
+
+
+STAGE = Stage("policies", "1", runs, after=publish, doc=__doc__.splitlines()[0])

@@ -1,0 +1,101 @@
+"""Published policies (pipeline.zoo): export, load with weights_only, evaluate as the run did,
+fly blue, name as an enemy, and the `play`/`record` commands. Fixtures: conftest.py."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+import torch
+
+from pipeline import zoo
+from pipeline.cli import main
+from pipeline.core.errors import ConfigError
+from pipeline.env import SwarmBatch, SwarmConfig
+from pipeline.env.mirror import mirror_state
+
+STATS = ("win_rate", "draw_rate", "loss_rate", "mean_return", "kills", "losses", "mean_length")
+
+
+def test_policy_file_is_plain_weights_only(store):
+    root, _ = store
+    d = torch.load(root / "store" / "train" / "hmaddpg" / zoo.POLICY_FILE, weights_only=True)
+    assert d["format"] == zoo.POLICY_FORMAT and d["algo"] == "hmaddpg"
+    assert all(isinstance(v, torch.Tensor) for v in d["actor"].values())
+    assert d["config"]["hierarchy"]["skills"] is None and len(d["skills_sha256"]) == 64
+    assert d["source"]["run"] == "hmaddpg" and d["source"]["env_steps"] >= 1200
+    skills = root / "store" / "skills" / f"{d['skills_sha256']}.pt"
+    assert zoo.policy.file_sha256(skills) == d["skills_sha256"]
+
+
+@pytest.mark.parametrize("algo", ["maddpg", "hmaddpg"])
+def test_evaluate_is_the_runs_final_evaluation(published, algo):
+    policies, runs = published
+    p = policies[algo]
+    assert p.config.algo == algo and p.config.env.n_per_team == 2
+    got = p.evaluate_as_run()
+    final = runs[algo].iloc[-1]
+    assert {k: got[k] for k in STATS} == {k: float(final[k]) for k in STATS}
+
+
+def test_export_writes_the_same_bytes(store, tmp_path):
+    root, _ = store
+    zoo.export_policy(root / "runs" / "maddpg", tmp_path, {"profile": "smoke", "run": "maddpg"})
+    assert (tmp_path / zoo.POLICY_FILE).read_bytes() == (
+        root / "store" / "train" / "maddpg" / zoo.POLICY_FILE
+    ).read_bytes()
+
+
+@pytest.mark.parametrize("algo", ["maddpg", "hmaddpg"])
+def test_learned_enemy_by_content(published, algo):
+    policies, _ = published
+    p = policies[algo]
+    env = p.config.env
+    cfg = zoo.with_enemy(env, p)
+    assert cfg.enemy == f"policy:{p.sha256}"
+    stats = policies["maddpg"].evaluate(cfg, 6, seed=4)
+    assert stats["win_rate"] + stats["draw_rate"] + stats["loss_rate"] == pytest.approx(1.0)
+    # flying blue is flying red on the mirrored state, slots reversed
+    sim = SwarmBatch(env, 4, seed=9)
+    sim.reset()
+    blue = p.team_policy()(env, sim.state, 1)
+    red_side = p.red_team()(env, mirror_state(env, sim.state))
+    np.testing.assert_array_equal(blue, red_side[:, ::-1])
+
+
+def test_bad_references(published, tmp_path):
+    policies, _ = published
+    with pytest.raises(ConfigError, match="policy:<ref>"):
+        SwarmConfig(enemy="policy:abc")
+    with pytest.raises(zoo.PolicyError, match="no published policy"):
+        SwarmBatch(SwarmConfig(enemy="policy:" + "0" * 64), 1)
+    with pytest.raises(ValueError, match="flies 2v2"):
+        policies["maddpg"].evaluate(SwarmConfig(n_per_team=3), 2, 0)
+    bad = tmp_path / "policy.pt"
+    bad.write_bytes(policies["maddpg"].path.read_bytes()[:500])
+    with pytest.raises(zoo.PolicyError, match="not a readable policy file"):
+        zoo.load_policy(bad)
+
+
+def test_play_prints_the_rates_of_evaluate(published, capsys):
+    policies, _ = published
+    p = policies["hmaddpg"]
+    assert (
+        main(["play", "--policy", f"policy:{p.sha256}", "--enemy", "pursuit", "--episodes", "5", "--seed", "77"]) == 0
+    )
+    line = capsys.readouterr().out.strip()
+    want = p.evaluate(dataclasses.replace(p.config.env, enemy="pursuit"), 5, 77)
+    assert line.endswith(
+        f"win_rate {want['win_rate']:.4f}  draw_rate {want['draw_rate']:.4f}  loss_rate {want['loss_rate']:.4f}"
+    )
+    assert main(["play", "--policy", str(p.path.parent / "nothing")]) == 2
+    assert capsys.readouterr().err.startswith("error: policy ")
+
+
+def test_record_flies_a_published_policy(published, tmp_path, capsys):
+    policies, _ = published
+    out = tmp_path / "ep.rrd"
+    assert main(["record", "--policy", str(policies["hmaddpg"].path), "--enemy", "idle", "--out", str(out)]) == 0
+    assert out.stat().st_size > 1000 and "wrote" in capsys.readouterr().out
+    assert main(["record", "--policy", str(policies["hmaddpg"].path), "--scale", "5", "--out", str(out)]) == 2

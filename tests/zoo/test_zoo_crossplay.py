@@ -1,0 +1,57 @@
+"""The crossplay stage over a policy store (stages/crossplay.py, stages.runs:crossplay): its
+graph comes from the committed files, named by SHA-256, and its run writes one row per opponent."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+import stages.crossplay as crossplay_stage
+from pipeline.engine.cache import RunContext
+from pipeline.engine.profiles import get_profile
+from pipeline.env import ENEMY_POLICIES
+from pipeline.report.crossplay import SEEDS_TABLE, TABLE, WORST_TABLE
+from stages.runs import CROSSPLAY_FILE, crossplay
+
+
+@pytest.fixture
+def graph(store, monkeypatch):
+    root, _ = store
+    monkeypatch.setenv("PIPELINE_POLICIES", str(root / "store"))
+    monkeypatch.setattr(crossplay_stage, "SCALES", (2,))  # the store's policies fly 2v2
+    return {s.name: s for s in crossplay_stage.runs(get_profile("smoke"))}
+
+
+def test_graph_holds_the_published_policies_by_content(graph):
+    names = set(graph)
+    assert {"maddpg_2v2_s3", "hmaddpg_2v2_s3", "expert_macro_2v2_s3", "random_macro_2v2_s3"} <= names
+    assert {"heuristic_2v2", "pursuit_2v2", "expert_macro_scripted_2v2"} <= names
+    spec = graph["hmaddpg_2v2_s3"]
+    assert set(spec.config["red"]) == {"policy"} and len(spec.config["red"]["policy"]) == 64
+    opponents = [o["label"] for o in spec.config["opponents"]]
+    assert opponents == sorted(ENEMY_POLICIES) + ["hmaddpg_2v2_s3", "maddpg_2v2_s3"]
+    assert "store" not in str(spec.config)  # hashes, never paths: the key holds across clones
+    # another profile's policies are not this profile's
+    assert all("2v2_s3" not in s.name for s in crossplay_stage.runs(get_profile("quick")))
+
+
+def test_run_and_tables(graph, tmp_path):
+    dirs = []
+    for name in ("hmaddpg_2v2_s3", "pursuit_2v2"):
+        spec = graph[name]
+        keep = ("idle", "pursuit", "maddpg_2v2_s3")  # a scripted panel member, and a learned one flying blue
+        config = {**spec.config, "opponents": [o for o in spec.config["opponents"] if o["label"] in keep]}
+        rdir = tmp_path / name
+        rdir.mkdir()
+        crossplay(config, spec.seed, RunContext(rdir, {}, rdir / "ckpt", spec.key()))
+        dirs.append((spec, rdir))
+    rows = pd.read_parquet(dirs[0][1] / CROSSPLAY_FILE)
+    assert list(rows["opponent"]) == ["idle", "pursuit", "maddpg_2v2_s3"]
+    assert (rows["policy"] == "hmaddpg").all() and (rows["seed"] == 3).all()
+    assert ((rows["win_rate"] + rows["draw_rate"] + rows["loss_rate"]).round(9) == 1).all()
+    assert rows.set_index("opponent").loc["idle", "loss_rate"] == 0  # idle never fires
+    results = tmp_path / "results"
+    crossplay_stage.after(type("Ctx", (), {"runs": dirs, "results": results})())
+    for name in (TABLE, SEEDS_TABLE, WORST_TABLE):
+        assert (results / "tables" / name).exists()
+    assert (results / "figures" / "crossplay_2v2.png").exists()
