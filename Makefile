@@ -17,8 +17,8 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install --quiet -e '.[dev,ray,clients]'
 	touch $(STAMP)
 
-# One pytest worker per core, a test file per worker (the files share their smoke runs):
-# 4.7 min on 2 cores against 7.1 serially
+# One pytest worker per core, a test file per worker, the slowest files first (tests/conftest.py);
+# the smoke test files share one smoke reproduce per session (tests/stages/conftest.py)
 test: $(STAMP) chromium
 	WEB_VIEWER_TEST=required MPLBACKEND=Agg $(PY) -m pytest -n auto --dist loadfile
 

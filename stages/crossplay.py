@@ -41,7 +41,9 @@ def _tag(scale: int, obstacles: bool) -> str:
 def _reds(entries: list[zoo.Entry], scale: int, obstacles: bool) -> list[tuple[dict[str, Any], str, str, int]]:
     """(red entry, policy label, run name, seed) of every red team at one scale."""
     tag = _tag(scale, obstacles)
-    reds: list[tuple[dict[str, Any], str, str, int]] = [({"policy": e.sha256}, e.algo, e.name, e.seed) for e in entries]
+    reds: list[tuple[dict[str, Any], str, str, int]] = [
+        ({"policy": e.sha256}, e.label, e.name, e.seed) for e in entries
+    ]
     skills = sorted({(e.seed, e.skills_sha256) for e in entries if e.skills_sha256})
     for macro in REFERENCES:
         reds += [

@@ -5,13 +5,17 @@ Runs     one export per learner run (a separate run that consumes it, so the lea
          their keys are as published).
 Consumes the learner run.
 Writes   (after hook) <results>/policies/<stage>/<run>/policy.pt and, once per skills file,
-         <results>/policies/skills/<sha256>.pt; loadable with torch.load(weights_only=True).
+         <results>/policies/skills/<sha256>.pt, loadable with torch.load(weights_only=True);
+         <results>/tables/policies.csv, the index of every policy under <results>/policies.
 """
 
 from __future__ import annotations
 
+import pandas as pd
+
 from pipeline.core.io import copy_atomic
-from pipeline.zoo.policy import POLICY_FILE, SKILLS_DIR
+from pipeline.report.io import write_csv
+from pipeline.zoo.policy import POLICY_FILE, SKILLS_DIR, catalog_of
 
 from . import baselines, obstacles, train_high
 from ._common import TRAIN, Profile, RunSpec, Stage, StageContext
@@ -39,6 +43,27 @@ def publish(ctx: StageContext) -> None:
         for skills in sorted((rdir / SKILLS_DIR).glob("*.pt")):
             if not (out / SKILLS_DIR / skills.name).exists():
                 copy_atomic(skills, out / SKILLS_DIR / skills.name)
+    write_csv(ctx.results / "tables" / "policies.csv", index(out))
+
+
+def index(store) -> pd.DataFrame:
+    """One row per policy file of a store: where it came from and its run's final evaluation."""
+    rows = [
+        {
+            "stage": e.source.get("stage"),
+            "run": e.source.get("run"),
+            "run_key": e.source.get("run_key"),
+            "profile": e.source.get("profile"),
+            "sha256": e.sha256,
+            "skills_sha256": e.skills_sha256 or "",
+            "env_steps": e.source.get("env_steps"),
+            **{f"final_{k}": v for k, v in e.source.get("final", {}).items()},
+            "cpu": e.source.get("cpu"),
+            "path": e.path.relative_to(store).as_posix(),
+        }
+        for e in catalog_of(store)
+    ]
+    return pd.DataFrame(rows)
 
 
 STAGE = Stage("policies", "1", runs, after=publish, doc=__doc__.splitlines()[0])

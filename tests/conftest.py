@@ -2,11 +2,16 @@
 
 tiny_run(**changes) -> TrainConfig   a 2v2 run of a few thousand env steps (seconds)
 random_batch(learner, size=8, seed=0, alive=None) -> Batch   random inputs of the right shapes
+
+The slowest files run first (`SLOWEST_FIRST`), so that `make test`'s workers (`--dist loadfile`:
+a file per worker, handed out in collection order) end together instead of one worker starting
+the smoke reproduce when the other is nearly done.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from pathlib import Path
 
 import pytest
 import torch
@@ -15,6 +20,37 @@ from pipeline.agents.base import DDPGConfig
 from pipeline.agents.buffer import Batch
 from pipeline.env import SwarmConfig
 from pipeline.training.config import TrainConfig
+
+# slowest first, by their time on 2 cores (a file not named here runs after these, in its order)
+SLOWEST_FIRST = [
+    "stages/test_stages_smoke.py",
+    "stages/test_stages_smoke_finals.py",
+    "stages/test_stages_smoke_crashes.py",
+    "stages/test_stages_quarantine.py",
+    "engine/test_engine_quarantine.py",
+    "record/test_recordings_reproducible.py",
+    "engine/test_engine_orphans.py",
+    "training/test_training_checkpoint.py",
+    "engine/test_engine_cache.py",
+    "test_cli_errors.py",
+    "agents/test_agents_hmaddpg.py",
+    "record/test_web_viewer.py",
+    "test_lint.py",
+    "training/test_training_learning.py",
+    "engine/test_engine_resume.py",
+    "hierarchy/test_hierarchy_skills.py",
+]
+TESTS = Path(__file__).resolve().parent
+
+
+def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
+    rank = {name: k for k, name in enumerate(SLOWEST_FIRST)}
+
+    def key(item: pytest.Item) -> int:
+        path = Path(item.path)
+        return rank.get(path.relative_to(TESTS).as_posix(), len(rank)) if path.is_relative_to(TESTS) else len(rank)
+
+    items.sort(key=key)  # stable: the other files, and the tests inside each file, keep their order
 
 
 @pytest.fixture

@@ -1,6 +1,8 @@
 """User errors of `python -m pipeline <command>`: one `error: ...` line on stderr naming the
 flag, field or path, exit status 2, no traceback (`pipeline/cli.py main`); `--debug` shows the
-traceback; a closed stdout ends the command quietly. Run as the user runs them: a subprocess.
+traceback; a closed stdout ends the command quietly. The commands run in this process
+(tests/cli_helpers.py: status and stderr as the interpreter would give them); a bad value, the
+traceback of --debug and the closed pipes are also run as the user runs them, a subprocess.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_helpers import Result, cli, pipeline
 
 ROOT = Path(__file__).resolve().parents[1]
 TRAIN = [
@@ -33,14 +36,7 @@ TRAIN = [
 ]
 
 
-def pipeline(*argv: str, timeout: float = 120) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    return subprocess.run(
-        [sys.executable, "-m", "pipeline", *argv], capture_output=True, text=True, timeout=timeout, cwd=ROOT, env=env
-    )
-
-
-def one_error_line(result: subprocess.CompletedProcess) -> str:
+def one_error_line(result: Result | subprocess.CompletedProcess) -> str:
     """The one `error:` line of a refused command (asserting exit status 2, nothing else on
     stderr and no traceback)."""
     assert "Traceback" not in result.stderr, result.stderr
@@ -53,8 +49,9 @@ def one_error_line(result: subprocess.CompletedProcess) -> str:
 # ---- bad values -------------------------------------------------------------------------
 
 
-def test_bad_set_value_names_the_flag_and_the_field(tmp_path):
-    line = one_error_line(pipeline(*TRAIN, "--set", "lr_actor=abc", "--out", str(tmp_path / "run")))
+@pytest.mark.parametrize("run", [cli, pipeline], ids=["in_process", "subprocess"])
+def test_bad_set_value_names_the_flag_and_the_field(tmp_path, run):
+    line = one_error_line(run(*TRAIN, "--set", "lr_actor=abc", "--out", str(tmp_path / "run")))
     assert line == "error: --set lr_actor=abc: DDPGConfig.lr_actor must be a float, got 'abc'"
     assert not (tmp_path / "run").exists()  # refused before anything is written
 
@@ -74,38 +71,38 @@ def test_bad_set_value_names_the_flag_and_the_field(tmp_path):
     ],
 )
 def test_every_refused_set_item_is_one_line_naming_it(tmp_path, item, words):
-    line = one_error_line(pipeline(*TRAIN, "--set", item, "--out", str(tmp_path / "run")))
+    line = one_error_line(cli(*TRAIN, "--set", item, "--out", str(tmp_path / "run")))
     assert all(w in line for w in words), line
 
 
 def test_a_bad_flag_value_names_the_field(tmp_path):
-    line = one_error_line(pipeline(*[a if a != "600" else "0" for a in TRAIN], "--out", str(tmp_path / "run")))
+    line = one_error_line(cli(*[a if a != "600" else "0" for a in TRAIN], "--out", str(tmp_path / "run")))
     assert line == "error: --steps 0: TrainConfig.steps must be >= 1, got 0"
 
 
 def test_a_hierarchy_flag_is_refused_for_a_primitive_learner(tmp_path):
-    line = one_error_line(pipeline(*TRAIN, "--interval", "3", "--out", str(tmp_path / "run")))
+    line = one_error_line(cli(*TRAIN, "--interval", "3", "--out", str(tmp_path / "run")))
     assert line == "error: --interval is for --algo hmaddpg, not maddpg"
     assert not (tmp_path / "run").exists()
 
 
 def test_pretrain_bad_set_value_names_the_field(tmp_path):
     line = one_error_line(
-        pipeline("pretrain", "--out", str(tmp_path / "p"), "--steps", "600", "--no-progress", "--set", "gamma=abc")
+        cli("pretrain", "--out", str(tmp_path / "p"), "--steps", "600", "--no-progress", "--set", "gamma=abc")
     )
     assert line == "error: --set gamma=abc: PretrainConfig.gamma must be a float, got 'abc'"
-    line = one_error_line(pipeline("pretrain", "--out", str(tmp_path / "p"), "--set", "env.n_per_team=0"))
+    line = one_error_line(cli("pretrain", "--out", str(tmp_path / "p"), "--set", "env.n_per_team=0"))
     assert line == "error: --set env.n_per_team=0: SwarmConfig.n_per_team must be in [1, 1000], got 0"
     assert not (tmp_path / "p").exists()
 
 
 def test_reproduce_keeps_its_error_line():
-    line = one_error_line(pipeline("reproduce", "--profile", "nope"))
+    line = one_error_line(cli("reproduce", "--profile", "nope"))
     assert line == "error: unknown profile 'nope' (known: smoke, quick, paper)"
 
 
 def test_bench_refuses_a_window_that_never_ends():
-    assert "--seconds" in one_error_line(pipeline("bench", "--seconds", "nan"))
+    assert "--seconds" in one_error_line(cli("bench", "--seconds", "nan"))
 
 
 # ---- paths ------------------------------------------------------------------------------
@@ -119,7 +116,7 @@ def test_train_out_that_cannot_be_a_folder(tmp_path, where):
     out = tmp_path / "a_file" if where == "file" else Path("/proc/x")
     if where == "file":
         out.write_text("keep me\n")
-    line = one_error_line(pipeline(*TRAIN, "--out", str(out)))
+    line = one_error_line(cli(*TRAIN, "--out", str(out)))
     assert str(out) in line
     if where == "file":
         assert out.read_text() == "keep me\n"
@@ -128,7 +125,7 @@ def test_train_out_that_cannot_be_a_folder(tmp_path, where):
 def test_missing_input_files_are_named(tmp_path):
     missing = tmp_path / "missing"
     line = one_error_line(
-        pipeline(
+        cli(
             "train",
             "--algo",
             "hmaddpg",
@@ -141,30 +138,30 @@ def test_missing_input_files_are_named(tmp_path):
         )
     )
     assert line == f"error: --skills {missing / 'skills.pt'}: no such file"
-    line = one_error_line(pipeline("figures", "--results", str(missing)))
+    line = one_error_line(cli("figures", "--results", str(missing)))
     assert f"{missing / 'runs.parquet'} does not exist" in line
-    line = one_error_line(pipeline("finals", "--results", str(missing)))
+    line = one_error_line(cli("finals", "--results", str(missing)))
     assert f"{missing / 'cache'} does not exist" in line
 
 
 def test_a_corrupt_table_is_one_error_line(tmp_path):
     (tmp_path / "runs.parquet").write_bytes(b"not a parquet file")
-    line = one_error_line(pipeline("figures", "--results", str(tmp_path)))
+    line = one_error_line(cli("figures", "--results", str(tmp_path)))
     assert f"{tmp_path / 'runs.parquet'} is corrupt" in line
     assert not (tmp_path / "figures").exists()
 
 
 def test_outputs_that_cannot_be_written_are_named_before_the_work(tmp_path):
-    line = one_error_line(pipeline("record", "--out", str(tmp_path)))  # a folder
+    line = one_error_line(cli("record", "--out", str(tmp_path)))  # a folder
     assert line == f"error: --out {tmp_path}: is a directory, not an .rrd file"
     blocker = tmp_path / "a_file"
     blocker.write_text("keep me\n")
-    line = one_error_line(pipeline("record", "--out", str(blocker / "x.rrd")))
+    line = one_error_line(cli("record", "--out", str(blocker / "x.rrd")))
     assert line == f"error: --out {blocker / 'x.rrd'}: {blocker} is a file, not a directory"
-    line = one_error_line(pipeline("calibrate", "--episodes", "1", "--out", str(tmp_path)))
+    line = one_error_line(cli("calibrate", "--episodes", "1", "--out", str(tmp_path)))
     assert line == f"error: --out {tmp_path}: is a directory, not a .csv file"
     line = one_error_line(
-        pipeline("reproduce", "--profile", "smoke", "--stages-module", "pipeline.engine.toy", "--results", str(blocker))
+        cli("reproduce", "--profile", "smoke", "--stages-module", "pipeline.engine.toy", "--results", str(blocker))
     )
     assert line == f"error: --results {blocker}: {blocker} is a file, not a directory"
     assert blocker.read_text() == "keep me\n"
@@ -172,15 +169,16 @@ def test_outputs_that_cannot_be_written_are_named_before_the_work(tmp_path):
 
 def test_a_replay_table_with_no_runs_is_one_error_line(tmp_path):
     (tmp_path / "cache").mkdir()
-    line = one_error_line(pipeline("crashes", "--results", str(tmp_path), "--profile", "smoke"))
+    line = one_error_line(cli("crashes", "--results", str(tmp_path), "--profile", "smoke"))
     assert line == "error: no finished learner run with obstacles in this profile's graph"
 
 
 # ---- --debug and closed pipes -----------------------------------------------------------
 
 
-def test_debug_shows_the_traceback_of_a_user_error(tmp_path):
-    result = pipeline("--debug", *TRAIN, "--set", "lr_actor=abc", "--out", str(tmp_path / "run"))
+@pytest.mark.parametrize("run", [cli, pipeline], ids=["in_process", "subprocess"])
+def test_debug_shows_the_traceback_of_a_user_error(tmp_path, run):
+    result = run("--debug", *TRAIN, "--set", "lr_actor=abc", "--out", str(tmp_path / "run"))
     assert result.returncode == 1 and "Traceback" in result.stderr
     assert result.stderr.rstrip().endswith(
         "pipeline.core.errors.ConfigError: --set lr_actor=abc: DDPGConfig.lr_actor must be a float, got 'abc'"

@@ -36,5 +36,6 @@ def test_the_layers_are_kept_and_no_package_has_a_cycle():
 
 
 def test_mypy_is_clean():
-    # its cache stays in the repository's .mypy_cache (git-ignored): a fresh clone pays ~1 min
+    # its cache stays in the repository's .mypy_cache (git-ignored); a fresh clone pays ~12 s of CPU,
+    # torch, pandas and the other big libraries being read as Any (pyproject.toml, [tool.mypy])
     check(tool("mypy"))

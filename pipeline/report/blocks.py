@@ -817,3 +817,24 @@ def _crossplay_worst(t: Tables) -> str:
         home = c.get((policy, "heuristic", scale, obstacles))
         rows.append([_vs(scale), _yes(obstacles), CROSSPLAY_NAMES.get(policy, policy), _rate(home), opponent, _rate(r)])
     return markdown_table("scale | obstacles | red team | vs heuristic | worst opponent | its win rate", rows)
+
+
+@_block(
+    "policies",
+    "Table R22",
+    "The published policies: where each was trained, and its run's last evaluation beside the published run's "
+    "(the same config and key; equal only where the CPU kind is the one the published runs were made on)",
+    "tables/policies.csv",
+    "runs.parquet",
+)
+def _policies(t: Tables) -> str:
+    index = t.frame("tables/policies.csv")
+    runs = t.frame("runs.parquet")
+    last = runs.sort_values("env_steps").groupby("run_key").tail(1).set_index("run_key")
+    rows = []
+    for r in index.sort_values(["stage", "run"]).itertuples(index=False):
+        published = last["win_rate"].get(r.run_key)
+        same = "-" if published is None else _yes(published == r.final_win_rate)
+        rows.append([f"{r.stage}/{r.run}", f"`{r.sha256[:12]}`", r.cpu, _num(r.final_win_rate), _num(published), same])
+    header = "run | policy (SHA-256) | trained on | last evaluation | published run's | equal"
+    return markdown_table(header, rows)

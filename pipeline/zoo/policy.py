@@ -33,6 +33,7 @@ import dataclasses
 import io
 import os
 import platform
+import re
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -115,7 +116,8 @@ class Entry:
 
     path: Path
     sha256: str
-    name: str  # <algorithm>_<scale>[_obstacles]_s<seed>
+    name: str  # the run's name: <algorithm>_<scale>[_obstacles][_<variant>]_s<seed>
+    label: str  # the name without scale, obstacles and seed: what the seeds of a row share
     algo: str
     scale: int
     obstacles: bool
@@ -124,8 +126,14 @@ class Entry:
     source: dict[str, Any]
 
 
-def policy_name(algo: str, scale: int, obstacles: bool, seed: int) -> str:
-    return "_".join([algo, f"{scale}v{scale}", *(["obstacles"] if obstacles else []), f"s{seed}"])
+def policy_name(algo: str, scale: int, obstacles: bool, seed: int, run: str | None = None) -> str:
+    """The run's name where the source names it, else <algorithm>_<scale>[_obstacles]_s<seed>."""
+    return run or "_".join([algo, f"{scale}v{scale}", *(["obstacles"] if obstacles else []), f"s{seed}"])
+
+
+def policy_label(name: str, scale: int) -> str:
+    """hmaddpg_3v3_s0 -> hmaddpg; hmaddpg_3v3_obstacles_loo_flank_s2 -> hmaddpg_loo_flank."""
+    return re.sub(r"_s\d+$", "", name.replace(f"_{scale}v{scale}", "").replace("_obstacles", ""))
 
 
 @lru_cache(maxsize=1024)
@@ -133,10 +141,12 @@ def _entry(path: str, sha256: str) -> Entry:
     d = _read(Path(path))
     env, seed = d["config"]["env"], int(d["config"]["seed"])
     scale, obstacles = int(env["n_per_team"]), bool(env["obstacles"])
+    name = policy_name(d["algo"], scale, obstacles, seed, d["source"].get("run"))
     return Entry(
         Path(path),
         sha256,
-        policy_name(d["algo"], scale, obstacles, seed),
+        name,
+        policy_label(name, scale),
         d["algo"],
         scale,
         obstacles,
@@ -146,9 +156,14 @@ def _entry(path: str, sha256: str) -> Entry:
     )
 
 
+def catalog_of(store: Path) -> list[Entry]:
+    """Every policy file of one store, in path order."""
+    return [_entry(str(path), file_sha256(path)) for path in published(store)]
+
+
 def catalog(profile: str | None = None) -> list[Entry]:
     """The published policies of the stores (of one profile: `source.profile`), one per
-    content, in path order; the first store holding a name wins."""
+    name, in path order; the first store holding a name wins."""
     seen: dict[str, Entry] = {}
     for path in (p for root in stores() for p in published(root)):
         entry = _entry(str(path), file_sha256(path))
@@ -225,7 +240,7 @@ class Policy:
 
     @property
     def name(self) -> str:
-        """`<algorithm>_<scale>_s<seed>` (with `_obstacles` for an obstacle run)."""
+        """The run's name (`<algorithm>_<scale>[_obstacles]_s<seed>` for the paper's runs)."""
         env = self.config.env
         return "_".join(
             [

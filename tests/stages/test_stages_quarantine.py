@@ -5,20 +5,20 @@ stages/runs.py).
 
 The graph: skills_s0, maddpg_3v3_s0, hmaddpg_3v3_s0 (flies skills_s0),
 expert_3v3_obstacles_s0 (over skills_s0) and a collect run over all four (the figures
-stage's run function, as a stage of its own here so the graph stays small). It is built once;
-each test works on a copy."""
+stage's run function, as a stage of its own here so the graph stays small). Its four training
+runs are taken from the session's smoke reproduce (tests/stages/conftest.py), the collect run
+is built once here; each test works on a copy."""
 
 from __future__ import annotations
 
 import io
 import json
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from cli_helpers import cli
 
 from pipeline.engine import Stage, build_plan, check_configs, execute, get_profile, load_stages, plan_status
 from pipeline.engine.cache import DONE, QUARANTINE_DIR, inspect, run_dir
@@ -26,7 +26,6 @@ from stages import baselines, obstacles, pretrain_skills, train_high
 from stages import runs as run_fns
 from stages._common import COLLECT
 
-REPO = Path(__file__).resolve().parents[2]
 TIMING = ["wall_time_s", "update_time_s"]  # the learner table's timing columns
 
 
@@ -69,24 +68,7 @@ LEARNERS = ["baselines/maddpg_3v3_s0", "train_high/hmaddpg_3v3_s0", "obstacles/e
 
 def status(results: Path) -> str:
     """`python -m pipeline status` of the graph's four training runs (the registry has no mini stage)."""
-    out = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "pipeline",
-            "status",
-            "--profile",
-            "smoke",
-            "--results",
-            str(results),
-            "--runs",
-            *LEARNERS,
-        ],
-        cwd=REPO,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
+    out = cli("status", "--profile", "smoke", "--results", str(results), "--runs", *LEARNERS)
     assert out.returncode == 0, out.stderr[-2000:]
     return out.stdout
 
@@ -96,10 +78,18 @@ def line_of(out: str, name: str) -> str:
 
 
 @pytest.fixture(scope="module")
-def built(tmp_path_factory):
+def built(tmp_path_factory, smoke_build):
+    """The graph's four training runs are the session's smoke reproduce's (same profile, same
+    keys): copied from it, the collect run runs here."""
     results = tmp_path_factory.mktemp("mini") / "results"
+    plan = build_plan(mini_stages(), get_profile("smoke"), only=["mini/collect"])
+    smoke_cache = smoke_build[0] / "cache"
+    shared = [key for key in plan.runs if (smoke_cache / key).is_dir()]
+    for key in shared:
+        shutil.copytree(smoke_cache / key, run_dir(results, key), symlinks=True)
     summary, plan, err = go(results)
-    assert summary.ok and len(summary.ran) == 5, err[-3000:]
+    assert summary.ok and len(summary.ran) + len(shared) == 5, err[-3000:]
+    assert len(shared) == 4 and ran(summary) == ["mini/collect"]
     return results, plan
 
 

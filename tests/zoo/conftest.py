@@ -41,7 +41,11 @@ def store(tmp_path_factory):
             hierarchy=HierarchyConfig(skills=str(skills)) if algo == "hmaddpg" else None,
         )
         table = train(cfg, root / "runs" / algo, progress=False)
-        zoo.export_policy(root / "runs" / algo, root / "store" / "train" / algo, {"profile": "smoke", "run": algo})
+        zoo.export_policy(
+            root / "runs" / algo,
+            root / "store" / "train" / algo,
+            {"profile": "smoke", "stage": "train", "run": f"{algo}_2v2_s3"},
+        )
         runs[algo] = table
     # skills stored once under the store's skills/ (as the policies stage publishes them)
     (root / "store" / "skills").mkdir()

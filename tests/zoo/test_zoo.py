@@ -24,7 +24,7 @@ def test_policy_file_is_plain_weights_only(store):
     assert d["format"] == zoo.POLICY_FORMAT and d["algo"] == "hmaddpg"
     assert all(isinstance(v, torch.Tensor) for v in d["actor"].values())
     assert d["config"]["hierarchy"]["skills"] is None and len(d["skills_sha256"]) == 64
-    assert d["source"]["run"] == "hmaddpg" and d["source"]["env_steps"] >= 1200
+    assert d["source"]["run"] == "hmaddpg_2v2_s3" and d["source"]["env_steps"] >= 1200
     skills = root / "store" / "skills" / f"{d['skills_sha256']}.pt"
     assert zoo.policy.file_sha256(skills) == d["skills_sha256"]
 
@@ -41,7 +41,9 @@ def test_evaluate_is_the_runs_final_evaluation(published, algo):
 
 def test_export_writes_the_same_bytes(store, tmp_path):
     root, _ = store
-    zoo.export_policy(root / "runs" / "maddpg", tmp_path, {"profile": "smoke", "run": "maddpg"})
+    zoo.export_policy(
+        root / "runs" / "maddpg", tmp_path, {"profile": "smoke", "stage": "train", "run": "maddpg_2v2_s3"}
+    )
     assert (tmp_path / zoo.POLICY_FILE).read_bytes() == (
         root / "store" / "train" / "maddpg" / zoo.POLICY_FILE
     ).read_bytes()

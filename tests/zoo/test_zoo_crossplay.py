@@ -7,6 +7,7 @@ import pandas as pd
 import pytest
 
 import stages.crossplay as crossplay_stage
+import stages.policies as policies_stage
 from pipeline.engine.cache import RunContext
 from pipeline.engine.profiles import get_profile
 from pipeline.env import ENEMY_POLICIES
@@ -55,3 +56,12 @@ def test_run_and_tables(graph, tmp_path):
     for name in (TABLE, SEEDS_TABLE, WORST_TABLE):
         assert (results / "tables" / name).exists()
     assert (results / "figures" / "crossplay_2v2.png").exists()
+
+
+def test_policies_index(store):
+    root, runs = store
+    table = policies_stage.index(root / "store")
+    assert list(table["run"]) == ["hmaddpg_2v2_s3", "maddpg_2v2_s3"]
+    assert table["sha256"].str.len().eq(64).all() and table.loc[0, "skills_sha256"] != ""
+    assert table.loc[1, "final_win_rate"] == runs["maddpg"].iloc[-1]["win_rate"]
+    assert list(table["path"]) == ["train/hmaddpg/policy.pt", "train/maddpg/policy.pt"]
