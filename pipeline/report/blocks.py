@@ -802,7 +802,7 @@ def _crossplay_block(t: Tables) -> str:
     "crossplay_worst",
     "Table R21",
     "Each red team's worst opponent at each scale (lowest mean win rate over the whole panel, learned "
-    "opponents included), beside its win rate against the heuristic it trained against",
+    "opponents included), beside its win rate against the heuristic, the learners' training opponent",
     "tables/crossplay.csv",
     "tables/crossplay_worst.csv",
 )
@@ -823,7 +823,7 @@ def _crossplay_worst(t: Tables) -> str:
     "policies",
     "Table R22",
     "The published policies: where each was trained, and its run's last evaluation beside the published run's "
-    "(the same config and key; equal only where the CPU kind is the one the published runs were made on)",
+    "(the same config and key; bit-identical only on the kind of CPU the published runs were made on)",
     "tables/policies.csv",
     "runs.parquet",
 )

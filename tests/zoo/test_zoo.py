@@ -101,3 +101,24 @@ def test_record_flies_a_published_policy(published, tmp_path, capsys):
     assert main(["record", "--policy", str(policies["hmaddpg"].path), "--enemy", "idle", "--out", str(out)]) == 0
     assert out.stat().st_size > 1000 and "wrote" in capsys.readouterr().out
     assert main(["record", "--policy", str(policies["hmaddpg"].path), "--scale", "5", "--out", str(out)]) == 2
+
+
+COMMITTED = [e for e in zoo.policy.catalog_of(zoo.policy.REPO_STORE) if e.algo == "hmaddpg"]
+
+
+@pytest.mark.parametrize("entry", COMMITTED, ids=[e.name for e in COMMITTED])
+def test_committed_policies_play_as_they_evaluate(entry, capsys):
+    """Every published h-MADDPG policy loads from the repository and `play` prints the rates of
+    `evaluate` (the must-show runs 500 episodes on seed 77000; 20 here)."""
+    p = zoo.load_policy(entry.path)
+    assert p.sha256 == entry.sha256 and p.config.env.n_per_team == entry.scale
+    want = p.evaluate(dataclasses.replace(p.config.env, enemy="pursuit"), 20, 77000)
+    args = ["play", "--policy", str(entry.path), "--enemy", "pursuit", "--episodes", "20", "--seed", "77000"]
+    assert main(args) == 0
+    assert (
+        capsys.readouterr()
+        .out.strip()
+        .endswith(
+            f"win_rate {want['win_rate']:.4f}  draw_rate {want['draw_rate']:.4f}  loss_rate {want['loss_rate']:.4f}"
+        )
+    )
