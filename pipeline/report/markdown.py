@@ -57,7 +57,10 @@ WRITERS: tuple[tuple[str, str], ...] = (
     ("figures/fig*", "`python -m pipeline figures`"),
     ("figures/crossplay_*", "`python -m pipeline figures` (from tables/crossplay.csv)"),
     ("tables/crossplay*", "`python -m pipeline reproduce --stages crossplay` (crossplay stage)"),
-    ("tables/policies.csv", "`python -m pipeline reproduce --stages policies` (policies stage, the index of policies/)"),
+    (
+        "tables/policies.csv",
+        "`python -m pipeline reproduce --stages policies` (policies stage, the index of policies/)",
+    ),
     (
         "policies/*",
         "`python -m pipeline reproduce --stages policies` (policies stage: the learner runs, exported)",
