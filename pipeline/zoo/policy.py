@@ -48,6 +48,7 @@ from pipeline.core.errors import UserError
 from pipeline.core.io import atomic_write, sha256_file
 from pipeline.env import SwarmConfig, obs_dim
 from pipeline.env.mirror import either_side
+from pipeline.env.registry import POLICY_REF
 from pipeline.env.rng import eval_seed
 from pipeline.training.collectors import MacroCollector, collector_for, low_level_of
 from pipeline.training.config import TrainConfig
@@ -329,7 +330,7 @@ def resolve(ref: str | os.PathLike) -> Path:
     """A policy file from a path (the file or its folder), `policy:<sha256>` or a bare SHA-256."""
     text = str(ref)
     sha = text.removeprefix("policy:")
-    if len(sha) == 64 and all(c in "0123456789abcdef" for c in sha) and not Path(text).exists():
+    if POLICY_REF.fullmatch(sha) and not Path(text).exists():
         return find_policy(sha)
     path = Path(ref)
     if path.is_dir():
