@@ -2,9 +2,13 @@
 project's extension of the paper, kept apart from the replication.
 
 Runs     per left-out panel member m and seed (3 seeds): the skills pretrained against the
-         panel without m, and h-MADDPG 3v3 trained against the same population (`mix:`, one
-         member per arena episode, pipeline.env.population); and h-MADDPG against the whole
-         panel over skills pretrained against it. Everything else is train_high's setting.
+         panel without m, and over them h-MADDPG 3v3 trained against that population (`mix:`,
+         one member per arena episode, pipeline.env.population) and against a league of it
+         (`_league_`: the population and frozen snapshots of the learner,
+         pipeline.training.league, a snapshot every tenth of the budget); per seed (5 seeds)
+         the skills pretrained against the whole panel, and over them h-MADDPG against the
+         panel at 3v3 and the league of the panel at 3v3, 5v5 and 10v10. Everything else is
+         train_high's setting.
 Consumes nothing from the paper's stages (its own skills).
 Writes   as train_high. Not in the registry of `make reproduce` yet (its runs are not
          published): `python -m pipeline reproduce --stages-module stages.robust`.
@@ -14,7 +18,10 @@ from __future__ import annotations
 
 import dataclasses
 
+from pipeline.training.config import LeagueConfig
 from pipeline.training.pretrain import PretrainConfig
+
+from pipeline.env import SCALES
 
 from ._common import PRETRAIN, TRAIN, Profile, RunSpec, Stage, learner_config, publish_recordings, run_name
 
@@ -34,20 +41,34 @@ def skills_run(profile: Profile, seed: int, tag: str, enemy: str) -> RunSpec:
     return STAGE.run(f"skills_{tag}_s{seed}", PRETRAIN, config, seed)
 
 
-def population_run(profile: Profile, seed: int, tag: str, members: tuple[str, ...], scale: int = 3) -> RunSpec:
-    """h-MADDPG against `members` over skills pretrained against them."""
+def population_run(
+    profile: Profile, seed: int, tag: str, members: tuple[str, ...], scale: int = 3, league: bool = False
+) -> RunSpec:
+    """h-MADDPG against `members` (or a league of them) over skills pretrained against them."""
     enemy = mix(members)
     config = learner_config(profile, "hmaddpg", scale, env={"enemy": enemy})
+    if league:
+        config["league"] = LeagueConfig(snapshot_every=max(1, config["steps"] // 10)).to_dict()
     skills = skills_run(profile, seed, tag, enemy)
-    return STAGE.run(run_name("hmaddpg", scale, seed, tag), TRAIN, config, seed, inputs={"skills": skills})
+    name = run_name("hmaddpg", scale, seed, f"league_{tag}" if league else tag)
+    return STAGE.run(name, TRAIN, config, seed, inputs={"skills": skills})
+
+
+def left_out(m: str) -> tuple[str, ...]:
+    return tuple(x for x in PANEL if x != m)
 
 
 def runs(profile: Profile) -> list[RunSpec]:
-    seeds = profile.seeds[:LOO_SEEDS]
+    few = profile.seeds[:LOO_SEEDS]
     loo = [
-        population_run(profile, seed, f"loo_{m}", tuple(x for x in PANEL if x != m)) for m in PANEL for seed in seeds
+        population_run(profile, seed, f"loo_{m}", left_out(m), league=league)
+        for league in (False, True)
+        for m in PANEL
+        for seed in few
     ]
-    return loo + [population_run(profile, seed, "panel", PANEL) for seed in seeds]
+    panel = [population_run(profile, seed, "panel", PANEL) for seed in few]
+    league = [population_run(profile, seed, "panel", PANEL, n, league=True) for n in SCALES for seed in profile.seeds]
+    return loo + panel + league
 
 
 STAGE = Stage("robust", "1", runs, after=publish_recordings, doc=__doc__.splitlines()[0])

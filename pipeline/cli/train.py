@@ -21,7 +21,7 @@ from pipeline.agents.base import DDPGConfig
 from pipeline.cli.flags import Flag, add_flags, add_set, changes, given
 from pipeline.core.errors import ConfigError, UserError
 from pipeline.core.fields import split_set
-from pipeline.training.config import TrainConfig, train_config
+from pipeline.training.config import LeagueConfig, TrainConfig, train_config
 from pipeline.training.train import train
 
 DEFAULTS = TrainConfig()
@@ -67,6 +67,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_flags(p, DEFAULTS, FLAGS)
     p.add_argument("--out", required=True, help="run folder (resumed when it holds a checkpoint)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--league",
+        action="store_true",
+        help="train against a league: the --opponents mix and frozen snapshots of the learner "
+        "(pipeline/training/league.py; its settings by --set league.KEY=VALUE)",
+    )
     add_set(p, "learner.update_every=20 (a learner field also bare: update_every=20)")
     add_flags(p.add_argument_group("hierarchy (--algo hmaddpg)"), DEFAULTS, HIERARCHY_FLAGS)
 
@@ -91,6 +97,9 @@ def config_from(args: argparse.Namespace) -> TrainConfig:
     its flag or --set item, raised before anything is written."""
     _check_bare_keys(args.set)
     values, labels = changes(args, DEFAULTS, FLAGS + HIERARCHY_FLAGS, alias=_learner_alias)
+    if args.league and not any(k.startswith("league.") for k in values):
+        values["league.snapshot_every"] = LeagueConfig().snapshot_every  # the defaults switched on
+        labels["league.snapshot_every"] = "--league"
     algo = values["algo"]
     extra = given(args, DEFAULTS, HIERARCHY_FLAGS)
     if extra and algo not in HIERARCHICAL:

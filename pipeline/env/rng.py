@@ -81,6 +81,7 @@ TEAM_POLICY = 10  # + side (0 red, 1 blue): scripted random team policies
 MACRO_POLICY = 40  # + 100 * salt: the random macro policy (hierarchy.references)
 RANDOM_LOW_LEVEL = 50  # + 100 * salt: the random low level (hierarchy.skills)
 OPPONENT = 60  # which member of a population flies an arena's episode (env.population)
+LEAGUE = 70  # league: the scripted mix or a snapshot, and which snapshot (training.league)
 
 _M1 = np.uint64(0xBF58476D1CE4E5B9)
 _M2 = np.uint64(0x94D049BB133111EB)

@@ -403,3 +403,14 @@ class MacroTeam:
 
         policy.__name__ = self.__name__
         return policy
+
+    MEMORY = ("macro", "_clock", "_running", "_arena")
+
+    def state_dict(self) -> dict[str, np.ndarray | None]:
+        """Each arena's held macros and clock: a run that checkpoints a team it flies (a league
+        snapshot, `pipeline.training.league`) resumes it mid-interval as it was."""
+        return {k: None if getattr(self, k) is None else getattr(self, k).copy() for k in self.MEMORY}
+
+    def load_state_dict(self, d: dict[str, np.ndarray | None]) -> None:
+        for k in self.MEMORY:
+            setattr(self, k, None if d[k] is None else np.asarray(d[k], np.int64).copy())

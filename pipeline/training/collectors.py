@@ -56,16 +56,39 @@ class Collected:
     outcome: np.ndarray  # [E] i8 +1 red win, 0 draw, -1 loss (meaningful where done)
 
 
+class GreedyTeam:
+    """A primitive learner's greedy policy as a red team `fn(cfg, state, side=0)`, with the
+    (empty) memory interface of `MacroTeam`."""
+
+    def __init__(self, learner: DDPGLearner):
+        self.learner = learner
+
+    def __call__(self, cfg: SwarmConfig, state: SwarmState, side: int = 0) -> np.ndarray:
+        return self.learner.act(red_view(cfg, state), explore=False)
+
+    def state_dict(self) -> dict:
+        return {}
+
+    def load_state_dict(self, d: dict) -> None:
+        pass
+
+
 class PrimitiveCollector:
     """A SwarmBatch flown with primitive actions (i-DDPG, MADDPG)."""
 
     keeps_steps = False
     """Whether replay rows keep the primitive steps each transition took."""
+    low_level = None
 
     def __init__(self, cfg: TrainConfig, sim_seed: int):
         self.cfg = cfg
         self.sim = SwarmBatch(cfg.env, num_envs=cfg.num_envs, seed=sim_seed)
         self.view: RedView = self.sim.reset()
+
+    @property
+    def swarm(self) -> SwarmBatch:
+        """The simulator whose `enemy` flies blue (a league replaces it, `league.py`)."""
+        return self.sim
 
     @staticmethod
     def learner_options(cfg: TrainConfig) -> dict:
@@ -110,6 +133,11 @@ class PrimitiveCollector:
         team.__name__ = cfg.algo
         return team
 
+    @staticmethod
+    def snapshot_team(cfg: TrainConfig, learner: DDPGLearner, low_level=None) -> GreedyTeam:
+        """The greedy policy as a red team with a (here empty) checkpointable memory."""
+        return GreedyTeam(learner)
+
     def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable | None]:
         """(policy, labels_fn) for `pipeline.record.play_episode`: the greedy policy, and
         None (the recorder labels primitive actions)."""
@@ -147,6 +175,10 @@ class MacroCollector:
             fire_interrupt=h.fire_interrupt,
         )
         self.view = self.sim.reset()
+
+    @property
+    def swarm(self) -> SwarmBatch:
+        return self.sim.sim
 
     @staticmethod
     def learner_options(cfg: TrainConfig) -> dict:
@@ -220,6 +252,11 @@ class MacroCollector:
 
         team.__name__ = cfg.algo
         return team
+
+    @classmethod
+    def snapshot_team(cls, cfg: TrainConfig, learner: DDPGLearner, low_level) -> MacroTeam:
+        """The greedy hierarchy as one `MacroTeam` (its macros and clocks checkpointable)."""
+        return cls.macro_team(cfg, learner, low_level)
 
     def state_dict(self) -> dict:
         return {"sim": dump_dataclass(self.sim.state), "view": dump_dataclass(self.view)}

@@ -16,6 +16,26 @@ from pipeline.env import SwarmConfig
 
 @strict_init
 @dataclass(frozen=True)
+class LeagueConfig(Config):
+    """Training against a league (DESIGN.md section 10, all [ours]): the scripted mix of
+    `env.enemy` and frozen snapshots of the learner, one drawn per arena episode
+    (`pipeline.training.league`)."""
+
+    snapshot_every: int = bounded(100_000, ge=1)
+    """Environment steps between snapshots of the learner joining the pool."""
+    max_snapshots: int = bounded(20, ge=1, le=1000)
+    """Snapshots kept; the oldest leaves when a new one joins a full pool."""
+    scripted_share: float = bounded(0.5, ge=0.0, le=1.0)
+    """Share of draws from the scripted mix once the pool has a snapshot (all of them before)."""
+    pfsp_power: float = bounded(2.0, ge=0.0, le=100.0)
+    """A snapshot's weight is (1 - p)^pfsp_power, p the learner's recent win rate against it
+    (prioritised fictitious self-play); 0 draws the snapshots uniformly."""
+    win_memory: float = bounded(0.98, gt=0.0, lt=1.0)
+    """Decay per finished episode of a snapshot's win counts (about 1 / (1 - x) episodes remembered)."""
+
+
+@strict_init
+@dataclass(frozen=True)
 class TrainConfig(Config):
     """One run: a learner, a scenario, a seed and the loop's budgets."""
 
@@ -47,6 +67,9 @@ class TrainConfig(Config):
     """The hierarchy's settings (skills, interval, ...): h-MADDPG only, where None means the
     defaults; None for the primitive learners, whose config dicts then have no such key (as
     before it existed)."""
+    league: LeagueConfig | None = bounded(None, omit_default=True)
+    """Train against a league of the scripted `env.enemy` and snapshots of the learner; None
+    (the paper's setting, left out of the config dict) trains against `env.enemy` alone."""
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -55,6 +55,7 @@ from pipeline.training.collectors import Collector, collector_for
 from pipeline.training.config import TrainConfig
 from pipeline.training.credit import updates_due
 from pipeline.training.evaluate import eval_seed
+from pipeline.training.league import League
 
 
 def _identity(cfg_dict: dict, skills_sha256: str | None = None) -> dict:
@@ -102,6 +103,7 @@ class Run:
             steps=kind.keeps_steps,
             zero_dead_state=cfg.learner.death_mask,
         )
+        self.league = League.install(cfg, self.collector) if cfg.league is not None else None
         self.sample_rng = np.random.default_rng([cfg.seed, 2])
         self.env_steps = self.credit = self.updates = 0
         self.update_time = 0.0
@@ -133,6 +135,7 @@ class Run:
                 "learner": self.learner.state_dict(),
                 "sample_rng": self.sample_rng.bit_generator.state,
                 **self.collector.state_dict(),
+                **({"league": self.league.state_dict()} if self.league is not None else {}),
                 "buffer": {"written": b.written, "chunks": self.chunks},
             },
             self.ckpt_dir / "checkpoint.pt",
@@ -162,6 +165,8 @@ class Run:
                 f"checkpoint {path} holds a simulator state this version of "
                 f"pipeline.env cannot restore ({exc!r}); delete {self.ckpt_dir}"
             ) from exc
+        if self.league is not None:
+            self.league.load_state_dict(d["league"])
         oldest = max(0, d["buffer"]["written"] - self.buffer.rows)
         for entry in d["buffer"]["chunks"]:
             rows = ckpt.load_arrays(self.ckpt_dir, entry)
@@ -181,7 +186,14 @@ class Run:
         got = self.collector.collect(self.learner, self.buffer)
         self.window["episodes"] += int(got.done.sum())
         self.window["wins"] += int((got.done & (got.outcome > 0)).sum())
-        return self.learn(got.steps)
+        before = self.env_steps
+        self.learn(got.steps)
+        if self.league is not None:
+            self.league.observe(got.done, got.outcome)
+            every = self.league.lcfg.snapshot_every
+            if self.env_steps // every > before // every:
+                self.league.add(self.env_steps, self.learner.actor.state_dict())
+        return got.steps
 
     def learn(self, steps: int) -> int:
         """Count `steps` new environment steps and take the gradient steps they pay for
@@ -218,6 +230,7 @@ class Run:
                 "updates": self.updates,
                 **{k: s / w["updates"] for k, s in w["sums"].items()},
                 "update_time_s": w["update_time"],
+                **(self.league.metrics() if self.league is not None else {}),
                 "wall_time_s": wall,
                 "algo": cfg.algo,
                 "n_per_team": cfg.env.n_per_team,

@@ -11,7 +11,9 @@ from stages.robust import PANEL
 def test_leave_one_out_graph():
     p = build_plan(load_stages("stages.robust"), get_profile("paper"))
     runs = {s.label: s for s in p.runs.values()}
-    assert len(runs) == 2 * 3 * (len(PANEL) + 1)  # skills + h-MADDPG, 3 seeds, each member left out + the whole panel
+    loo = 3 * len(PANEL)  # 3 seeds, each member left out
+    skills = loo + 5  # and the whole panel's, 5 seeds
+    assert len(runs) == skills + 2 * loo + 3 + 3 * 5  # mix and league LOO, the panel's mix, its league at 3 scales
     run = runs["robust/hmaddpg_3v3_loo_flank_s2"]
     members = run.config["env"]["enemy"].removeprefix("mix:").split("+")
     assert sorted(members) == sorted(m for m in PANEL if m != "flank")
@@ -19,6 +21,17 @@ def test_leave_one_out_graph():
     assert skills.label == "robust/skills_loo_flank_s2" and skills.config["env"]["enemy"] == run.config["env"]["enemy"]
     assert run.config["steps"] == 1_000_000 and run.seed == 2
     assert runs["robust/hmaddpg_3v3_panel_s0"].config["env"]["enemy"] == "mix:" + "+".join(PANEL)
+    assert "league" not in run.config  # the fixed mix: the paper's loop, its config dict unchanged
+
+
+def test_league_runs_share_the_population_skills_and_snapshot_ten_times():
+    p = build_plan(load_stages("stages.robust"), get_profile("paper"))
+    runs = {s.label: s for s in p.runs.values()}
+    league, plain = runs["robust/hmaddpg_3v3_league_loo_flank_s2"], runs["robust/hmaddpg_3v3_loo_flank_s2"]
+    assert league.inputs["skills"].key() == plain.inputs["skills"].key()
+    assert league.config["league"]["snapshot_every"] == 100_000 and league.config["env"] == plain.config["env"]
+    big = runs["robust/hmaddpg_10v10_league_panel_s4"]
+    assert big.config["env"]["n_per_team"] == 10 and big.inputs["skills"].label == "robust/skills_panel_s4"
 
 
 def test_skills_pretrain_against_a_population(tmp_path):
