@@ -58,7 +58,7 @@ def runs(profile: Profile) -> list[RunSpec]:
     entries = zoo.catalog(profile.name)
     panel = [{"label": name, "enemy": name} for name in sorted(ENEMY_POLICIES)]
     specs = []
-    for scale in SCALES:
+    for scale in sorted(set(SCALES) | {e.scale for e in entries}):  # the paper's and any published
         for obstacles in (False, True):
             mine = [e for e in entries if e.scale == scale and e.obstacles == obstacles]
             if obstacles and not mine:

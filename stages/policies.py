@@ -24,15 +24,22 @@ EXPORT = "stages.runs:export_policy"
 SOURCES = (train_high, baselines, obstacles)
 
 
-def export_run(profile: Profile, learner: RunSpec) -> RunSpec:
+def export_run(stage: Stage, profile: Profile, learner: RunSpec) -> RunSpec:
     """The export of one learner run, named `<its stage>.<its name>`."""
     config = {"profile": profile.name, "stage": learner.stage, "run": learner.name}
-    return STAGE.run(f"{learner.stage}.{learner.name}", EXPORT, config, learner.seed, inputs={"run": learner})
+    return stage.run(f"{learner.stage}.{learner.name}", EXPORT, config, learner.seed, inputs={"run": learner})
 
 
-def runs(profile: Profile) -> list[RunSpec]:
-    learners = [spec for module in SOURCES for spec in module.STAGE.runs(profile) if spec.fn == TRAIN]
-    return [export_run(profile, spec) for spec in learners]
+def exports(name: str, sources: tuple[Stage, ...]) -> Stage:
+    """A stage exporting every learner run of `sources` (this one, and the extensions' own,
+    `stages.robust`), publishing as this one does."""
+
+    def runs(profile: Profile) -> list[RunSpec]:
+        learners = [spec for stage in sources for spec in stage.runs(profile) if spec.fn == TRAIN]
+        return [export_run(stage, profile, spec) for spec in learners]
+
+    stage = Stage(name, "1", runs, after=publish, doc=__doc__.splitlines()[0])
+    return stage
 
 
 def publish(ctx: StageContext) -> None:
@@ -66,4 +73,4 @@ def index(store) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-STAGE = Stage("policies", "1", runs, after=publish, doc=__doc__.splitlines()[0])
+STAGE = exports("policies", tuple(module.STAGE for module in SOURCES))

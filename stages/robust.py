@@ -10,7 +10,8 @@ Runs     per left-out panel member m and seed (3 seeds): the skills pretrained a
          panel at 3v3 and the league of the panel at 3v3, 5v5 and 10v10. Everything else is
          train_high's setting.
 Consumes nothing from the paper's stages (its own skills).
-Writes   as train_high. Not in the registry of `make reproduce` yet (its runs are not
+Writes   as train_high; `robust_policies` exports every learner run as the policies stage
+         does. Not in the registry of `make reproduce` yet (its runs are not
          published): `python -m pipeline reproduce --stages-module stages.robust`.
 """
 
@@ -23,6 +24,7 @@ from pipeline.training.pretrain import PretrainConfig
 
 from pipeline.env import SCALES
 
+from . import policies
 from ._common import PRETRAIN, TRAIN, Profile, RunSpec, Stage, learner_config, publish_recordings, run_name
 
 PANEL = ("heuristic", "pursuit", "evade", "flank", "hold", "swarm")
@@ -42,16 +44,24 @@ def skills_run(profile: Profile, seed: int, tag: str, enemy: str) -> RunSpec:
 
 
 def population_run(
-    profile: Profile, seed: int, tag: str, members: tuple[str, ...], scale: int = 3, league: bool = False
+    profile: Profile,
+    seed: int,
+    tag: str,
+    members: tuple[str, ...],
+    scale: int = 3,
+    league: bool = False,
+    stage: Stage | None = None,
+    learner: dict | None = None,
 ) -> RunSpec:
-    """h-MADDPG against `members` (or a league of them) over skills pretrained against them."""
+    """h-MADDPG against `members` (or a league of them) over skills pretrained against them
+    (the skills are this stage's runs whichever `stage` the learner run belongs to)."""
     enemy = mix(members)
-    config = learner_config(profile, "hmaddpg", scale, env={"enemy": enemy})
+    config = learner_config(profile, "hmaddpg", scale, env={"enemy": enemy}, learner=learner)
     if league:
         config["league"] = LeagueConfig(snapshot_every=max(1, config["steps"] // 10)).to_dict()
     skills = skills_run(profile, seed, tag, enemy)
     name = run_name("hmaddpg", scale, seed, f"league_{tag}" if league else tag)
-    return STAGE.run(name, TRAIN, config, seed, inputs={"skills": skills})
+    return (stage or STAGE).run(name, TRAIN, config, seed, inputs={"skills": skills})
 
 
 def left_out(m: str) -> tuple[str, ...]:
@@ -72,4 +82,5 @@ def runs(profile: Profile) -> list[RunSpec]:
 
 
 STAGE = Stage("robust", "1", runs, after=publish_recordings, doc=__doc__.splitlines()[0])
-ALL = [STAGE]
+POLICIES = policies.exports("robust_policies", (STAGE,))
+ALL = [STAGE, POLICIES]

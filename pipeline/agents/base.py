@@ -24,6 +24,13 @@ Masks (paper section 4.4), each a switch:
   Its samples do carry critic loss [ours]: the dead UAV still receives the team's win
   bonus, and training Q(dead) keeps the bootstrapped target of the step in which a UAV
   dies meaningful (off: `critic_on_dead=False` weights the critic loss by the alive flags).
+
+Device (docs/gpu.md): networks, optimisers and updates live on `cfg.device`; the simulator,
+the exploration noise of acting and the replay buffer stay on the host. `act` takes the
+stacked observations [E, n, obs_dim] to the device in one transfer and the logits back in
+one, and masks them on the host; `update` takes each array of the sampled batch over in one
+transfer (`Batch.to`). `state_dict` holds CPU tensors, so a checkpoint loads on any device.
+On CPU in float32 every step is the one it was before devices existed, bit for bit.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import torch.nn.functional as F
 from pipeline.agents.buffer import Batch
 from pipeline.agents.gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, sample_actions
 from pipeline.agents.networks import Actor, Critic
+from pipeline.core.device import DEVICES, PRECISIONS, configure, to_device, to_host
 from pipeline.core.fields import Config, bounded, strict_init
 from pipeline.env import NUM_ACTIONS
 
@@ -77,6 +85,13 @@ class DDPGConfig(Config):
     """Zero dead agents' critic inputs and drop their actor loss (paper section 4.4)."""
     critic_on_dead: bool = True
     """Dead agents' samples still train the critic (their target is the win bonus) [ours]."""
+    device: str = bounded("cpu", choices=DEVICES, omit_default=True)
+    """Torch device of the networks and updates: cpu, cuda, or auto (cuda where torch sees one)
+    [ours]. The command line resolves auto before a config is stored, so a run's config (and
+    key) names the device its numbers came from; left out of the config dict at cpu."""
+    precision: str = bounded("fp32", choices=PRECISIONS, omit_default=True)
+    """fp32, or bf16: bfloat16 autocast of the forward passes' matrix products [ours, an option
+    for GPUs and CPUs with AMX]; left out of the config dict at fp32."""
 
 
 @torch.no_grad()
@@ -100,20 +115,32 @@ class DDPGLearner:
     """How a run gathers this learner's experience: "primitive" (one transition per arena-step)
     or "macro" (one per macro decision); `pipeline.training.collectors` maps it to a class."""
 
-    def __init__(self, cfg: DDPGConfig, n_agents: int, obs_dim: int, state_dim: int, n_actions: int, seed: int):
+    def __init__(
+        self,
+        cfg: DDPGConfig,
+        n_agents: int,
+        obs_dim: int,
+        state_dim: int,
+        n_actions: int,
+        seed: int,
+        device: str | None = None,
+    ):
+        """`device` overrides `cfg.device` (a policy trained on a GPU flown on a CPU)."""
         self.cfg, self.n, self.n_actions = cfg, n_agents, n_actions
         self.obs_dim, self.state_dim = obs_dim, state_dim
-        with torch.random.fork_rng(devices=[]):  # seeded init, global generator untouched
+        name = device or cfg.device
+        self.device = torch.device(configure(name, f"learner.device {name}"))  # deterministic on CUDA
+        with torch.random.fork_rng(devices=[]):  # seeded init on the CPU: the same weights on every device
             torch.manual_seed(seed)
-            self.actor = Actor(obs_dim, n_agents, n_actions, cfg.hidden)
-            self.critic = Critic(self.critic_part_dims(), n_agents, cfg.hidden)
+            self.actor = Actor(obs_dim, n_agents, n_actions, cfg.hidden, cfg.precision).to(self.device)
+            self.critic = Critic(self.critic_part_dims(), n_agents, cfg.hidden, cfg.precision).to(self.device)
         self.actor_target = copy.deepcopy(self.actor).requires_grad_(False)
         self.critic_target = copy.deepcopy(self.critic).requires_grad_(False)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr_actor, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.lr_critic, fused=True)
         self.generator = torch.Generator().manual_seed(seed)  # Gumbel noise of the updates
         self.rng = np.random.default_rng([seed, 1])  # exploration while acting
-        self._eye = torch.eye(n_agents, dtype=torch.bool)[None, :, :, None]
+        self._eye = torch.eye(n_agents, dtype=torch.bool, device=self.device)[None, :, :, None]
 
     # ---- the hook --------------------------------------------------------------------
     def critic_part_dims(self) -> list[int]:
@@ -129,8 +156,10 @@ class DDPGLearner:
     def act(self, view, explore: bool) -> np.ndarray:
         """Actions [E, n] for a RedView: a softmax-policy sample, or the argmax when greedy."""
         with torch.no_grad():
-            logits = self.actor(torch.from_numpy(np.ascontiguousarray(view.obs, np.float32)))
-            logits = masked_logits(logits, self._mask(torch.from_numpy(view.action_mask))).numpy()
+            obs = to_device(torch.from_numpy(np.ascontiguousarray(view.obs, np.float32)), self.device)
+            logits = to_host(self.actor(obs))
+        if self.cfg.action_mask:  # on the host: the mask never travels
+            logits = np.where(np.asarray(view.action_mask, bool), logits, np.float32(-np.inf))
         if explore:
             return sample_actions(logits, self.rng)
         return logits.argmax(-1)
@@ -141,6 +170,7 @@ class DDPGLearner:
     # ---- learning, in the paper's order ----------------------------------------------
     def update(self, b: Batch) -> dict[str, float]:
         """One gradient step: target, critic loss, actor loss, soft target update."""
+        b = b.to(self.device)
         with torch.no_grad():
             y = self.target(b)
         critic_loss, q = self.critic_loss(b, y)
@@ -149,7 +179,9 @@ class DDPGLearner:
         self._step(self.actor_opt, self.actor, actor_loss + self.cfg.logit_reg * reg)
         polyak(self.actor, self.actor_target, self.cfg.tau)
         polyak(self.critic, self.critic_target, self.cfg.tau)
-        return {"loss/critic": critic_loss.item(), "loss/actor": actor_loss.item(), "q/mean": q.detach().mean().item()}
+        # one read back of the three numbers (one synchronisation on a GPU)
+        values = torch.stack([critic_loss.detach(), actor_loss.detach(), q.detach().mean()]).tolist()
+        return dict(zip(("loss/critic", "loss/actor", "q/mean"), values))
 
     def target(self, b: Batch) -> torch.Tensor:
         """y [B, n] = r_i + gamma * (1 - done) * Q'(s'_i, a'_1..a'_n), a'_j ~ target actor (eq. 5)."""
@@ -194,7 +226,7 @@ class DDPGLearner:
 
     def _live(self, alive: torch.Tensor) -> torch.Tensor:
         """The death mask as weights [B, n]: alive flags, or all ones when death masking is off."""
-        return alive.float() if self.cfg.death_mask else torch.ones(alive.shape)
+        return alive.float() if self.cfg.death_mask else torch.ones(alive.shape, device=alive.device)
 
     def _one_hot(self, action: torch.Tensor) -> torch.Tensor:
         return F.one_hot(action, self.n_actions).float()
@@ -226,19 +258,31 @@ class DDPGLearner:
 
     # ---- persistence -----------------------------------------------------------------
     def state_dict(self) -> dict:
+        """Weights, optimiser moments and generator states, as CPU tensors (on CPU: the
+        learner's own tensors, no copies)."""
         return {
-            "actor": self.actor.state_dict(),
-            "critic": self.critic.state_dict(),
-            "actor_target": self.actor_target.state_dict(),
-            "critic_target": self.critic_target.state_dict(),
-            "actor_opt": self.actor_opt.state_dict(),
-            "critic_opt": self.critic_opt.state_dict(),
+            **{name: _on_cpu(getattr(self, name).state_dict()) for name in _STATEFUL},
             "generator": self.generator.get_state(),
             "rng": self.rng.bit_generator.state,
         }
 
     def load_state_dict(self, d: dict) -> None:
-        for name in ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt"):
+        """A `state_dict` of a learner of the same shapes, saved on any device."""
+        for name in _STATEFUL:  # modules copy into their tensors, optimisers move to their parameters'
             getattr(self, name).load_state_dict(d[name])
         self.generator.set_state(d["generator"])
         self.rng.bit_generator.state = d["rng"]
+
+
+_STATEFUL = ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt")
+
+
+def _on_cpu(obj):
+    """A (nested) state dict with every tensor on the CPU; CPU tensors are kept, not copied."""
+    if isinstance(obj, torch.Tensor):
+        return obj.cpu()
+    if isinstance(obj, dict):
+        return {k: _on_cpu(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_on_cpu(v) for v in obj]
+    return obj

@@ -21,14 +21,24 @@ R_t summed over the interval) and, with `steps=True`, the primitive steps each t
 
 Rows are exported and imported by range, so a checkpoint writes only the rows added since
 the previous one (see `pipeline/core/checkpoint.py`).
+
+The ring lives on the host by default: a learner on a GPU takes each sampled array over in one
+transfer (`Batch.to`). With `device=` it is a set of torch tensors on that device instead [an
+option, for a GPU with memory to spare beside the other runs]: a step's rows go over as they
+are added, the sampled indices in one transfer, and sampling gathers there. Either way the
+rows, the samples and the float16 rounding are the same.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import torch
+
+from pipeline.core.device import to_device
 
 STATE_MODES = ("store", "concat", "none")
 
@@ -51,6 +61,35 @@ class Batch:
     steps: torch.Tensor | None = None  # [B] primitive steps the transition took (macro buffers)
     state_zeroed: bool = False  # state/next_state already hold zeros where the agent is dead
 
+    def to(self, device: torch.device) -> Batch:
+        """The batch on `device`, one transfer per array (`to_device`: none where it is there
+        already); a state that is a view of the observations (`state="concat"`) is made again
+        from the transferred observations instead of travelling n times over."""
+        arrays = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name not in _FOLLOWERS}
+        moved = {k: to_device(v, device) for k, v in arrays.items() if isinstance(v, torch.Tensor)}
+        return dataclasses.replace(
+            self,
+            **moved,
+            state=_follow(self.state, self.obs, moved["obs"]),
+            next_state=_follow(self.next_state, self.next_obs, moved["next_obs"]),
+        )
+
+
+_FOLLOWERS = ("state", "next_state")
+"""The fields `Batch.to` moves after the observations they may view."""
+
+
+def _follow(state: torch.Tensor | None, obs: torch.Tensor, moved_obs: torch.Tensor) -> torch.Tensor | None:
+    """`state` on the device of `moved_obs`: rebuilt from it where `state` views `obs`."""
+    if state is None:
+        return None
+    if state.data_ptr() == obs.data_ptr():  # the concatenated observations, expanded
+        if moved_obs is obs:
+            return state
+        b, n, d = moved_obs.shape
+        return moved_obs.reshape(b, 1, n * d).expand(b, n, n * d)
+    return to_device(state, moved_obs.device)
+
 
 class ReplayBuffer:
     """Ring of `capacity // num_envs` batched rows of `num_envs` transitions each."""
@@ -67,6 +106,7 @@ class ReplayBuffer:
         dtype: str = "float16",
         steps: bool = False,
         zero_dead_state: bool = False,
+        device: str | None = None,
     ):
         if state not in STATE_MODES:
             raise ValueError(f"state must be one of {STATE_MODES}, got {state!r}")
@@ -79,20 +119,32 @@ class ReplayBuffer:
         self.written = 0  # batched rows ever added
         shape = (self.rows, num_envs, n_agents)
         fdt = np.dtype(dtype)
-        self.arrays: dict[str, np.ndarray] = {  # np.zeros is lazy: pages cost memory once written
-            "obs": np.zeros(shape + (obs_dim,), fdt),
-            "action_mask": np.zeros(shape + (n_actions,), np.bool_),
-            "alive": np.zeros(shape, np.bool_),
-            "action": np.zeros(shape, np.int8),
-            "reward": np.zeros(shape, np.float32),
-            "done": np.zeros(shape[:2], np.bool_),
+        fields = {
+            "obs": (shape + (obs_dim,), fdt),
+            "action_mask": (shape + (n_actions,), np.dtype(np.bool_)),
+            "alive": (shape, np.dtype(np.bool_)),
+            "action": (shape, np.dtype(np.int8)),
+            "reward": (shape, np.dtype(np.float32)),
+            "done": (shape[:2], np.dtype(np.bool_)),
         }
         if state == "store":
-            self.arrays["state"] = np.zeros(shape + (state_dim,), fdt)
+            fields["state"] = (shape + (state_dim,), fdt)
         if steps:  # macro transitions: steps each one took
-            self.arrays["steps"] = np.zeros(shape[:2], np.int16)
-        # Flat torch views [rows * E, ...] sharing the numpy memory, for fast gathers.
-        self._flat = {k: torch.from_numpy(v.reshape((-1,) + v.shape[2:])) for k, v in self.arrays.items()}
+            fields["steps"] = (shape[:2], np.dtype(np.int16))
+        self.dtypes = {k: dt for k, (_, dt) in fields.items()}
+        self.device = None if device is None else torch.device(device)
+        # np.zeros is lazy: pages cost memory once written
+        self.arrays: dict[str, Any] = {k: self._zeros(sh, dt) for k, (sh, dt) in fields.items()}
+        # Flat views [rows * E, ...] of the same memory, for fast gathers.
+        self._flat = {k: self._tensor(v).reshape((-1,) + tuple(v.shape[2:])) for k, v in self.arrays.items()}
+
+    def _zeros(self, shape: tuple[int, ...], dtype: np.dtype) -> Any:
+        if self.device is None:
+            return np.zeros(shape, dtype)
+        return torch.zeros(shape, dtype=torch.from_numpy(np.zeros(0, dtype)).dtype, device=self.device)
+
+    def _tensor(self, v: Any) -> torch.Tensor:
+        return torch.from_numpy(v) if self.device is None else v
 
     @property
     def capacity(self) -> int:
@@ -108,19 +160,20 @@ class ReplayBuffer:
         """One batched step: the view it acted on, actions [E, n], rewards [E, n], done [E]
         (and, in a buffer made with `steps=True`, the primitive steps [E] it took)."""
         j = self.written % self.rows
+        put = _store if self.device is None else _store_tensor
         a = self.arrays
-        _store(a["obs"][j], view.obs)
+        put(a["obs"][j], view.obs)
         if self.state_mode == "store":
-            _store(a["state"][j], view.state)
-        a["action_mask"][j] = view.action_mask
-        a["alive"][j] = view.alive
-        a["action"][j] = action
-        a["reward"][j] = reward
-        a["done"][j] = done
+            put(a["state"][j], view.state)
+        put(a["action_mask"][j], view.action_mask)
+        put(a["alive"][j], view.alive)
+        put(a["action"][j], action)
+        put(a["reward"][j], reward)
+        put(a["done"][j], done)
         if "steps" in a:
             if steps is None:
                 raise ValueError("this buffer keeps the steps of each transition: pass steps=")
-            a["steps"][j] = steps
+            put(a["steps"][j], steps)
         self.written += 1
 
     def sample(self, batch_size: int, rng: np.random.Generator) -> Batch:
@@ -131,6 +184,8 @@ class ReplayBuffer:
         row, env = first + k // self.num_envs, k % self.num_envs
         now = torch.from_numpy((row % self.rows) * self.num_envs + env)
         nxt = torch.from_numpy(((row + 1) % self.rows) * self.num_envs + env)
+        if self.device is not None:  # one transfer of both index vectors
+            now, nxt = to_device(torch.stack([now, nxt]), self.device).unbind(0)
         f = self._flat
 
         def get(name: str, idx: torch.Tensor) -> torch.Tensor:
@@ -173,7 +228,10 @@ class ReplayBuffer:
                 f"(it holds [{max(0, self.written - self.rows)}, {self.written}))"
             )
         idx = np.arange(start, stop) % self.rows
-        return {k: v[idx] for k, v in self.arrays.items()}
+        if self.device is None:
+            return {k: v[idx] for k, v in self.arrays.items()}
+        where = torch.from_numpy(idx).to(self.device)
+        return {k: v.index_select(0, where).cpu().numpy() for k, v in self.arrays.items()}
 
     def import_rows(self, start: int, arrays: dict[str, np.ndarray]) -> None:
         """Write exported rows back at their absolute position; `written` follows the last one."""
@@ -182,12 +240,15 @@ class ReplayBuffer:
         count = len(next(iter(arrays.values())))
         idx = np.arange(start, start + count) % self.rows
         for k, v in arrays.items():
-            if v.shape[1:] != self.arrays[k].shape[1:] or v.dtype != self.arrays[k].dtype:
+            expected = tuple(self.arrays[k].shape[1:])
+            if v.shape[1:] != expected or v.dtype != self.dtypes[k]:
                 raise ValueError(
-                    f"buffer field {k!r}: got {v.dtype}{v.shape}, "
-                    f"expected {self.arrays[k].dtype}(*, {self.arrays[k].shape[1:]})"
+                    f"buffer field {k!r}: got {v.dtype}{v.shape}, expected {self.dtypes[k]}(*, {expected})"
                 )
-            self.arrays[k][idx] = v
+            if self.device is None:
+                self.arrays[k][idx] = v
+            else:
+                self.arrays[k][torch.from_numpy(idx).to(self.device)] = torch.from_numpy(v).to(self.device)
         self.written = max(self.written, start + count)
 
 
@@ -199,3 +260,9 @@ def _store(dst: np.ndarray, src: np.ndarray) -> None:
         torch.from_numpy(dst).copy_(torch.from_numpy(src))
     else:
         dst[...] = src
+
+
+def _store_tensor(dst: torch.Tensor, src: np.ndarray) -> None:
+    """dst[...] = src for a ring on a device: one transfer, converted as numpy would (float32
+    -> float16 rounds to nearest even there too)."""
+    dst.copy_(torch.from_numpy(np.ascontiguousarray(src)))

@@ -8,12 +8,18 @@ pass is masked as well.
 Straight-through Gumbel-softmax (Jang et al. 2017): the forward value is the one-hot of
 argmax(logits + g), g ~ Gumbel(0, 1), i.e. an exact sample of softmax(logits); the gradient
 is that of softmax((logits + g) / temperature).
+
+The noise is drawn on the host from the learner's CPU generator and then moved to the logits'
+device, so a learner on any device draws the same noise from the same stream, and its
+generator state (in every checkpoint) is the same kind of state everywhere.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import torch
+
+from pipeline.core.device import to_device
 
 
 def masked_logits(logits: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -36,7 +42,7 @@ def gumbel_softmax_st(
 
     `logits` must already be masked; a row with every entry -inf is an error of the caller.
     """
-    y = (logits + gumbel_noise(logits.shape, generator)) / temperature
+    y = (logits + to_device(gumbel_noise(logits.shape, generator), logits.device)) / temperature
     soft = torch.softmax(y, dim=-1)
     hard = torch.nn.functional.one_hot(y.argmax(-1), logits.shape[-1]).to(soft.dtype)
     return hard - soft.detach() + soft
@@ -44,7 +50,7 @@ def gumbel_softmax_st(
 
 def gumbel_sample(logits: torch.Tensor, generator: torch.Generator | None = None) -> torch.Tensor:
     """Int actions [...] drawn from softmax(logits) by Gumbel-max (no gradient)."""
-    return (logits + gumbel_noise(logits.shape, generator)).argmax(-1)
+    return (logits + to_device(gumbel_noise(logits.shape, generator), logits.device)).argmax(-1)
 
 
 def sample_actions(logits: np.ndarray, rng: np.random.Generator) -> np.ndarray:

@@ -83,11 +83,19 @@ class HMADDPG(MADDPG):
     collector = "macro"
 
     def __init__(
-        self, cfg, n_agents: int, obs_dim: int, state_dim: int, n_actions: int, seed: int, smdp_discount: bool = False
+        self,
+        cfg,
+        n_agents: int,
+        obs_dim: int,
+        state_dim: int,
+        n_actions: int,
+        seed: int,
+        smdp_discount: bool = False,
+        device: str | None = None,
     ):
         if n_actions != NUM_MACROS:
             raise ValueError(f"the h-MADDPG high level chooses among {NUM_MACROS} macros, got {n_actions}")
-        super().__init__(cfg, n_agents, obs_dim, state_dim, n_actions, seed)
+        super().__init__(cfg, n_agents, obs_dim, state_dim, n_actions, seed, device)
         self.smdp_discount = smdp_discount
 
     def discount(self, b: Batch) -> torch.Tensor:

@@ -8,6 +8,10 @@ The first layer of each network is a `PartsLinear`: a Linear layer over the conc
 (parts..., agent one-hot), computed part by part, so the concatenation is never built and a
 part that is the same for every agent (the joint action in the critic target) may be given
 once as [B, 1, d] and broadcast. Its parameters are those of the plain Linear layer.
+
+With `precision="bf16"` every network runs its forward pass under bfloat16 autocast (the
+matrix products in bfloat16, accumulated in float32 by the kernels; parameters, gradients and
+optimiser state stay float32) and returns float32; "fp32" runs it as it is.
 """
 
 from __future__ import annotations
@@ -16,6 +20,8 @@ from typing import Sequence
 
 import torch
 from torch import nn
+
+from pipeline.core.device import autocast
 
 
 class PartsLinear(nn.Module):
@@ -59,15 +65,25 @@ def _add(y: torch.Tensor, other: torch.Tensor) -> torch.Tensor:
 
 
 class MLP(nn.Module):
-    """PartsLinear, then ReLU and Linear layers; hidden widths from `hidden`."""
+    """PartsLinear, then ReLU and Linear layers; hidden widths from `hidden`; `precision` as
+    in the module docstring."""
 
-    def __init__(self, part_dims: Sequence[int], n_agents: int, out_dim: int, hidden: Sequence[int]):
+    def __init__(
+        self, part_dims: Sequence[int], n_agents: int, out_dim: int, hidden: Sequence[int], precision: str = "fp32"
+    ):
         super().__init__()
         widths = list(hidden) + [out_dim]
         self.first = PartsLinear(part_dims, n_agents, widths[0])
         self.rest = nn.ModuleList(nn.Linear(a, b) for a, b in zip(widths[:-1], widths[1:]))
+        self.precision = precision
 
     def forward(self, parts: Sequence[torch.Tensor]) -> torch.Tensor:
+        if self.precision == "fp32":
+            return self._forward(parts)
+        with autocast(parts[0].device, self.precision):
+            return self._forward(parts).float()
+
+    def _forward(self, parts: Sequence[torch.Tensor]) -> torch.Tensor:
         x = self.first(parts)
         lead = x.shape[:-1]
         for layer in self.rest:
@@ -80,9 +96,9 @@ class MLP(nn.Module):
 class Actor(nn.Module):
     """o_i (+ agent one-hot) -> unmasked logits over the discrete actions."""
 
-    def __init__(self, obs_dim: int, n_agents: int, n_actions: int, hidden: Sequence[int]):
+    def __init__(self, obs_dim: int, n_agents: int, n_actions: int, hidden: Sequence[int], precision: str = "fp32"):
         super().__init__()
-        self.net = MLP([obs_dim], n_agents, n_actions, hidden)
+        self.net = MLP([obs_dim], n_agents, n_actions, hidden, precision)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """obs [B, n, obs_dim] -> logits [B, n, n_actions]."""
@@ -92,9 +108,9 @@ class Actor(nn.Module):
 class Critic(nn.Module):
     """The parts the learner's `critic_input` hook returns (+ agent one-hot) -> Q."""
 
-    def __init__(self, part_dims: Sequence[int], n_agents: int, hidden: Sequence[int]):
+    def __init__(self, part_dims: Sequence[int], n_agents: int, hidden: Sequence[int], precision: str = "fp32"):
         super().__init__()
-        self.net = MLP(part_dims, n_agents, 1, hidden)
+        self.net = MLP(part_dims, n_agents, 1, hidden, precision)
 
     def forward(self, parts: Sequence[torch.Tensor]) -> torch.Tensor:
         """parts [B, n or 1, d_k] -> Q [B, n]."""

@@ -1,29 +1,60 @@
 """`python -m pipeline reproduce`: run every stage that is not cached yet.
 
-    python -m pipeline reproduce --profile {smoke,quick,paper} [--executor local|ray] [--jobs N]
+    python -m pipeline reproduce --profile {smoke,quick,paper} [--executor local|ray] [--jobs N|auto]
                                  [--stages S ...] [--runs PATTERN ...] [--results DIR]
-                                 [--set KEY=VALUE ...]
+                                 [--device cpu|cuda|auto] [--set KEY=VALUE ...]
 
 The stages come from the registry `stages.ALL` (a list of `Stage`s, or of modules that each
 expose `STAGE`). A bad profile, stage, `--set` key or config key is one error line and exit
 code 2, before anything is written. `status_cli` shares the arguments below.
+
+`--device D` is `--set learner.device=D` for every learner run, with auto resolved on this
+machine first. A `--set` replaces only keys a run's config has; the learner fields a config
+dict leaves out at their default (`LEARNER_ADDS`: device, precision) are added to every
+learner run instead, where they are not at their default: at the default the keys stay the
+published ones. `--jobs auto` picks the runs at once and their torch threads from the machine
+(`pipeline.core.device.choose_jobs`) and prints its choice.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import os
 import shlex
 import sys
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any, Mapping
 
+from pipeline.agents.base import DDPGConfig
 from pipeline.cli.flags import add_set
-from pipeline.core.errors import UserError
+from pipeline.core.device import CUBLAS_WORKSPACE, DEVICES, choose_jobs, resolve_device, this_machine
+from pipeline.core.errors import ConfigError, UserError
+from pipeline.core.fields import Config, set_path
 from pipeline.engine import graph
 from pipeline.engine.executors import _import_ray, make_executor
 from pipeline.engine.profiles import PROFILES, Profile, get_profile, parse_overrides
 from pipeline.engine.spec import DEFAULT_REGISTRY, Stage, load_stages
 
 DEFAULT_RESULTS = Path("results")
+LEARNER_ADDS = ("learner.device", "learner.precision")
+"""Learner fields that `--set` (and `--device`) add to every learner run (module docstring)."""
+
+
+@dataclass(frozen=True)
+class LearnerProfile(Profile):
+    """A profile whose `apply` also sets `learner_changes` (dotted keys) in every learner
+    run's config (one with an `algo` and a `learner`), adding the keys it lacks."""
+
+    learner_changes: Mapping[str, Any] = field(default_factory=dict)
+
+    def apply(self, base: Mapping[str, Any] | Config, **aliases: str) -> dict[str, Any]:
+        out = super().apply(base, **aliases)
+        if "algo" in out and isinstance(out.get("learner"), dict):
+            for key, value in self.learner_changes.items():
+                set_path(out, key, value)
+        return out
 
 
 def add_common_arguments(p: argparse.ArgumentParser, profile_default: str = "paper") -> None:
@@ -54,6 +85,12 @@ def add_common_arguments(p: argparse.ArgumentParser, profile_default: str = "pap
         dest="overrides",
     )
     p.add_argument(
+        "--device",
+        choices=DEVICES,
+        default=None,
+        help="torch device of every learner run (auto: cuda where there is one); default cpu, the published runs",
+    )
+    p.add_argument(
         "--stages-module",
         default=DEFAULT_REGISTRY,
         metavar="MODULE",
@@ -67,7 +104,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--executor", choices=("local", "ray"), default="local", help="local process pool (default) or a Ray cluster"
     )
     p.add_argument(
-        "--jobs", type=int, default=None, help="runs at once (default: the CPUs of this machine, or of the Ray cluster)"
+        "--jobs",
+        type=_jobs,
+        default=None,
+        metavar="N|auto",
+        help="runs at once (default: the CPUs of this machine, or of the Ray cluster); auto: from the "
+        "machine's cores and GPU memory, with torch threads per run, printed",
     )
     p.add_argument(
         "--ray-address",
@@ -77,14 +119,70 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--keep-checkpoints", action="store_true", help="keep ckpt/ of finished runs")
 
 
-def resolve_common(args: argparse.Namespace) -> tuple[list[Stage], Profile]:
-    """The stages and the profile; a bad --results, profile, --set or registry is a UserError."""
-    check_results(args.results)
+def _jobs(text: str) -> int | str:
+    if text == "auto":
+        return text
     try:
-        profile = get_profile(args.profile, parse_overrides(args.overrides))
-        return load_stages(args.stages_module), profile
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of runs or auto, got {text!r}") from None
+
+
+def resolve_common(args: argparse.Namespace, threads: int = 1) -> tuple[list[Stage], Profile]:
+    """The stages and the profile, whose learner changes are `learner_changes` and `threads`
+    where it is not 1 (and no --set names threads); a bad --results, profile, --set, device or
+    registry is a UserError."""
+    check_results(args.results)
+    overrides, adds = learner_changes(args)
+    if threads != 1 and not any(item.partition("=")[0].strip() == "threads" for item in overrides):
+        adds["threads"] = threads
+    try:
+        profile = get_profile(args.profile, parse_overrides(overrides))
+        fields = {f.name: getattr(profile, f.name) for f in dataclasses.fields(profile)}
+        return load_stages(args.stages_module), LearnerProfile(**fields, learner_changes=adds)
     except ValueError as err:
         raise UserError(str(err)) from None
+
+
+def learner_changes(args: argparse.Namespace) -> tuple[list[str], dict[str, Any]]:
+    """(the --set items left for the profile, the learner changes to add): --device and the
+    `LEARNER_ADDS` items of --set (which win), each checked, auto resolved on this machine, and
+    kept only where it is not the field's default."""
+    given = {"learner.device": args.device} if args.device else {}
+    labels = {"learner.device": f"--device {args.device}"}
+    rest = []
+    for item in args.overrides:
+        key, _, text = item.partition("=")
+        if key.strip() in LEARNER_ADDS:
+            given[key.strip()], labels[key.strip()] = text.strip(), f"--set {item}"
+        else:
+            rest.append(item)
+    if "learner.device" in given:
+        given["learner.device"] = resolve_device(given["learner.device"], labels["learner.device"])
+    adds = {}
+    for key, value in given.items():
+        name = key.removeprefix("learner.")
+        try:
+            DDPGConfig(**{name: value})
+        except ConfigError as err:
+            raise UserError(f"{labels[key]}: {err}") from None
+        if value != getattr(DDPGConfig(), name):
+            adds[key] = value
+    return rest, adds
+
+
+def choose(args: argparse.Namespace) -> tuple[int | None, int]:
+    """(runs at once, torch threads per run): --jobs N as given, --jobs auto from the machine
+    and the learners' device (printed), else (None, 1). Learners on CUDA: the workers get
+    cuBLAS's deterministic workspace before they start (they take this environment)."""
+    device = learner_changes(args)[1].get("learner.device", "cpu")
+    if device == "cuda":
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", CUBLAS_WORKSPACE)
+    if args.jobs != "auto":
+        return args.jobs, 1
+    choice = choose_jobs(this_machine(), device)
+    print(choice.describe(), flush=True)
+    return choice.jobs, choice.threads
 
 
 def check_results(results: Path) -> None:
@@ -96,10 +194,11 @@ def check_results(results: Path) -> None:
 
 def run(args: argparse.Namespace) -> int:
 
-    if args.jobs is not None and args.jobs < 1:
+    if isinstance(args.jobs, int) and args.jobs < 1:
         raise UserError(f"--jobs must be >= 1, got {args.jobs}")
+    jobs, threads = choose(args)
     try:
-        stages, profile = resolve_common(args)
+        stages, profile = resolve_common(args, threads)
         plan = graph.build_plan(stages, profile, args.stages, args.runs)
         graph.check_configs(plan)
         if args.executor == "ray":
@@ -109,12 +208,12 @@ def run(args: argparse.Namespace) -> int:
 
     def executor():
 
-        return make_executor(args.executor, args.jobs, address=args.ray_address)
+        return make_executor(args.executor, jobs, address=args.ray_address)
 
     command = "python -m pipeline " + " ".join(shlex.quote(a) for a in sys.argv[1:])
     try:
         summary = graph.execute(
-            plan, args.results, executor, args.jobs, command=command, keep_checkpoints=args.keep_checkpoints
+            plan, args.results, executor, jobs, command=command, keep_checkpoints=args.keep_checkpoints
         )
     except RuntimeError as err:  # the results lock, a missing Ray
         raise UserError(str(err)) from None

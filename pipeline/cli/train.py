@@ -19,6 +19,7 @@ from pathlib import Path
 from pipeline.agents import HIERARCHICAL
 from pipeline.agents.base import DDPGConfig
 from pipeline.cli.flags import Flag, add_flags, add_set, changes, given
+from pipeline.core.device import resolve_device
 from pipeline.core.errors import ConfigError, UserError
 from pipeline.core.fields import split_set
 from pipeline.training.config import LeagueConfig, TrainConfig, train_config
@@ -27,7 +28,7 @@ from pipeline.training.train import train
 DEFAULTS = TrainConfig()
 FLAGS = (
     Flag("algo", required=True),
-    Flag("env.n_per_team", "--scale", "UAVs per team", choices=(3, 5, 10), required=True),
+    Flag("env.n_per_team", "--scale", "UAVs per team (the paper: 3, 5, 10)", required=True),
     Flag("env.obstacles"),
     Flag("seed"),
     Flag("steps"),
@@ -45,6 +46,7 @@ FLAGS = (
     ),
     Flag("learner.action_mask"),
     Flag("learner.death_mask"),
+    Flag("learner.device"),
     Flag("record"),
     Flag("keep_checkpoint"),
 )
@@ -100,6 +102,8 @@ def config_from(args: argparse.Namespace) -> TrainConfig:
     if args.league and not any(k.startswith("league.") for k in values):
         values["league.snapshot_every"] = LeagueConfig().snapshot_every  # the defaults switched on
         labels["league.snapshot_every"] = "--league"
+    if "learner.device" in values:  # the config names the device its numbers come from, never auto
+        values["learner.device"] = resolve_device(str(values["learner.device"]).strip(), labels["learner.device"])
     algo = values["algo"]
     extra = given(args, DEFAULTS, HIERARCHY_FLAGS)
     if extra and algo not in HIERARCHICAL:

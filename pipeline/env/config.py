@@ -60,6 +60,10 @@ class SwarmConfig(Config):
     """Shots per UAV per episode [ours]."""
     detect_range: float = bounded(2000.0, gt=0, le=1e7)
     """Local observations hold only UAVs within this distance, m [ours]."""
+    observe_nearest: int = bounded(19, ge=1, le=10_000, omit_default=True)
+    """Other-UAV slots of an observation and of the critic's state: every other UAV while
+    there are at most this many (the paper's scales, up to 10 vs 10), else the nearest this
+    many [ours, DESIGN.md section 10], so a large swarm keeps a fixed width."""
 
     x_min: float = bounded(-1500.0, ge=-1e6, le=1e6)
     """x of the red start line, m [ours]."""
@@ -67,6 +71,11 @@ class SwarmConfig(Config):
     """x of the blue start line, m [ours]."""
     dy: float = bounded(200.0, ge=0, le=1e6)
     """Spacing of the start lines, m [ours]; each line is centred on y = 0."""
+    line_size: int = bounded(20, ge=1, le=1000, omit_default=True)
+    """UAVs per start line [ours]: a larger team starts in ranks of this many, `rank_gap` apart
+    behind each other (the paper's teams, up to 10, start in one line)."""
+    rank_gap: float = bounded(200.0, ge=0, le=1e6, omit_default=True)
+    """Distance between the ranks of a team larger than `line_size`, m [ours]."""
     jitter_pos: float = bounded(50.0, ge=0, le=1e5)
     """Standard deviation of the start position jitter, m [ours]; truncated at 3 sigma."""
     jitter_heading_deg: float = bounded(10.0, ge=0, le=180.0)
@@ -112,11 +121,13 @@ class SwarmConfig(Config):
             )
         if not self.speed_min <= self.speed_init <= self.speed_max:
             raise ConfigError(f"SwarmConfig.speed_init={self.speed_init} is outside [speed_min, speed_max]")
-        half_line = (self.n_per_team - 1) * self.dy / 2
+        half_line = (min(self.n_per_team, self.line_size) - 1) * self.dy / 2
+        depth = self.ranks_behind * self.rank_gap
         for name in ("x_min", "x_max"):
-            if abs(getattr(self, name)) >= self.arena_half:
+            if abs(getattr(self, name)) + depth >= self.arena_half:
                 raise ConfigError(
                     f"SwarmConfig.{name}={getattr(self, name)} lies outside the arena (arena_half={self.arena_half})"
+                    + (f" with its {self.ranks_behind} ranks {self.rank_gap} m behind" if depth else "")
                 )
         if half_line >= self.arena_half:
             raise ConfigError("SwarmConfig.dy: the start line does not fit in the arena")
@@ -134,6 +145,16 @@ class SwarmConfig(Config):
     def n_agents(self) -> int:
         """Both teams together, red first."""
         return 2 * self.n_per_team
+
+    @property
+    def ranks_behind(self) -> int:
+        """Start ranks behind the first (0 for a team of at most `line_size`)."""
+        return (self.n_per_team - 1) // self.line_size
+
+    @property
+    def other_slots(self) -> int:
+        """Other-UAV slots of an observation (`observe_nearest`)."""
+        return min(self.n_agents - 1, self.observe_nearest)
 
     @property
     def phi_max(self) -> float:

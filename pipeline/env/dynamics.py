@@ -46,6 +46,22 @@ def episode_over(cfg: SwarmConfig, state: SwarmState) -> np.ndarray:
     return ~alive[:, :n].any(1) | ~alive[:, n:].any(1) | (state.t >= cfg.max_steps)
 
 
+def start_lines(cfg: SwarmConfig) -> tuple[np.ndarray, np.ndarray]:
+    """[M] x and [M] y of every UAV's start before the jitter. Red slot i stands in rank
+    i // line_size, `rank_gap` behind x_min per rank, in a line centred on y = 0; blue is red
+    turned 180 degrees about the start lines' midpoint and read in reverse slot order (blue j
+    where red n-1-j stands), so either side sees the same start (`pipeline.env.mirror`). A team
+    of at most `line_size` is one line: the paper's."""
+    n, size = cfg.n_per_team, cfg.line_size
+    i = np.arange(n)
+    rank, place = i // size, i % size
+    in_rank = np.minimum(size, n - rank * size)  # the last rank may be short; each is centred
+    red_y = (place - (in_rank - 1) / 2) * cfg.dy
+    red_x = cfg.x_min - rank * cfg.rank_gap
+    blue_x = cfg.x_max + rank[::-1] * cfg.rank_gap
+    return np.concatenate([red_x, blue_x]).astype(np.float64), np.concatenate([red_y, -red_y[::-1]])
+
+
 def initial_state(cfg: SwarmConfig, seed: int, arena: np.ndarray, episode: np.ndarray) -> SwarmState:
     """Start positions for the given arenas' given episodes: [E] arena ids, [E] episode ids."""
     n, m = cfg.n_per_team, cfg.n_agents
@@ -53,9 +69,7 @@ def initial_state(cfg: SwarmConfig, seed: int, arena: np.ndarray, episode: np.nd
     a = arena[:, None]
     k = episode[:, None]
     slot = np.arange(m)[None, :]
-    line_y = (np.arange(n) - (n - 1) / 2) * cfg.dy
-    x0 = np.concatenate([np.full(n, cfg.x_min), np.full(n, cfg.x_max)])
-    y0 = np.concatenate([line_y, line_y])
+    x0, y0 = start_lines(cfg)
     h0 = np.concatenate([np.zeros(n), np.full(n, np.pi)])
     pos = np.empty((e, m, 2))
     # Truncated at 3 sigma so that obstacles placed clear of the lines stay clear.

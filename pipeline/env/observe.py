@@ -3,7 +3,8 @@ action masks and death masks, as pure functions of the state.
 
 Sizes depend only on the scale n and the obstacle count, never on who is alive or seen:
   own features      OWN = 8
-  other-UAV slots   M - 1 = 2n - 1, PAIR = 12 features each (slot after slot)
+  other-UAV slots   S = min(2n - 1, observe_nearest = 19), PAIR = 12 features each (slot
+                    after slot): every other UAV up to 10 vs 10, the nearest 19 beyond
   obstacle slots    n_obstacles (zeros when obstacles are off), OBST = 5 features each
 """
 
@@ -34,7 +35,7 @@ class RedView:
 
 
 def obs_dim(cfg: SwarmConfig) -> int:
-    return OWN + PAIR * (cfg.n_agents - 1) + OBST * cfg.n_obstacles
+    return OWN + PAIR * cfg.other_slots + OBST * cfg.n_obstacles
 
 
 def state_dim(cfg: SwarmConfig) -> int:
@@ -60,7 +61,7 @@ def observation_bounds(cfg: SwarmConfig, local: bool = True) -> tuple[np.ndarray
     reach = span + r  # an obstacle's centre, its edge within span
     obst_lo = [0, -reach, -reach, -r, 0]
     obst_hi = [1, reach, reach, span, r]
-    m = cfg.n_agents - 1
+    m = cfg.other_slots
     low = np.array(own_lo + pair_lo * m + obst_lo * cfg.n_obstacles, np.float32) - BOUND_SLACK
     high = np.array([1] * OWN + pair_hi * m + obst_hi * cfg.n_obstacles, np.float32) + BOUND_SLACK
     return low, high
@@ -153,18 +154,23 @@ def _gather_slots(pairs: np.ndarray, slot_uav: np.ndarray) -> np.ndarray:
     return pairs.reshape(-1, p).take(rows, axis=0)
 
 
+def _nearest(cfg: SwarmConfig, s: SwarmState, within: float) -> np.ndarray:
+    """[E, n, S] the live UAVs closer than `within` to each red UAV, nearest first (ties in
+    index order), M (the zero row) in the slots left over."""
+    n, m = cfg.n_per_team, cfg.n_agents
+    dist = np.where(s.alive[:, None, :], s.geometry.dist[:, :n], np.inf)
+    dist[:, np.arange(n), np.arange(n)] = np.inf
+    dist[dist >= within] = np.inf
+    order = np.argsort(dist, axis=2, kind="stable")[:, :, : cfg.other_slots]  # [E, n, S]
+    return np.where(np.isfinite(np.take_along_axis(dist, order, 2)), order, m)
+
+
 def local_observation(
     cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None, out: np.ndarray | None = None
 ) -> np.ndarray:
     """[E, n, obs_dim]: UAVs in detection range sorted nearest first, zero padded."""
-    n, m = cfg.n_per_team, cfg.n_agents
     pairs = pair_features(cfg, s) if pairs is None else pairs
-    dist = np.where(s.alive[:, None, :], s.geometry.dist[:, :n], np.inf)
-    dist[:, np.arange(n), np.arange(n)] = np.inf
-    dist[dist >= cfg.detect_range] = np.inf
-    order = np.argsort(dist, axis=2, kind="stable")[:, :, : m - 1]  # [E, n, M-1]
-    seen = np.isfinite(np.take_along_axis(dist, order, 2))
-    slots = _gather_slots(pairs, np.where(seen, order, m))
+    slots = _gather_slots(pairs, _nearest(cfg, s, cfg.detect_range))
     return _assemble(cfg, s, slots, _obstacle_features(cfg, s, local=True), out)
 
 
@@ -180,12 +186,16 @@ def agent_specific_state(
     cfg: SwarmConfig, s: SwarmState, pairs: np.ndarray | None = None, out: np.ndarray | None = None
 ) -> np.ndarray:
     """[E, n, obs_dim]: own features, then every other UAV (seen or not) in a fixed order with
-    alive flags, then every obstacle, all relative to agent i (paper section 4.5)."""
+    alive flags, then every obstacle, all relative to agent i (paper section 4.5). Beyond
+    `observe_nearest` others, the nearest that many live ones, nearest first (DESIGN.md 10)."""
     n, m = cfg.n_per_team, cfg.n_agents
     pairs = pair_features(cfg, s) if pairs is None else pairs
-    others = _others(n, m)
-    # A dead UAV's slot points at the zero row: its stale pose is not information.
-    slot_uav = np.where(s.alive[:, others], others, m)  # [E, n, M-1]
+    if cfg.other_slots < m - 1:
+        slot_uav = _nearest(cfg, s, np.inf)
+    else:
+        others = _others(n, m)
+        # A dead UAV's slot points at the zero row: its stale pose is not information.
+        slot_uav = np.where(s.alive[:, others], others, m)  # [E, n, M-1]
     return _assemble(cfg, s, _gather_slots(pairs, slot_uav), _obstacle_features(cfg, s, local=False), out)
 
 

@@ -115,7 +115,10 @@ class League:
 
     def _snapshot(self, sid: int, env_steps: int, actor: dict[str, torch.Tensor]) -> Snapshot:
         cfg = self.cfg
-        learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **self.kind.learner_options(cfg))
+        options = self.kind.learner_options(cfg)
+        learner = make_learner(
+            cfg.algo, cfg.learner, cfg.env, cfg.seed, device="cpu", **options
+        )  # flies beside the simulator
         learner.actor.load_state_dict(actor)
         learner.actor.requires_grad_(False)
         self.router.learners[sid] = learner

@@ -192,7 +192,7 @@ class Run:
             self.league.observe(got.done, got.outcome)
             every = self.league.lcfg.snapshot_every
             if self.env_steps // every > before // every:
-                self.league.add(self.env_steps, self.learner.actor.state_dict())
+                self.league.add(self.env_steps, self.learner.state_dict()["actor"])  # CPU tensors
         return got.steps
 
     def learn(self, steps: int) -> int:
@@ -267,6 +267,7 @@ def train(
     """
     # Every CPU kernel used here is deterministic; torch.use_deterministic_algorithms would
     # add nothing but a 2 s import of torch._inductor. The resume tests check bit equality.
+    # A learner on CUDA turns them on itself, as it is made (pipeline.core.device.configure).
     out = Path(out)
     check_skills(cfg)  # a bad --skills is refused before anything is written
     with runfolder.claim(out, lambda saved: _same_config_dict(saved, cfg), "train_learner"):

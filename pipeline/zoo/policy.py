@@ -355,7 +355,8 @@ def _load(path: str, sha256: str) -> Policy:
     except (TypeError, ValueError) as exc:
         raise PolicyError(f"{path}: its config is not one this version reads ({exc})") from None
     kind = collector_for(cfg.algo)
-    learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **kind.learner_options(cfg))
+    # on the CPU whatever device trained it: the simulator and the low level fly there
+    learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, device="cpu", **kind.learner_options(cfg))
     try:
         learner.actor.load_state_dict(d["actor"])
     except (RuntimeError, TypeError) as exc:

@@ -10,7 +10,7 @@ from stages.robust import PANEL
 
 def test_leave_one_out_graph():
     p = build_plan(load_stages("stages.robust"), get_profile("paper"))
-    runs = {s.label: s for s in p.runs.values()}
+    runs = {s.label: s for s in p.runs.values() if s.stage == "robust"}
     loo = 3 * len(PANEL)  # 3 seeds, each member left out
     skills = loo + 5  # and the whole panel's, 5 seeds
     assert len(runs) == skills + 2 * loo + 3 + 3 * 5  # mix and league LOO, the panel's mix, its league at 3 scales
@@ -22,6 +22,9 @@ def test_leave_one_out_graph():
     assert run.config["steps"] == 1_000_000 and run.seed == 2
     assert runs["robust/hmaddpg_3v3_panel_s0"].config["env"]["enemy"] == "mix:" + "+".join(PANEL)
     assert "league" not in run.config  # the fixed mix: the paper's loop, its config dict unchanged
+    exports = [s for s in p.runs.values() if s.stage == "robust_policies"]
+    assert len(exports) == 2 * 3 * len(PANEL) + 3 + 3 * 5  # every learner run is published
+    assert {e.inputs["run"].stage for e in exports} == {"robust"}
 
 
 def test_league_runs_share_the_population_skills_and_snapshot_ten_times():
