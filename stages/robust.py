@@ -51,12 +51,11 @@ def population_run(
     scale: int = 3,
     league: bool = False,
     stage: Stage | None = None,
-    learner: dict | None = None,
 ) -> RunSpec:
     """h-MADDPG against `members` (or a league of them) over skills pretrained against them
     (the skills are this stage's runs whichever `stage` the learner run belongs to)."""
     enemy = mix(members)
-    config = learner_config(profile, "hmaddpg", scale, env={"enemy": enemy}, learner=learner)
+    config = learner_config(profile, "hmaddpg", scale, env={"enemy": enemy})
     if league:
         config["league"] = LeagueConfig(snapshot_every=max(1, config["steps"] // 10)).to_dict()
     skills = skills_run(profile, seed, tag, enemy)

@@ -4,9 +4,9 @@ against the league of the panel, beside the expert and random macro references.
 Runs     per seed (3 seeds): h-MADDPG 20v20 against the heuristic over the seed's skills
          (pretrain_skills); h-MADDPG 20v20 against the league of the panel over the panel's
          skills (robust); expert and random macros at 20v20 over the seed's skills.
-Replay   100,000 transitions instead of the paper's 500,000: at 20v20 each holds 20 agents'
-         246-feature observations and states, and 500,000 of them (about 20 GB) do not fit
-         beside another job in 24 GiB (docs/deviations.md).
+Replay   the paper's 500,000 transitions: a 20v20 ring is about 10 GB as allocated, but
+         h-MADDPG writes one row per arena decision, 200,000 in 1M env steps (about 4 GB
+         touched), so two jobs fit in 24 GiB.
 Consumes the skills of pretrain_skills and robust.
 Writes   as train_high. Not in the registry of `make reproduce` yet (its runs are not
          published): `python -m pipeline reproduce --stages-module stages.scale_up`.
@@ -20,21 +20,17 @@ from .train_high import reference_run
 
 SCALE = 20
 SEEDS = 3
-REPLAY = {"buffer_size": 100_000}
 
 
 def paper_run(profile: Profile, seed: int) -> RunSpec:
-    config = learner_config(profile, "hmaddpg", SCALE, learner=REPLAY)
+    config = learner_config(profile, "hmaddpg", SCALE)
     skills = pretrain_skills.skills_run(profile, seed)
     return STAGE.run(run_name("hmaddpg", SCALE, seed), TRAIN, config, seed, inputs={"skills": skills})
 
 
 def runs(profile: Profile) -> list[RunSpec]:
     seeds = profile.seeds[:SEEDS]
-    league = [
-        robust.population_run(profile, s, "panel", robust.PANEL, SCALE, league=True, stage=STAGE, learner=REPLAY)
-        for s in seeds
-    ]
+    league = [robust.population_run(profile, s, "panel", robust.PANEL, SCALE, league=True, stage=STAGE) for s in seeds]
     refs = [reference_run(STAGE, profile, policy, SCALE, s, obstacles=False) for policy in REFERENCES for s in seeds]
     return [paper_run(profile, s) for s in seeds] + league + refs
 

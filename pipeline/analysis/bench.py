@@ -16,6 +16,7 @@ import concurrent.futures as cf
 import multiprocessing
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 from typing import Any, Callable, Iterator, Mapping
 
@@ -31,7 +32,7 @@ from pipeline.core.device import PRECISIONS, available_cores, cuda_available, th
 from pipeline.engine.graph import build_plan
 from pipeline.engine.profiles import get_profile
 from pipeline.engine.spec import load_stages
-from pipeline.env import NUM_ACTIONS, SCALES, SwarmBatch, SwarmConfig, parallel_env
+from pipeline.env import NUM_ACTIONS, SCALES, SwarmBatch, SwarmConfig, obs_dim, parallel_env
 from pipeline.training.config import TrainConfig
 from pipeline.training.train import make_run
 
@@ -134,6 +135,44 @@ def run_pettingzoo(seconds: float) -> Iterator[tuple[int, float]]:
     """(n per team, env-steps per second) of the PettingZoo adapter, one env, as measured."""
     for n in SCALES:
         yield n, best_rate(pettingzoo_stepper(SwarmConfig(n_per_team=n)), 1, seconds)
+
+
+LARGE_SCALES = (20, 50, 100)
+
+
+def simulator_memory(cfg: SwarmConfig, num_envs: int) -> float:
+    """Bytes per arena numpy holds at its peak while a SwarmBatch steps (state, geometry,
+    observations, masks), traced on a stepper of its own so that the timed one runs untraced."""
+    tracemalloc.start()
+    try:
+        step = simulator_stepper(cfg, num_envs)
+        for _ in range(3):
+            step()
+        return tracemalloc.get_traced_memory()[1] / num_envs
+    finally:
+        tracemalloc.stop()
+
+
+def run_large(seconds: float, num_envs: int = 64) -> tuple[list[dict], pd.DataFrame]:
+    """Past 10 vs 10: the simulator at `num_envs` arenas with its memory, and training at 20v20
+    (h-MADDPG over the scripted low level, MADDPG) with the paper's replay (allocated lazily:
+    its pages cost memory once written)."""
+    rows = []
+    for n in LARGE_SCALES:
+        cfg = SwarmConfig(n_per_team=n)
+        rate = best_rate(simulator_stepper(cfg, num_envs), num_envs, seconds)
+        rows.append(
+            {
+                "scale": f"{n}v{n}",
+                "num_envs": num_envs,
+                "env_steps_per_s": rate,
+                "agent_steps_per_s": rate * cfg.n_agents,
+                "obs_dim": obs_dim(cfg),
+                "mb_per_arena": simulator_memory(cfg, num_envs) / 1e6,
+            }
+        )
+    training = pd.DataFrame([training_throughput(algo, 20, seconds=seconds) for algo in ("hmaddpg", "maddpg")])
+    return rows, training[["algo", "scale", "env_steps_per_s", "env_steps_per_cpu_s", "update_share", "replay_gb"]]
 
 
 TRAINING_RUNS = [(algo, n, 1) for n in (3, 10) for algo in ("iddpg", "maddpg")] + [("maddpg", 10, 2)]

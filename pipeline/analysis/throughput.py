@@ -21,6 +21,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 
 from pipeline.agents import HIERARCHICAL
@@ -60,6 +61,9 @@ def training_throughput(
         while time.perf_counter() - t0 < seconds:
             run.collect_and_learn()
         wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+        replay = sum(
+            a.nbytes if isinstance(a, np.ndarray) else a.numel() * a.element_size() for a in run.buffer.arrays.values()
+        )
     steps = run.env_steps - steps0
     return {
         "algo": algo,
@@ -74,4 +78,5 @@ def training_throughput(
         "load_avg_1min": os.getloadavg()[0],
         "batch_size": learner.batch_size,
         "update_every": learner.update_every,
+        "replay_gb": replay / 1e9,  # the replay ring as allocated (buffer_size rows)
     }

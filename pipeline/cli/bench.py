@@ -18,6 +18,7 @@ from pipeline.analysis.bench import (
     describe_devices,
     paper_projection,
     run_device_training,
+    run_large,
     run_pettingzoo,
     run_shared,
     run_simulator,
@@ -27,7 +28,7 @@ from pipeline.analysis.bench import (
 from pipeline.core.device import choose_jobs, cuda_available, this_machine
 from pipeline.core.errors import UserError
 
-PARTS = ["sim", "pettingzoo", "train", "device"]
+PARTS = ["sim", "pettingzoo", "train", "large", "device"]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,6 +49,8 @@ def run(args: argparse.Namespace) -> int:
         print()
     if "train" in args.only:
         print_training(args.seconds)
+    if "large" in args.only:
+        print_large(args.seconds)
     if "device" in args.only:
         print_devices(args.seconds)
     return 0
@@ -79,6 +82,14 @@ def print_training(seconds: float) -> None:
         f"one thread, {best:,.0f} at best (goal >= 5,000); the updates alone allow "
         f"{table[table.scale == 10].update_bound.max():,.0f}"
     )
+
+
+def print_large(seconds: float) -> None:
+    sim, training = run_large(seconds)
+    print("\nswarms past 10 vs 10 (the nearest 19 others observed; memory: numpy's peak while stepping):")
+    print(pd.DataFrame(sim).to_string(index=False, float_format=_number))
+    print("\ntraining at 20v20 (64 arenas; replay_gb: the paper's 500,000-row ring as allocated, lazily):")
+    print(training.to_string(index=False, float_format=_number))
 
 
 def print_devices(seconds: float) -> None:

@@ -35,3 +35,9 @@ def test_bench_device_part_on_a_cpu_only_machine_prints_cpu_rows_and_says_there_
     assert "no CUDA device" in out.splitlines()[1]
     assert "cpu      fp32   3v3" in out and "cpu      bf16   3v3" in out
     assert out.rstrip().endswith("need one (docs/gpu.md)")
+
+
+def test_large_swarm_rows_measure_memory_that_grows_with_the_swarm_and_a_fixed_observation():
+    small, big = (bench.simulator_memory(bench.SwarmConfig(n_per_team=n), 4) for n in (10, 50))
+    assert 0 < small < big  # pairwise geometry: about quadratic in the swarm
+    assert bench.obs_dim(bench.SwarmConfig(n_per_team=100)) == bench.obs_dim(bench.SwarmConfig(n_per_team=20))

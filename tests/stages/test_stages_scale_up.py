@@ -10,7 +10,7 @@ def test_scale_up_graph():
     mine = {s.label: s for s in p.runs.values() if s.stage == "scale_up"}
     assert len(mine) == 3 * 4  # 3 seeds: h-MADDPG, its league, expert, random
     paper, league = mine["scale_up/hmaddpg_20v20_s2"], mine["scale_up/hmaddpg_20v20_league_panel_s2"]
-    assert paper.config["env"]["n_per_team"] == 20 and paper.config["learner"]["buffer_size"] == 100_000
+    assert paper.config["env"]["n_per_team"] == 20 and paper.config["learner"]["buffer_size"] == 500_000
     assert paper.inputs["skills"].label == "pretrain_skills/skills_s2" and "league" not in paper.config
     assert (
         league.inputs["skills"].label == "robust/skills_panel_s2"
