@@ -91,6 +91,35 @@ def _follow(state: torch.Tensor | None, obs: torch.Tensor, moved_obs: torch.Tens
     return to_device(state, moved_obs.device)
 
 
+def _fields(
+    rows: int,
+    num_envs: int,
+    n_agents: int,
+    obs_dim: int,
+    state_dim: int,
+    n_actions: int,
+    state: str,
+    dtype: str,
+    steps: bool,
+) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Each array of the ring: its shape and dtype."""
+    shape = (rows, num_envs, n_agents)
+    fdt = np.dtype(dtype)
+    fields = {
+        "obs": (shape + (obs_dim,), fdt),
+        "action_mask": (shape + (n_actions,), np.dtype(np.bool_)),
+        "alive": (shape, np.dtype(np.bool_)),
+        "action": (shape, np.dtype(np.int8)),
+        "reward": (shape, np.dtype(np.float32)),
+        "done": (shape[:2], np.dtype(np.bool_)),
+    }
+    if state == "store":
+        fields["state"] = (shape + (state_dim,), fdt)
+    if steps:  # macro transitions: steps each one took
+        fields["steps"] = (shape[:2], np.dtype(np.int16))
+    return fields
+
+
 class ReplayBuffer:
     """Ring of `capacity // num_envs` batched rows of `num_envs` transitions each."""
 
@@ -117,26 +146,30 @@ class ReplayBuffer:
         self.zero_dead_state = zero_dead_state and state == "store"
         self.obs_dim, self.state_dim = obs_dim, state_dim
         self.written = 0  # batched rows ever added
-        shape = (self.rows, num_envs, n_agents)
-        fdt = np.dtype(dtype)
-        fields = {
-            "obs": (shape + (obs_dim,), fdt),
-            "action_mask": (shape + (n_actions,), np.dtype(np.bool_)),
-            "alive": (shape, np.dtype(np.bool_)),
-            "action": (shape, np.dtype(np.int8)),
-            "reward": (shape, np.dtype(np.float32)),
-            "done": (shape[:2], np.dtype(np.bool_)),
-        }
-        if state == "store":
-            fields["state"] = (shape + (state_dim,), fdt)
-        if steps:  # macro transitions: steps each one took
-            fields["steps"] = (shape[:2], np.dtype(np.int16))
+        fields = _fields(self.rows, num_envs, n_agents, obs_dim, state_dim, n_actions, state, dtype, steps)
         self.dtypes = {k: dt for k, (_, dt) in fields.items()}
         self.device = None if device is None else torch.device(device)
         # np.zeros is lazy: pages cost memory once written
         self.arrays: dict[str, Any] = {k: self._zeros(sh, dt) for k, (sh, dt) in fields.items()}
         # Flat views [rows * E, ...] of the same memory, for fast gathers.
         self._flat = {k: self._tensor(v).reshape((-1,) + tuple(v.shape[2:])) for k, v in self.arrays.items()}
+
+    @staticmethod
+    def footprint(
+        capacity: int,
+        num_envs: int,
+        n_agents: int,
+        obs_dim: int,
+        state_dim: int,
+        n_actions: int,
+        state: str = "store",
+        dtype: str = "float16",
+        steps: bool = False,
+    ) -> int:
+        """Bytes the ring of these arguments takes once every row is written (the device ring
+        takes them at once)."""
+        fields = _fields(capacity // num_envs, num_envs, n_agents, obs_dim, state_dim, n_actions, state, dtype, steps)
+        return sum(int(np.prod(shape)) * dt.itemsize for shape, dt in fields.values())
 
     def _zeros(self, shape: tuple[int, ...], dtype: np.dtype) -> Any:
         if self.device is None:

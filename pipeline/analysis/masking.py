@@ -34,6 +34,7 @@ import torch
 
 from pipeline.analysis.finals import finished_runs
 from pipeline.analysis.replay import FinalRun, load_final
+from pipeline.core.device import to_device, to_host
 from pipeline.env.rollout import Decision
 from pipeline.hierarchy import MACRO_NAMES, NUM_MACROS
 from pipeline.report.stats import t_interval
@@ -74,7 +75,8 @@ def measure(run: FinalRun) -> dict[str, float]:
 def unmasked_argmax(run: FinalRun, view) -> np.ndarray:
     """[E, n] the macro the high level's actor rates highest, available or not."""
     with torch.no_grad():
-        raw = run.learner.actor(torch.from_numpy(np.ascontiguousarray(view.obs, np.float32))).numpy()
+        obs = to_device(torch.from_numpy(np.ascontiguousarray(view.obs, np.float32)), run.learner.device)
+        raw = to_host(run.learner.actor(obs))
     return raw.argmax(-1)
 
 

@@ -29,7 +29,15 @@ from typing import Any, Mapping
 
 from pipeline.agents.base import DDPGConfig
 from pipeline.cli.flags import add_set
-from pipeline.core.device import CUBLAS_WORKSPACE, DEVICES, choose_jobs, resolve_device, this_machine
+from pipeline.core.device import (
+    CUBLAS_WORKSPACE,
+    DEVICES,
+    JOBS_ENV,
+    available_cores,
+    choose_jobs,
+    resolve_device,
+    this_machine,
+)
 from pipeline.core.errors import ConfigError, UserError
 from pipeline.core.fields import Config, set_path
 from pipeline.engine import graph
@@ -179,10 +187,14 @@ def choose(args: argparse.Namespace) -> tuple[int | None, int]:
     if device == "cuda":
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", CUBLAS_WORKSPACE)
     if args.jobs != "auto":
-        return args.jobs, 1
-    choice = choose_jobs(this_machine(), device)
-    print(choice.describe(), flush=True)
-    return choice.jobs, choice.threads
+        jobs, threads = args.jobs, 1
+    else:
+        choice = choose_jobs(this_machine(), device)
+        print(choice.describe(), flush=True)
+        jobs, threads = choice.jobs, choice.threads
+    if device == "cuda":  # the runs that share the GPU's memory with each replay ring (replay_device)
+        os.environ[JOBS_ENV] = str(jobs or available_cores())
+    return jobs, threads
 
 
 def check_results(results: Path) -> None:

@@ -33,8 +33,10 @@ CUBLAS_WORKSPACE = ":4096:8"
 """cuBLAS's deterministic workspace setting (torch's reproducibility notes)."""
 RUN_GPU_BYTES = 3 << 29
 """GPU memory one learner run is given by `choose_jobs` (1.5 GiB): its CUDA context (about
-0.5 GiB without MPS), the caching allocator's blocks and the batches; the replay buffer stays
-on the host (a 10v10 buffer on the device would add 4.9 GB)."""
+0.5 GiB without MPS), the caching allocator's blocks and the batches. The replay buffer comes
+on top only where it fits (`replay_device`; a 10v10 buffer is 4.9 GB)."""
+JOBS_ENV = "PIPELINE_RUNS_AT_ONCE"
+"""How many runs share this machine, set by `reproduce` for its workers (unset: one)."""
 GPU_SHARE = 0.9
 """Share of the GPU's free memory `choose_jobs` hands out (the rest: fragmentation, MPS)."""
 MPS_PIPE = Path(os.environ.get("CUDA_MPS_PIPE_DIRECTORY", "/tmp/nvidia-mps"))
@@ -94,6 +96,20 @@ def autocast(device: torch.device, precision: str) -> ContextManager:
     if precision == "bf16":
         return torch.autocast(device.type, dtype=torch.bfloat16)
     return contextlib.nullcontext()
+
+
+def replay_device(learner: torch.device, nbytes: int) -> str | None:
+    """Where a learner on `learner` keeps a replay ring of `nbytes`: on its GPU where this
+    run's share of the GPU's free memory (`JOBS_ENV` runs share it, each keeping
+    `RUN_GPU_BYTES` for itself) holds the whole ring, else on the host (None). The choice
+    never changes a number (the ring's rows and samples are the same either way), so it is
+    no part of a run's key."""
+    if learner.type != "cuda":
+        return None
+    jobs = max(1, int(os.environ.get(JOBS_ENV) or 1))
+    free, _ = torch.cuda.mem_get_info(learner)
+    share = int(free * GPU_SHARE) // jobs - RUN_GPU_BYTES
+    return str(learner) if nbytes <= share else None
 
 
 # ---- runs per machine: --jobs auto ----------------------------------------------------

@@ -46,6 +46,7 @@ from pipeline.agents.base import DDPGLearner
 from pipeline.agents.buffer import ReplayBuffer
 from pipeline.core import checkpoint as ckpt
 from pipeline.core import runfolder
+from pipeline.core.device import replay_device
 from pipeline.core.finite import check_finite_metrics, check_finite_weights
 from pipeline.core.io import sha256_file
 from pipeline.env.rng import train_sim_seed  # the seed table (pipeline.env.rng)
@@ -92,16 +93,21 @@ class Run:
         self.collector: Collector = kind(cfg, train_sim_seed(cfg.seed))
         self.learner: DDPGLearner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **kind.learner_options(cfg))
         state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if self.learner.uses_state else "none"
-        self.buffer = ReplayBuffer(
+        ring = (
             cfg.learner.buffer_size,
             cfg.num_envs,
             self.learner.n,
             self.learner.obs_dim,
             self.learner.state_dim,
             self.learner.n_actions,
-            state=state,
-            steps=kind.keeps_steps,
+            state,
+            "float16",
+            kind.keeps_steps,
+        )
+        self.buffer = ReplayBuffer(
+            *ring,
             zero_dead_state=cfg.learner.death_mask,
+            device=replay_device(self.learner.device, ReplayBuffer.footprint(*ring)),
         )
         self.league = League.install(cfg, self.collector) if cfg.league is not None else None
         self.sample_rng = np.random.default_rng([cfg.seed, 2])

@@ -15,6 +15,7 @@ from pipeline.agents import gumbel as gumbel_module
 from pipeline.agents.base import DDPGConfig
 from pipeline.agents.buffer import ReplayBuffer
 from pipeline.core import checkpoint as ckpt
+from pipeline.core import device as dev
 from pipeline.core.errors import UserError
 from pipeline.env import NUM_ACTIONS, SwarmBatch, SwarmConfig
 from pipeline.training.config import TrainConfig, train_config
@@ -195,6 +196,25 @@ def test_a_ring_on_a_device_samples_what_the_host_ring_samples(state):
     copy = ReplayBuffer(8 * 16, 8, 3, learner.obs_dim, ring.state_dim, NUM_ACTIONS, state=ring.state_mode, device=dev)
     copy.import_rows(ring.written - 4, rows)
     assert np.array_equal(copy.export_rows(ring.written - 4, ring.written)["obs"], rows["obs"])
+
+
+@pytest.mark.parametrize("state,steps", [("store", False), ("concat", True), ("none", False)])
+def test_a_rings_footprint_is_what_its_arrays_take(state, steps):
+    args = (8 * 16, 8, 3, 30, 40, NUM_ACTIONS)
+    ring = ReplayBuffer(*args, state=state, steps=steps)
+    assert ReplayBuffer.footprint(*args, state=state, steps=steps) == sum(a.nbytes for a in ring.arrays.values())
+
+
+def test_a_cuda_learners_ring_goes_to_the_gpu_only_where_its_share_of_the_memory_holds_it(monkeypatch):
+    free = 20 << 30
+    monkeypatch.setattr(torch.cuda, "mem_get_info", lambda device=None: (free, 80 << 30))
+    cuda = torch.device("cuda")
+    monkeypatch.delenv(dev.JOBS_ENV, raising=False)
+    assert dev.replay_device(cuda, 5 << 30) == "cuda"  # one run: 18 GiB less 1.5 for itself
+    monkeypatch.setenv(dev.JOBS_ENV, "8")  # 8 runs: 2.25 GiB each less 1.5
+    assert dev.replay_device(cuda, 5 << 30) is None
+    assert dev.replay_device(cuda, 1 << 29) == "cuda"
+    assert dev.replay_device(torch.device("cpu"), 1) is None  # a CPU learner's ring is the host's
 
 
 # ---- on a GPU -------------------------------------------------------------------------------
