@@ -20,6 +20,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.env import SCALES
+from pipeline.report.crossplay import ROBUST_HOME, ROBUST_LEFT_OUT, ROBUST_PANEL, robust_label
 from pipeline.report.stats import final_scores, t_interval
 from pipeline.report.table import ReportError
 
@@ -763,7 +764,15 @@ def _crossplay(t: Tables, rel: str = "tables/crossplay.csv") -> dict[tuple, Any]
 
 
 def _crossplay_rows(policies: set[str]) -> list[str]:
+    """The red teams of the paper's methods and references, in table order (the robust
+    stage's have tables of their own, `_robust_*`)."""
+    policies = {p for p in policies if robust_label(p) is None}
     return [p for p in CROSSPLAY_ROWS if p in policies] + sorted(policies - set(CROSSPLAY_ROWS))
+
+
+def _paper_learned(opponent: str) -> bool:
+    """A published policy of the paper's h-MADDPG flying blue (hmaddpg_<n>v<n>_s<k>)."""
+    return re.fullmatch(r"hmaddpg_\d+v\d+_s\d+", opponent) is not None
 
 
 def _scripted(opponents: set[str]) -> list[str]:
@@ -814,9 +823,94 @@ def _crossplay_worst(t: Tables) -> str:
     for (policy, opponent, scale, obstacles), r in sorted(
         worst.items(), key=lambda kv: (kv[0][3], kv[0][2], order.get(kv[0][0], len(order)), kv[0][0])
     ):
+        if robust_label(policy) is not None:  # Table R23 and R24 name theirs
+            continue
         home = c.get((policy, "heuristic", scale, obstacles))
         rows.append([_vs(scale), _yes(obstacles), CROSSPLAY_NAMES.get(policy, policy), _rate(home), opponent, _rate(r)])
     return markdown_table("scale | obstacles | red team | vs heuristic | worst opponent | its win rate", rows)
+
+
+def _robust(t: Tables) -> tuple[dict[tuple, Any], list[str]]:
+    """The cross-play rows without obstacles of every red team, and the scripted panel."""
+    c = {k: r for k, r in _crossplay(t).items() if not k[3]}
+    return c, _scripted({k[1] for k in c})
+
+
+def _named_rate(name: str, r) -> str:
+    return f"{name} {_rate(r)}"
+
+
+@_block(
+    "robust_transfer",
+    "Table R23",
+    "Robust swarms, leave-one-out (stage robust): h-MADDPG 3v3 trained against the scripted panel without one "
+    "member (a fixed mix, or a league of the mix and snapshots of itself), then played by the cross-play stage "
+    "against the member it never met, the heuristic, its worst training opponent and the paper's h-MADDPG "
+    "policies flying blue; goal: left-out member at least 70% and heuristic at least 85%",
+    "tables/crossplay.csv",
+)
+def _robust_transfer(t: Tables) -> str:
+    c, panel = _robust(t)
+    rows = []
+    labels = sorted({k[0] for k in c if (robust_label(k[0]) or (False, None))[1]}, key=lambda p: (p.count("league"), p))
+    for label in labels:
+        league, left = robust_label(label) or (False, None)
+        for scale in sorted({k[2] for k in c if k[0] == label}):
+            mine = {k[1]: r for k, r in c.items() if k[0] == label and k[2] == scale}
+            trained = [o for o in panel if o != left and o in mine and o not in ("idle", "random")]
+            worst = min(trained, key=lambda o: mine[o].mean) if trained else None
+            paper = [r.mean for o, r in mine.items() if _paper_learned(o)]
+            out, home = mine.get(left), mine.get("heuristic")
+            met = out is not None and home is not None and out.mean >= ROBUST_LEFT_OUT and home.mean >= ROBUST_HOME
+            rows.append(
+                [
+                    "league" if league else "fixed mix",
+                    str(left),
+                    _vs(scale),
+                    str(max(r.seeds for r in mine.values())),
+                    _rate(out),
+                    _rate(home),
+                    _named_rate(worst, mine[worst]) if worst else "-",
+                    _pct(float(np.mean(paper))) if paper else "-",
+                    _yes(met),
+                ]
+            )
+    header = (
+        "training | left out | scale | seeds | vs left out | vs heuristic | worst training opponent | "
+        "vs paper h-MADDPG (mean) | goal met"
+    )
+    return markdown_table(header, rows)
+
+
+@_block(
+    "robust_panel",
+    "Table R24",
+    "Robust swarms against the whole panel (stages robust and scale_up): h-MADDPG trained against all six "
+    "tactical members (a fixed mix, or a league of the mix and snapshots of itself) beside the paper's h-MADDPG, "
+    "red's win rate against each scripted blue team (mean over seeds [95% CI]; one run: Wilson interval over the "
+    "episodes); goal for the league: every member at least 80% and the heuristic at least 85%",
+    "tables/crossplay.csv",
+)
+def _robust_panel(t: Tables) -> str:
+    c, panel = _robust(t)
+    rows = []
+    for scale in sorted({k[2] for k in c}):
+        at = {k: r for k, r in c.items() if k[2] == scale}
+        labels = [p for p in ("hmaddpg", "hmaddpg_panel", "hmaddpg_league_panel") if any(k[0] == p for k in at)]
+        if labels == ["hmaddpg"] or not labels:
+            continue
+        for label in labels:
+            mine = {k[1]: r for k, r in at.items() if k[0] == label}
+            rates = [mine[o].mean for o in panel if o in mine]
+            met = len(rates) == len(panel) and min(rates) >= ROBUST_PANEL and mine["heuristic"].mean >= ROBUST_HOME
+            name = {"hmaddpg": "h-MADDPG (paper)", "hmaddpg_panel": "fixed mix", "hmaddpg_league_panel": "league"}
+            rows.append(
+                [_vs(scale), name[label], str(max(r.seeds for r in mine.values()))]
+                + [_rate(mine.get(o)) if o in mine else "-" for o in panel]
+                + [_pct(min(rates)) if rates else "-", _yes(met) if label == "hmaddpg_league_panel" else "-"]
+            )
+    header = ["scale", "training", "seeds"] + [f"vs {o}" for o in panel] + ["lowest", "goal met"]
+    return markdown_table(header, rows)
 
 
 @_block(

@@ -8,12 +8,15 @@
     crossplay_worst.csv   each policy's worst opponent (lowest mean win rate) at each scale
     crossplay_<tag>.png   a heatmap per scale: policies down, opponents across, the rate in
                           each cell
+    robust_transfer_<n>v<n>.png   per left-out panel member, the win rate against it of the
+                          paper's h-MADDPG and of the robust stage's leave-one-out runs
 
-`python -m pipeline figures` redraws the heatmaps from crossplay.csv alone (`draw_heatmaps`).
+`python -m pipeline figures` redraws the figures from crossplay.csv alone (`draw_heatmaps`).
 """
 
 from __future__ import annotations
 
+import re
 import math
 from pathlib import Path
 
@@ -112,6 +115,55 @@ def heatmap_name(scale: int, obstacles: bool) -> str:
     return f"crossplay_{scale}v{scale}" + ("_obstacles" if obstacles else "") + ".png"
 
 
+ROBUST_LABEL = re.compile(r"^hmaddpg(?P<league>_league)?_(?:loo_(?P<left_out>[a-z]+)|panel)$")
+"""The policy labels of stages.robust and stages.scale_up: hmaddpg[_league]_loo_<member>, hmaddpg[_league]_panel."""
+ROBUST_LEFT_OUT, ROBUST_PANEL, ROBUST_HOME = 0.70, 0.80, 0.85
+"""Issue 23's goals for the league: the left-out member, every scripted panel member, the heuristic."""
+
+
+def robust_label(label: str) -> tuple[bool, str | None] | None:
+    """(league?, the left-out member or None for the whole panel) of a robust policy label, else None."""
+    m = ROBUST_LABEL.match(label)
+    return None if m is None else (m["league"] is not None, m["left_out"])
+
+
+TRANSFER_BARS = (("hmaddpg", "paper (heuristic only)"), ("hmaddpg_loo", "fixed mix"), ("hmaddpg_league_loo", "league"))
+
+
+def transfer_figure(table: pd.DataFrame, scale: int) -> Figure | None:
+    """Win rate [95% CI] against each left-out panel member: the paper's h-MADDPG, which met
+    none of them, beside the leave-one-out runs of the fixed mix and of the league; None
+    without leave-one-out runs at `scale`."""
+    t = table[(table["scale"] == scale) & ~table["obstacles"].astype(bool)]
+    left = sorted({lab[1] for lab in map(robust_label, t["policy"].unique()) if lab is not None and lab[1]})
+    if not left:
+        return None
+    fig = Figure(figsize=(max(5.0, 1.6 + 1.2 * len(left)), 3.4))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    width = 0.8 / len(TRANSFER_BARS)
+    for k, (prefix, name) in enumerate(TRANSFER_BARS):
+        x, mean, err = [], [], []
+        for i, member in enumerate(left):
+            policy = prefix if prefix == "hmaddpg" else f"{prefix}_{member}"
+            r = t[(t["policy"] == policy) & (t["opponent"] == member)]
+            if len(r):
+                x.append(i + (k - 1) * width)
+                mean.append(float(r["win_rate_mean"].iloc[0]))
+                err.append([mean[-1] - float(r["ci95_low"].iloc[0]), float(r["ci95_high"].iloc[0]) - mean[-1]])
+        if x:
+            ax.bar(x, mean, width, yerr=np.array(err).T, capsize=2, label=name)
+    ax.axhline(ROBUST_LEFT_OUT, color="0.4", lw=0.8, ls="--", label="goal")
+    ax.set_xticks(range(len(left)), left)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel("left-out blue opponent (never met in training)")
+    ax.set_ylabel("red win rate [95% CI]")
+    ax.set_title(f"Transfer to an unseen opponent, h-MADDPG {scale}v{scale}", fontsize=9)
+    ax.legend(fontsize=7, loc="lower right")
+    fig.tight_layout()
+    return fig
+
+
 def draw_heatmaps(results: Path) -> list[Path]:
     """Every heatmap from results/tables/crossplay.csv (none when it is absent)."""
     path = results / "tables" / TABLE
@@ -119,7 +171,12 @@ def draw_heatmaps(results: Path) -> list[Path]:
         return []
     table = pd.read_csv(path)
     settings = sorted(set(zip(table["scale"].astype(int), table["obstacles"].astype(bool))))
-    return [save_png(results / "figures" / heatmap_name(s, o), heatmap(table, s, o)) for s, o in settings]
+    paths = [save_png(results / "figures" / heatmap_name(s, o), heatmap(table, s, o)) for s, o in settings]
+    for scale in sorted({s for s, _ in settings}):
+        fig = transfer_figure(table, scale)
+        if fig is not None:
+            paths.append(save_png(results / "figures" / f"robust_transfer_{scale}v{scale}.png", fig))
+    return paths
 
 
 def build_crossplay(rows: pd.DataFrame, results: Path) -> list[Path]:

@@ -6,6 +6,7 @@ import matplotlib
 import pandas as pd
 import pytest
 
+from pipeline.report import markdown
 from pipeline.report.crossplay import COLUMNS, TABLE, aggregate, build_crossplay, draw_heatmaps, wilson, worst_case
 
 matplotlib.use("Agg")
@@ -62,3 +63,59 @@ def test_heatmaps_redraw_byte_for_byte(tmp_path):
     png.unlink()
     assert draw_heatmaps(tmp_path) == [png] and png.read_bytes() == first
     assert list(pd.read_csv(tmp_path / "tables" / TABLE).columns[: len(COLUMNS)]) == COLUMNS
+
+
+# ---- the robust stage's tables (Table R23, R24) ------------------------------------------------
+
+PANEL = ("evade", "flank", "heuristic", "hold", "idle", "pursuit", "random", "swarm")
+
+
+def _robust_rows() -> pd.DataFrame:
+    """Cross-play rows of the paper's h-MADDPG, a league left without hold and two panel-trained runs."""
+    rate = {"hmaddpg": 0.5, "hmaddpg_league_loo_hold": 0.9, "hmaddpg_panel": 0.82, "hmaddpg_league_panel": 0.95}
+    rows = []
+    for policy, base in rate.items():
+        for opponent in PANEL + ("hmaddpg_3v3_s0", "hmaddpg_3v3_league_panel_s0"):
+            w = 0.72 if (policy, opponent) == ("hmaddpg_league_loo_hold", "hold") else base
+            w = 0.86 if (policy, opponent) == ("hmaddpg_league_loo_hold", "swarm") else w
+            w = 0.79 if (policy, opponent) == ("hmaddpg_panel", "flank") else w
+            rows.append({"policy": policy, "seed": 0, "opponent": opponent, "scale": 3, "obstacles": False,
+                         "win_rate": w, "draw_rate": 0.0, "loss_rate": 1 - w, "kills": 1.0, "losses": 1.0,
+                         "episodes": 200, "episode_seed": 50_003})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def _render(tmp_path, name: str) -> str:
+    build_crossplay(_robust_rows(), tmp_path)
+    return markdown.render_block(name, markdown._tables(tmp_path), tmp_path)
+
+
+def test_the_transfer_table_reads_the_left_out_member_and_judges_the_goal(tmp_path):
+    text = _render(tmp_path, "robust_transfer")
+    row = next(line for line in text.splitlines() if line.startswith("| league | hold |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[2:5] == ["3v3", "1", "72% [65, 78]"]  # vs hold, Wilson over 200 episodes
+    assert cells[5].startswith("90%") and cells[6].startswith("swarm 86%")  # the worst member it trained on
+    assert cells[7:] == ["90%", "yes"]  # vs the paper's policy flying blue; 72% >= 70% and 90% >= 85%
+    assert "hmaddpg_panel" not in text and "| fixed mix | panel" not in text  # panel runs are Table R24's
+
+
+def test_the_panel_table_puts_the_league_beside_the_paper_and_judges_every_member(tmp_path):
+    text = _render(tmp_path, "robust_panel")
+    rows = {line.split("|")[2].strip(): line for line in text.splitlines() if line.startswith("| 3v3")}
+    assert set(rows) == {"h-MADDPG (paper)", "fixed mix", "league"}
+    assert rows["league"].rstrip(" |").endswith("95% | yes")
+    assert rows["fixed mix"].rstrip(" |").endswith("79% | -")  # the goal is the league's
+    assert "hmaddpg_league_loo_hold" not in text
+
+
+def test_the_paper_tables_leave_the_robust_runs_out(tmp_path):
+    for name in ("crossplay", "crossplay_worst"):
+        text = _render(tmp_path, name)
+        assert "league" not in text.replace("league_panel_s0", "") and "panel |" not in text
+
+
+def test_the_transfer_figure_is_drawn_where_leave_one_out_runs_are(tmp_path):
+    paths = build_crossplay(_robust_rows(), tmp_path)
+    assert tmp_path / "figures" / "robust_transfer_3v3.png" in paths
+    assert not any("robust_transfer" in p.name for p in build_crossplay(_rows(), tmp_path / "paper_only"))
