@@ -44,7 +44,8 @@ def _reds(entries: list[zoo.Entry], scale: int, obstacles: bool) -> list[tuple[d
     reds: list[tuple[dict[str, Any], str, str, int]] = [
         ({"policy": e.sha256}, e.label, e.name, e.seed) for e in entries
     ]
-    skills = sorted({(e.seed, e.skills_sha256) for e in entries if e.skills_sha256})
+    # the references fly the skills of the paper's h-MADDPG (the robust runs' own skills are theirs)
+    skills = sorted({(e.seed, e.skills_sha256) for e in entries if e.skills_sha256 and e.label == "hmaddpg"})
     for macro in REFERENCES:
         reds += [
             ({"macro": macro, "skills": sha}, f"{macro}_macro", f"{macro}_macro_{tag}_s{s}", s) for s, sha in skills

@@ -3,11 +3,14 @@ graph comes from the committed files, named by SHA-256, and its run writes one r
 
 from __future__ import annotations
 
+import dataclasses
+
 import pandas as pd
 import pytest
 
 import stages.crossplay as crossplay_stage
 import stages.policies as policies_stage
+from pipeline import zoo
 from pipeline.engine.cache import RunContext
 from pipeline.engine.profiles import get_profile
 from pipeline.env import ENEMY_POLICIES
@@ -65,3 +68,21 @@ def test_policies_index(store):
     assert table["sha256"].str.len().eq(64).all() and table.loc[0, "skills_sha256"] != ""
     assert table.loc[1, "final_win_rate"] == runs["maddpg"].iloc[-1]["win_rate"]
     assert list(table["path"]) == ["train/hmaddpg/policy.pt", "train/maddpg/policy.pt"]
+
+
+def test_the_references_fly_the_paper_policies_skills_and_every_run_name_is_unique(store, monkeypatch):
+    root, _ = store
+    monkeypatch.setenv("PIPELINE_POLICIES", str(root / "store"))
+    monkeypatch.setattr(crossplay_stage, "SCALES", (2,))
+    entries = zoo.catalog("smoke")
+    paper = next(e for e in entries if e.label == "hmaddpg")
+    # a robust stage's policy of the same seed over skills of its own
+    robust = dataclasses.replace(
+        paper, name="hmaddpg_2v2_league_panel_s3", label="hmaddpg_league_panel", skills_sha256="f" * 64
+    )
+    monkeypatch.setattr(crossplay_stage.zoo, "catalog", lambda profile: [*entries, robust])
+    specs = crossplay_stage.runs(get_profile("smoke"))
+    names = [s.name for s in specs]
+    assert len(names) == len(set(names)) and "hmaddpg_2v2_league_panel_s3" in names
+    assert [s.config["red"]["skills"] for s in specs if s.name == "expert_macro_2v2_s3"] == [paper.skills_sha256]
+    assert "hmaddpg_2v2_league_panel_s3" in [o["label"] for o in specs[0].config["opponents"]]
