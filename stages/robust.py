@@ -11,8 +11,10 @@ Runs     per left-out panel member m and seed (3 seeds): the skills pretrained a
          train_high's setting.
 Consumes nothing from the paper's stages (its own skills).
 Writes   as train_high; `robust_policies` exports every learner run as the policies stage
-         does. Not in the registry of `make reproduce` yet (its runs are not
-         published): `python -m pipeline reproduce --stages-module stages.robust`.
+         does, into results/policies/robust/, where the crossplay stage finds them (Tables
+         R23 and R24 of results/REPORT.md). Published a part at a time, so not in the
+         registry of `make reproduce`: `python -m pipeline reproduce --stages-module
+         stages.robust [--runs PATTERN]`.
 """
 
 from __future__ import annotations

@@ -138,7 +138,7 @@ def transfer_figure(table: pd.DataFrame, scale: int) -> Figure | None:
     left = sorted({lab[1] for lab in map(robust_label, t["policy"].unique()) if lab is not None and lab[1]})
     if not left:
         return None
-    fig = Figure(figsize=(max(5.0, 1.6 + 1.2 * len(left)), 3.4))
+    fig = Figure(figsize=(max(5.0, 1.6 + 1.2 * len(left)), 3.8))
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     width = 0.8 / len(TRANSFER_BARS)
@@ -159,7 +159,7 @@ def transfer_figure(table: pd.DataFrame, scale: int) -> Figure | None:
     ax.set_xlabel("left-out blue opponent (never met in training)")
     ax.set_ylabel("red win rate [95% CI]")
     ax.set_title(f"Transfer to an unseen opponent, h-MADDPG {scale}v{scale}", fontsize=9)
-    ax.legend(fontsize=7, loc="lower right")
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=4, frameon=False)
     fig.tight_layout()
     return fig
 
