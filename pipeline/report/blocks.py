@@ -846,7 +846,8 @@ def _named_rate(name: str, r) -> str:
     "Robust swarms, leave-one-out (stage robust): h-MADDPG 3v3 trained against the scripted panel without one "
     "member (a fixed mix, or a league of the mix and snapshots of itself), then played by the cross-play stage "
     "against the member it never met, the heuristic, its worst training opponent and the paper's h-MADDPG "
-    "policies flying blue; goal: left-out member at least 70% and heuristic at least 85%",
+    f"policies flying blue; goal: left-out member at least {ROBUST_LEFT_OUT:.0%} and heuristic at least "
+    f"{ROBUST_HOME:.0%}",
     "tables/crossplay.csv",
 )
 def _robust_transfer(t: Tables) -> str:
@@ -888,7 +889,8 @@ def _robust_transfer(t: Tables) -> str:
     "Robust swarms against the whole panel (stages robust and scale_up): h-MADDPG trained against all six "
     "tactical members (a fixed mix, or a league of the mix and snapshots of itself) beside the paper's h-MADDPG, "
     "red's win rate against each scripted blue team (mean over seeds [95% CI]; one run: Wilson interval over the "
-    "episodes); goal for the league: every member at least 80% and the heuristic at least 85%",
+    f"episodes); goal for the league: every member at least {ROBUST_PANEL:.0%} and the heuristic at least "
+    f"{ROBUST_HOME:.0%}",
     "tables/crossplay.csv",
 )
 def _robust_panel(t: Tables) -> str:
