@@ -37,8 +37,18 @@ class Flag:
     required: bool = False
 
 
+_DOCS: dict[type, dict[str, str]] = {}
+
+
 def field_docs(cls: type) -> dict[str, str]:
-    """The docstring under each field of the dataclass `cls` (and of its bases)."""
+    """The docstring under each field of the dataclass `cls` (and of its bases); parsed from
+    the source once a process (~10 ms a class, and every flag of every command asks)."""
+    if cls not in _DOCS:
+        _DOCS[cls] = _parse_field_docs(cls)
+    return _DOCS[cls]
+
+
+def _parse_field_docs(cls: type) -> dict[str, str]:
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__[:-1]):
         tree = ast.parse(textwrap.dedent(inspect.getsource(klass))).body[0]

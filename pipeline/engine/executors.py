@@ -81,19 +81,30 @@ def driver_link() -> worker.DriverLink:
     return _link[1]
 
 
+FORKSERVER_PRELOAD = ["pipeline.engine.worker", "numpy", "torch", "torch._dynamo"]
+"""What the fork server imports before it forks a worker: the worker module first (it watches
+the driver), then what every run of this project imports, so that no worker pays for it
+(~2.5 s for torch, ~1.5 s for torch._dynamo, which torch.optim imports on an optimiser's first
+construction). Imported with one BLAS/OpenMP thread (`_start_forkserver`), they start no
+thread, so forking from there is safe."""
+
+
 def _start_forkserver(link: worker.DriverLink) -> None:
     """Start multiprocessing's fork server now (if it is not running) with worker.DRIVER_ENV
     naming this driver, so the fork server (which imports pipeline.engine.worker first) watches
-    it; the variable is this process's only while the fork server starts."""
-    old = os.environ.get(worker.DRIVER_ENV)
-    os.environ[worker.DRIVER_ENV] = f"{link.pid}:{link.start}"
+    it, and with one thread for the math libraries it preloads (`FORKSERVER_PRELOAD`); the
+    variables are this process's only while the fork server starts."""
+    changes = {worker.DRIVER_ENV: f"{link.pid}:{link.start}", **dict.fromkeys(worker.THREAD_VARS, "1")}
+    old = {name: os.environ.get(name) for name in changes}
+    os.environ.update(changes)
     try:
         multiprocessing.forkserver.ensure_running()
     finally:
-        if old is None:
-            os.environ.pop(worker.DRIVER_ENV, None)
-        else:
-            os.environ[worker.DRIVER_ENV] = old
+        for name, value in old.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def process_table() -> dict[int, tuple[int, int]]:
@@ -180,8 +191,9 @@ def _start_reaper(roots: dict[int, int]) -> subprocess.Popen:
 class LocalExecutor:
     """A `ProcessPoolExecutor` of `jobs` workers on this machine.
 
-    Workers come from a fork server ("forkserver", the default) that has imported only
-    `pipeline.engine.worker`, never torch, so each starts clean and cheaply; "spawn" starts
+    Workers come from a fork server ("forkserver", the default) that has imported
+    `pipeline.engine.worker` and torch (`FORKSERVER_PRELOAD`) and run nothing, so each starts
+    clean and cheaply; "spawn" starts
     each from a fresh interpreter. Either way a worker takes the driver's environment as it
     was when the pool started and sets one BLAS/OpenMP/torch thread before the run's module
     is imported. A worker that dies (SIGKILL, out of memory, segfault) breaks the pool: the
@@ -200,7 +212,7 @@ class LocalExecutor:
             raise ValueError(f"context must be 'forkserver' or 'spawn', got {context!r}")
         self._context = multiprocessing.get_context(context)
         if context == "forkserver":
-            self._context.set_forkserver_preload(["pipeline.engine.worker"])
+            self._context.set_forkserver_preload(FORKSERVER_PRELOAD)
         self._pool: cf.ProcessPoolExecutor | None = None
         self._jobs: dict[cf.Future, Job] = {}
 
