@@ -20,7 +20,7 @@ import numpy as np
 import pandas as pd
 
 from pipeline.env import SCALES
-from pipeline.report.crossplay import ROBUST_HOME, ROBUST_LEFT_OUT, ROBUST_PANEL, robust_label
+from pipeline.report.crossplay import ROBUST_HOME, ROBUST_LEFT_OUT, ROBUST_PANEL, robust_label, wilson
 from pipeline.report.stats import final_scores, t_interval
 from pipeline.report.table import ReportError
 
@@ -912,6 +912,49 @@ def _robust_panel(t: Tables) -> str:
                 + [_pct(min(rates)) if rates else "-", _yes(met) if label == "hmaddpg_league_panel" else "-"]
             )
     header = ["scale", "training", "seeds"] + [f"vs {o}" for o in panel] + ["lowest", "goal met"]
+    return markdown_table(header, rows)
+
+
+@_block(
+    "robust_ceiling",
+    "Table R25",
+    "Specialists (3v3, seed 0, 1M env steps, over the skills of the whole-panel run): each learner trained "
+    "against one scripted member alone, evaluated against that member on the 100 fixed evaluation episodes; "
+    "untrained (0 env steps), last evaluation [Wilson 95% interval over its episodes] and the mean of the last five "
+    "evaluations; beside them, against the same member, the league trained on the whole panel (cross-play, 200 "
+    "episodes) and the best red team of the scripted panel (400 episodes)",
+    "studies/robust_ceiling.csv",
+    "studies/scripted_matchups.csv",
+    "tables/crossplay.csv",
+)
+def _robust_ceiling(t: Tables) -> str:
+    d = t.frame("studies/robust_ceiling.csv").sort_values("env_steps", kind="stable")
+    league = {k[1]: r for k, r in _crossplay(t).items() if k[0] == "hmaddpg_league_panel" and k[2:] == (3, False)}
+    scripted = t.frame("studies/scripted_matchups.csv")
+    best = scripted.loc[scripted.groupby("blue")["win_rate"].idxmax()].set_index("blue")
+    names = {"hmaddpg": "h-MADDPG", "maddpg": "MADDPG"}
+    rows = []
+    for _, run in d.groupby("run", sort=False):
+        first, last = run.iloc[0], run.iloc[-1]
+        low, high = wilson(float(last.win_rate), int(last.episodes))
+        top = best.loc[last.opponent] if last.opponent in best.index else None
+        rows.append(
+            [
+                names.get(last.algo, last.algo),
+                last.opponent,
+                last.variant.replace("_", " "),
+                _pct(first.win_rate) if first.env_steps == 0 else "-",
+                f"{_pct(last.win_rate)} [{100 * low:.0f}, {100 * high:.0f}]",
+                _pct(run.win_rate.tail(5).mean()),
+                _pct(last.draw_rate),
+                _rate(league.get(last.opponent)),
+                f"{top.red} {_pct(top.win_rate)}" if top is not None else "-",
+            ]
+        )
+    header = (
+        "learner | trained against | variant | untrained | last evaluation | last five (mean) | draws (last) | "
+        "league, whole panel | best scripted red"
+    )
     return markdown_table(header, rows)
 
 

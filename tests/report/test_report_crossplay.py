@@ -119,3 +119,31 @@ def test_the_transfer_figure_is_drawn_where_leave_one_out_runs_are(tmp_path):
     paths = build_crossplay(_robust_rows(), tmp_path)
     assert tmp_path / "figures" / "robust_transfer_3v3.png" in paths
     assert not any("robust_transfer" in p.name for p in build_crossplay(_rows(), tmp_path / "paper_only"))
+
+
+def test_the_specialists_table_puts_each_run_beside_the_league_and_the_best_scripted_red(tmp_path):
+    evaluations = [
+        {"run": run, "algo": algo, "opponent": opponent, "variant": "default", "n_per_team": 3, "seed": 0,
+         "env_steps": steps, "win_rate": w, "draw_rate": 0.1, "loss_rate": 0.9 - w, "mean_return": 0.0,
+         "kills": 1.0, "losses": 1.0, "episodes": 100}
+        for run, algo, opponent, curve in (
+            ("hmaddpg_vs_hold", "hmaddpg", "hold", (0.2, 0.4, 0.5, 0.6, 0.5, 0.4, 0.7)),
+            ("maddpg_vs_pursuit", "maddpg", "pursuit", (0.0, 0.1)),
+        )
+        for steps, w in zip(range(0, 700_000, 100_000), curve)
+    ]  # fmt: skip
+    scripted = [
+        {"red": red, "blue": blue, "n_per_team": 3, "episodes": 400, "seed": 40_003, "win_rate": w,
+         "draw_rate": 0.0, "loss_rate": 1 - w, "mean_length": 50.0}
+        for red, blue, w in (("pursuit", "hold", 0.49), ("swarm", "hold", 0.3), ("hold", "pursuit", 0.34))
+    ]  # fmt: skip
+    (tmp_path / "studies").mkdir()
+    pd.DataFrame(evaluations).to_csv(tmp_path / "studies" / "robust_ceiling.csv", index=False)
+    pd.DataFrame(scripted).to_csv(tmp_path / "studies" / "scripted_matchups.csv", index=False)
+    text = _render(tmp_path, "robust_ceiling")
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
+    rows = {row[1]: row for row in cells}
+    # untrained, last evaluation [Wilson over 100 episodes], the mean of the last five (0.5 0.6 0.5 0.4 0.7)
+    assert rows["hold"][:6] == ["h-MADDPG", "hold", "default", "20%", "70% [60, 78]", "54%"]
+    assert rows["hold"][7:] == ["95% [91, 97]", "pursuit 49%"]  # the league against hold; the best scripted red
+    assert rows["pursuit"][0] == "MADDPG" and rows["pursuit"][-1] == "hold 34%"
