@@ -11,23 +11,30 @@ RLlib stepped the finished env again and failed. The env now truncates everyone 
 
 from __future__ import annotations
 
+import importlib.util
 import math
 
 import numpy as np
 import pytest
+import torch
 
-ray = pytest.importorskip("ray")
-pytest.importorskip("ray.rllib")
-torch = pytest.importorskip("torch")
+from pipeline.env import uav_swarm_v0
+from pipeline.env.config import FIRE, NOOP
 
-from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv  # noqa: E402
-
-from pipeline.env import uav_swarm_v0  # noqa: E402
-from pipeline.env.config import FIRE, NOOP  # noqa: E402
+# RLlib (the `ray` extra) is imported where a test uses it, not at collection: ~2.5 s that every
+# pytest worker would pay whether it runs this file or not.
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("ray.rllib") is None, reason="ray[rllib] is not installed")
 
 # The armies start 1.4 km apart and a shot kills half the time: deaths within a few steps,
 # and short episodes that mostly end at the time limit with both teams standing.
 FAST = dict(x_min=-700.0, x_max=700.0, p_kill=0.5, max_cycles=25)
+
+
+def rllib_env(par_env):
+    """RLlib's own PettingZoo wrapper over `par_env`."""
+    from ray.rllib.env.wrappers.pettingzoo_env import ParallelPettingZooEnv
+
+    return ParallelPettingZooEnv(par_env)
 
 
 def masked_random(rng, obs):
@@ -40,7 +47,7 @@ def masked_random(rng, obs):
 @pytest.mark.parametrize("dead_agents", ["remove", "keep"])
 def test_parallel_pettingzoo_env_steps_episodes_with_deaths_and_renders(dead_agents):
     """RLlib's episode ends exactly when the PettingZoo env's does, deaths or not; render works."""
-    env = ParallelPettingZooEnv(
+    env = rllib_env(
         uav_swarm_v0.parallel_env(render_mode="rgb_array", obs_format="rllib", dead_agents=dead_agents, **FAST)
     )
     assert sorted(env.possible_agents) == ["red_0", "red_1", "red_2"]
@@ -85,7 +92,7 @@ def test_a_death_in_the_last_step_still_ends_the_episode_for_rllib():
             break
     else:
         pytest.fail("no seed with a red death while the episode goes on")
-    env = ParallelPettingZooEnv(uav_swarm_v0.parallel_env(**{**FAST, "max_cycles": k}))
+    env = rllib_env(uav_swarm_v0.parallel_env(**{**FAST, "max_cycles": k}))
     env.reset(seed=seed)
     for _ in range(k):
         obs, rew, term, trunc, infos = env.step({a: NOOP for a in env.par_env.agents})
@@ -99,6 +106,8 @@ def test_a_death_in_the_last_step_still_ends_the_episode_for_rllib():
 
 @pytest.fixture(scope="module")
 def local_ray():
+    import ray
+
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
@@ -138,7 +147,7 @@ def test_ppo_with_the_action_masking_module_trains_and_respects_the_mask(local_r
     from ray.rllib.examples.rl_modules.classes.action_masking_rlm import ActionMaskingTorchRLModule
     from ray.tune.registry import register_env
 
-    register_env("uav_swarm_rllib", lambda cfg: ParallelPettingZooEnv(uav_swarm_v0.parallel_env(**cfg)))
+    register_env("uav_swarm_rllib", lambda cfg: rllib_env(uav_swarm_v0.parallel_env(**cfg)))
     config = ppo_config(
         "uav_swarm_rllib",
         rl_module_spec=MultiRLModuleSpec(
@@ -194,7 +203,7 @@ def test_ppo_default_model_on_flat_observations(local_ray):
     infos, unused: a masked fire is a wasted shot). dead_agents="keep", the other mode, here."""
     from ray.tune.registry import register_env
 
-    register_env("uav_swarm_flat", lambda cfg: ParallelPettingZooEnv(uav_swarm_v0.parallel_env(**cfg)))
+    register_env("uav_swarm_flat", lambda cfg: rllib_env(uav_swarm_v0.parallel_env(**cfg)))
     config = ppo_config("uav_swarm_flat", model_config={"fcnet_hiddens": [32]})
     config.environment(env_config={"obs_format": "flat", "dead_agents": "keep", **FAST})
     algo = config.build_algo()

@@ -11,28 +11,21 @@ Configs where UAVs die within a few steps (start lines 1400 m apart) and episode
 
 from __future__ import annotations
 
+import importlib.util
 import warnings
 
 import numpy as np
 import pytest
-
-torch = pytest.importorskip("torch")
-pytest.importorskip("torchrl")
-
-from tensordict.nn import TensorDictModule
-from torchrl.envs.libs.pettingzoo import PettingZooWrapper
-from torchrl.envs.utils import check_env_specs
+import torch
 
 from pipeline.env import uav_swarm_v0
 from pipeline.env.config import NOOP, NUM_ACTIONS
 
-try:
-    from torchrl.collectors import SyncDataCollector
-except ImportError:  # torchrl 0.15 names it Collector
-    from torchrl.collectors import Collector as SyncDataCollector
-
-# TorchRL warns that it is tested with PettingZoo 1.24.3 only.
+# TorchRL (the `clients` extra) is imported where a test uses it, not at collection: ~3 s that
+# every pytest worker would pay whether it runs this file or not. It warns that it is tested
+# with PettingZoo 1.24.3 only.
 pytestmark = [
+    pytest.mark.skipif(importlib.util.find_spec("torchrl") is None, reason="torchrl is not installed"),
     pytest.mark.filterwarnings("ignore:PettingZoo in TorchRL is tested"),
     pytest.mark.filterwarnings("ignore::DeprecationWarning"),
     pytest.mark.filterwarnings("ignore:The env passed to Collector is missing transforms"),
@@ -70,6 +63,8 @@ def make(n=3, dead_agents="remove", obs_format="dict", done_on_any=False, use_ma
         return reset(*args, **kwargs)
 
     pz.step, pz.reset = logged_step, logged_reset
+    from torchrl.envs.libs.pettingzoo import PettingZooWrapper
+
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         env = PettingZooWrapper(env=pz, use_mask=use_mask, done_on_any=done_on_any, seed=0, **kw)
@@ -154,6 +149,8 @@ def test_specs(dead_agents):
     assert spec["red", "mask"].shape == (3,)
     assert spec["state"].shape == pz.state_space.shape
     assert env.full_action_spec["red", "action"].shape == (3,)
+    from torchrl.envs.utils import check_env_specs
+
     check_env_specs(env)
 
 
@@ -234,7 +231,13 @@ def test_other_obs_formats(obs_format, key):
 
 def test_collector_multiagent_mlp():
     """A SyncDataCollector with a shared MultiAgentMLP and a masked categorical actor."""
+    from tensordict.nn import TensorDictModule
     from torchrl.modules import MaskedCategorical, MultiAgentMLP, ProbabilisticActor
+
+    try:
+        from torchrl.collectors import SyncDataCollector
+    except ImportError:  # torchrl 0.15 names it Collector
+        from torchrl.collectors import Collector as SyncDataCollector
 
     torch.manual_seed(0)
     env, pz, _ = make(3, "remove", return_state=True)
