@@ -922,7 +922,7 @@ def _robust_panel(t: Tables) -> str:
     "against one scripted member alone, evaluated against that member on the 100 fixed evaluation episodes; "
     "untrained (0 env steps), last evaluation [Wilson 95% interval over its episodes] and the mean of the last five "
     "evaluations; beside them, against the same member, the league trained on the whole panel (cross-play, 200 "
-    "episodes) and the best red team of the scripted panel (400 episodes)",
+    "episodes a seed: mean over seeds [95% CI]) and the best red team of the scripted panel (400 episodes)",
     "studies/robust_ceiling.csv",
     "studies/scripted_matchups.csv",
     "tables/crossplay.csv",
