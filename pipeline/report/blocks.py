@@ -14,7 +14,7 @@ import re
 import statistics
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import numpy as np
 import pandas as pd
@@ -781,6 +781,18 @@ def _scripted(opponents: set[str]) -> list[str]:
     return [o for o in ("heuristic",) if o in names] + [o for o in names if o != "heuristic"]
 
 
+def _red_teams(
+    t: Tables, order: Callable[[set[str]], list[str]], scales: Callable[[list[int]], list[int]] = list
+) -> Iterator[tuple[int, str, dict[str, Any]]]:
+    """(scale, red team, its rows by opponent) of the cross-play without obstacles, for the
+    scales `scales` picks from those there are and the red teams `order` picks from each's."""
+    c = {k: r for k, r in _crossplay(t).items() if not k[3]}
+    for scale in scales(sorted({k[2] for k in c})):
+        at = {k: r for k, r in c.items() if k[2] == scale}
+        for policy in order({k[0] for k in at}):
+            yield scale, policy, {k[1]: r for k, r in at.items() if k[0] == policy}
+
+
 @_block(
     "crossplay",
     "Table R20",
@@ -790,19 +802,14 @@ def _scripted(opponents: set[str]) -> list[str]:
     "tables/crossplay.csv",
 )
 def _crossplay_block(t: Tables) -> str:
-    c = {k: r for k, r in _crossplay(t).items() if not k[3]}
-    opponents = _scripted({k[1] for k in c})
-    rows = []
-    for scale in sorted({k[2] for k in c}):
-        at = {k: r for k, r in c.items() if k[2] == scale}
-        for policy in _crossplay_rows({k[0] for k in at}):
-            mine = {k[1]: r for k, r in at.items() if k[0] == policy}
-            learned = [r.mean for o, r in mine.items() if o not in opponents]
-            rows.append(
-                [_vs(scale), CROSSPLAY_NAMES.get(policy, policy), str(max(r.seeds for r in mine.values()))]
-                + [_rate(mine.get(o)) if o in mine else "-" for o in opponents]
-                + [_pct(float(np.mean(learned))) if learned else "-"]
-            )
+    rows, opponents = [], _scripted({k[1] for k in _crossplay(t) if not k[3]})
+    for scale, policy, mine in _red_teams(t, _crossplay_rows):
+        learned = [r.mean for o, r in mine.items() if o not in opponents]
+        rows.append(
+            [_vs(scale), CROSSPLAY_NAMES.get(policy, policy), str(max(r.seeds for r in mine.values()))]
+            + [_rate(mine.get(o)) if o in mine else "-" for o in opponents]
+            + [_pct(float(np.mean(learned))) if learned else "-"]
+        )
     header = ["scale", "red team", "seeds"] + [f"vs {o}" for o in opponents] + ["vs learned (mean)"]
     return markdown_table(header, rows)
 
@@ -955,6 +962,47 @@ def _robust_ceiling(t: Tables) -> str:
         "learner | trained against | variant | untrained | last evaluation | last five (mean) | draws (last) | "
         "league, whole panel | best scripted red"
     )
+    return markdown_table(header, rows)
+
+
+SCALE_UP_ROWS = ("hmaddpg", "hmaddpg_league_panel", "expert_macro", "random_macro", "heuristic", "pursuit")
+SCALE_UP_NAMES = {**CROSSPLAY_NAMES, "hmaddpg": "h-MADDPG (paper)", "hmaddpg_league_panel": "h-MADDPG, league"}
+
+
+@_block(
+    "scale_up",
+    "Table R26",
+    "Past 10 vs 10 (stage scale_up), beside the paper's largest scale: red's win rate against the heuristic, "
+    "its mean over the other tactical panel members (pursuit, evade, flank, hold, swarm) and its worst of them, "
+    "and its mean against the published policies of the scale flying blue (cross-play without obstacles, "
+    "200 episodes a pair; mean over seeds [95% CI], one run: Wilson interval over the episodes)",
+    "tables/crossplay.csv",
+)
+def _scale_up(t: Tables) -> str:
+    scripted = _scripted({k[1] for k in _crossplay(t) if not k[3]})
+    tactical = [o for o in scripted if o not in ("heuristic", "idle", "random")]
+
+    def scales(there: list[int]) -> list[int]:  # the paper's largest beside every larger one
+        beyond = [s for s in there if s > max(SCALES)]
+        return [s for s in there if s == max(SCALES)] + beyond if beyond else []
+
+    rows = []
+    for scale, policy, mine in _red_teams(t, lambda at: [p for p in SCALE_UP_ROWS if p in at], scales):
+        members = [o for o in tactical if o in mine]
+        worst = min(members, key=lambda o: mine[o].mean) if members else None
+        learned = [r.mean for o, r in mine.items() if o not in scripted]
+        rows.append(
+            [
+                _vs(scale),
+                SCALE_UP_NAMES.get(policy, policy),
+                str(max(r.seeds for r in mine.values())),
+                _rate(mine.get("heuristic")),
+                _pct(float(np.mean([mine[o].mean for o in members]))) if members else "-",
+                _named_rate(worst, mine[worst]) if worst else "-",
+                _pct(float(np.mean(learned))) if learned else "-",
+            ]
+        )
+    header = "scale | red team | seeds | vs heuristic | tactical members (mean) | worst member | vs learned (mean)"
     return markdown_table(header, rows)
 
 

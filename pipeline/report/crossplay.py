@@ -10,6 +10,8 @@
                           each cell
     robust_transfer_<n>v<n>.png   per left-out panel member, the win rate against it of the
                           paper's h-MADDPG and of the robust stage's leave-one-out runs
+    scale_up_<n>v<n>.png  past the paper's largest scale (stage scale_up): the win rate of each
+                          red team against each tactical panel member, with its 95% interval
 
 `python -m pipeline figures` redraws the figures from crossplay.csv alone (`draw_heatmaps`).
 """
@@ -19,15 +21,16 @@ from __future__ import annotations
 import re
 import math
 from pathlib import Path
+from typing import Callable
 
 import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
-from scipy import stats as sps
 
+from pipeline.env import SCALES
 from pipeline.report.io import save_png, write_csv
-from pipeline.report.stats import CONFIDENCE, t_interval
+from pipeline.report.stats import CONFIDENCE, normal_quantile, t_interval
 
 TABLE = "crossplay.csv"
 SEEDS_TABLE = "crossplay_seeds.csv"
@@ -40,7 +43,7 @@ def wilson(rate: float, n: int, confidence: float = CONFIDENCE) -> tuple[float, 
     """The Wilson score interval of a binomial rate over n trials."""
     if n <= 0:
         return float("nan"), float("nan")
-    z = float(sps.norm.ppf(0.5 + confidence / 2))
+    z = normal_quantile(0.5 + confidence / 2)
     centre = (rate + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(rate * (1 - rate) / n + z * z / (4 * n * n)) / (1 + z * z / n)
     return max(0.0, centre - half), min(1.0, centre + half)
@@ -130,6 +133,52 @@ def robust_label(label: str) -> tuple[bool, str | None] | None:
 TRANSFER_BARS = (("hmaddpg", "paper (heuristic only)"), ("hmaddpg_loo", "fixed mix"), ("hmaddpg_league_loo", "league"))
 
 
+def bar_chart(
+    t: pd.DataFrame,
+    members: list[str],
+    bars: list[tuple[Callable[[str], str], str]],
+    goal: tuple[float, str],
+    xlabel: str,
+    title: str,
+    ncol: int,
+) -> Figure:
+    """Grouped bars of red's win rate [95% CI] from crossplay rows `t`: a group per blue
+    opponent of `members`, a bar per (policy of the member, legend name) of `bars`."""
+    fig = Figure(figsize=(max(5.0, 1.6 + 1.2 * len(members)), 3.8))
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    width = 0.8 / len(bars)
+    for k, (policy_for, name) in enumerate(bars):
+        x, mean, err = [], [], []
+        for i, member in enumerate(members):
+            r = t[(t["policy"] == policy_for(member)) & (t["opponent"] == member)]
+            if len(r):
+                x.append(i + (k - (len(bars) - 1) / 2) * width)
+                mean.append(float(r["win_rate_mean"].iloc[0]))
+                err.append([mean[-1] - float(r["ci95_low"].iloc[0]), float(r["ci95_high"].iloc[0]) - mean[-1]])
+        if x:
+            ax.bar(x, mean, width, yerr=np.array(err).T, capsize=2, label=name)
+    ax.axhline(goal[0], color="0.4", lw=0.8, ls="--", label=goal[1])
+    ax.set_xticks(range(len(members)), members)
+    ax.set_ylim(0.0, 1.0)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel("red win rate [95% CI]")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=ncol, frameon=False)
+    fig.tight_layout()
+    return fig
+
+
+def _fixed(policy: str) -> Callable[[str], str]:
+    """The same red team against every member."""
+    return lambda member: policy
+
+
+def _left_out(prefix: str) -> Callable[[str], str]:
+    """The leave-one-out run that never met the member."""
+    return lambda member: f"{prefix}_{member}"
+
+
 def transfer_figure(table: pd.DataFrame, scale: int) -> Figure | None:
     """Win rate [95% CI] against each left-out panel member: the paper's h-MADDPG, which met
     none of them, beside the leave-one-out runs of the fixed mix and of the league; None
@@ -138,30 +187,42 @@ def transfer_figure(table: pd.DataFrame, scale: int) -> Figure | None:
     left = sorted({lab[1] for lab in map(robust_label, t["policy"].unique()) if lab is not None and lab[1]})
     if not left:
         return None
-    fig = Figure(figsize=(max(5.0, 1.6 + 1.2 * len(left)), 3.8))
-    FigureCanvasAgg(fig)
-    ax = fig.subplots()
-    width = 0.8 / len(TRANSFER_BARS)
-    for k, (prefix, name) in enumerate(TRANSFER_BARS):
-        x, mean, err = [], [], []
-        for i, member in enumerate(left):
-            policy = prefix if prefix == "hmaddpg" else f"{prefix}_{member}"
-            r = t[(t["policy"] == policy) & (t["opponent"] == member)]
-            if len(r):
-                x.append(i + (k - 1) * width)
-                mean.append(float(r["win_rate_mean"].iloc[0]))
-                err.append([mean[-1] - float(r["ci95_low"].iloc[0]), float(r["ci95_high"].iloc[0]) - mean[-1]])
-        if x:
-            ax.bar(x, mean, width, yerr=np.array(err).T, capsize=2, label=name)
-    ax.axhline(ROBUST_LEFT_OUT, color="0.4", lw=0.8, ls="--", label="goal")
-    ax.set_xticks(range(len(left)), left)
-    ax.set_ylim(0.0, 1.0)
-    ax.set_xlabel("left-out blue opponent (never met in training)")
-    ax.set_ylabel("red win rate [95% CI]")
-    ax.set_title(f"Transfer to an unseen opponent, h-MADDPG {scale}v{scale}", fontsize=9)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=4, frameon=False)
-    fig.tight_layout()
-    return fig
+    bars = [(_fixed(prefix) if prefix == "hmaddpg" else _left_out(prefix), name) for prefix, name in TRANSFER_BARS]
+    return bar_chart(
+        t,
+        left,
+        bars,
+        (ROBUST_LEFT_OUT, "goal"),
+        "left-out blue opponent (never met in training)",
+        f"Transfer to an unseen opponent, h-MADDPG {scale}v{scale}",
+        ncol=4,
+    )
+
+
+SCALE_BARS = (
+    ("hmaddpg", "h-MADDPG (paper: heuristic only)"),
+    ("hmaddpg_league_panel", "h-MADDPG, league of the panel"),
+    ("expert_macro", "expert macros"),
+    ("random_macro", "random macros"),
+    ("pursuit", "pursuit (scripted red)"),
+)
+UNTACTICAL = ("idle", "random")
+"""Panel members that are sanity checks rather than tactics: left out of the scale figure."""
+
+
+def scale_figure(table: pd.DataFrame, scale: int) -> Figure | None:
+    """Past the paper's largest scale: red's win rate [95% CI] against each tactical panel
+    member (the heuristic first), for the paper's h-MADDPG, the league, the macro references
+    and the scripted pursuit red team; None at the paper's scales or without a learned red team."""
+    t = table[(table["scale"] == scale) & ~table["obstacles"].astype(bool)]
+    present = set(t["policy"])
+    if scale <= max(SCALES) or not present & {"hmaddpg", "hmaddpg_league_panel"}:
+        return None
+    scripted = sorted(o for o in set(t["opponent"]) if not re.search(r"_\d+v\d+", o) and o not in UNTACTICAL)
+    members = [o for o in ("heuristic",) if o in scripted] + [o for o in scripted if o != "heuristic"]
+    bars = [(_fixed(p), name) for p, name in SCALE_BARS if p in present]
+    title = f"Past 10 vs 10: red teams at {scale}v{scale}, no obstacles"
+    return bar_chart(t, members, bars, (ROBUST_PANEL, "goal (league)"), "blue opponent", title, ncol=3)
 
 
 def draw_heatmaps(results: Path) -> list[Path]:
@@ -173,9 +234,10 @@ def draw_heatmaps(results: Path) -> list[Path]:
     settings = sorted(set(zip(table["scale"].astype(int), table["obstacles"].astype(bool))))
     paths = [save_png(results / "figures" / heatmap_name(s, o), heatmap(table, s, o)) for s, o in settings]
     for scale in sorted({s for s, _ in settings}):
-        fig = transfer_figure(table, scale)
-        if fig is not None:
-            paths.append(save_png(results / "figures" / f"robust_transfer_{scale}v{scale}.png", fig))
+        for name, draw in (("robust_transfer", transfer_figure), ("scale_up", scale_figure)):
+            fig = draw(table, scale)
+            if fig is not None:
+                paths.append(save_png(results / "figures" / f"{name}_{scale}v{scale}.png", fig))
     return paths
 
 

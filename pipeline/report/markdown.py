@@ -57,6 +57,7 @@ WRITERS: tuple[tuple[str, str], ...] = (
     ("figures/fig*", "`python -m pipeline figures`"),
     ("figures/crossplay_*", "`python -m pipeline figures` (from tables/crossplay.csv)"),
     ("figures/robust_transfer_*", "`python -m pipeline figures` (from tables/crossplay.csv)"),
+    ("figures/scale_up_*", "`python -m pipeline figures` (from tables/crossplay.csv)"),
     ("tables/crossplay*", "`python -m pipeline reproduce --stages crossplay` (crossplay stage)"),
     (
         "tables/policies.csv",

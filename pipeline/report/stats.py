@@ -19,7 +19,7 @@ then mean over seeds with the same t interval.
 Aggregates across tasks (task = scale x obstacles), after Agarwal et al. 2021 ("Deep RL at the
 edge of the statistical precipice", the rliable library):
   - IQM: the interquartile mean of all (task, seed) final scores pooled, i.e.
-    scipy.stats.trim_mean(scores, 0.25): the lowest and highest floor(N / 4) are dropped;
+    scipy.stats.trim_mean(scores, 0.25) (`trim_mean`): the lowest and highest floor(N / 4) are dropped;
   - probability of improvement P(X > Y): per task, the Mann-Whitney statistic over seeds,
     mean over all pairs (i, j) of [x_i > y_j] + 0.5 [x_i == y_j], averaged over the tasks
     where both X and Y have scores;
@@ -35,7 +35,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy import stats as sps
+from scipy.special import ndtri, stdtrit
 
 WINDOW = 3
 CONFIDENCE = 0.95
@@ -58,6 +58,36 @@ def moving_average(values: Sequence[float], window: int = WINDOW) -> np.ndarray:
     return (c[k] - c[lo]) / (k - lo)
 
 
+# The three quantities below are scipy.stats' own (t.ppf and norm.ppf are these special
+# functions; trim_mean is this partition), computed here because importing scipy.stats costs
+# about a second in every process that reports, the command line's included.
+
+
+def t_quantile(p: float, df: int) -> float:
+    """The p-quantile of Student's t with df degrees of freedom (scipy.stats.t.ppf)."""
+    return float(stdtrit(df, p))
+
+
+def normal_quantile(p: float) -> float:
+    """The p-quantile of the standard normal (scipy.stats.norm.ppf)."""
+    return float(ndtri(p))
+
+
+def trim_mean(a: np.ndarray, proportion: float, axis: int = 0) -> np.ndarray:
+    """The mean along `axis` without the lowest and highest int(proportion * N) values
+    (scipy.stats.trim_mean for a non-empty numpy array)."""
+    a = np.asarray(a)
+    nobs = a.shape[axis]
+    low = int(proportion * nobs)
+    high = nobs - low
+    if low > high:
+        raise ValueError("Proportion too big.")
+    part = np.partition(a, (low, high - 1), axis)
+    keep = [slice(None)] * part.ndim
+    keep[axis] = slice(low, high)
+    return np.mean(part[tuple(keep)].astype(np.float64, copy=False), axis=axis)
+
+
 def t_interval(
     values: Sequence[float] | np.ndarray, confidence: float = CONFIDENCE, bounds: Bounds = RATE_BOUNDS
 ) -> tuple[float, float, float, int]:
@@ -71,7 +101,7 @@ def t_interval(
     if n == 1:
         low = high = mean
     else:
-        half = float(sps.t.ppf(0.5 + confidence / 2, n - 1) * x.std(ddof=1) / np.sqrt(n))
+        half = float(t_quantile(0.5 + confidence / 2, n - 1) * x.std(ddof=1) / np.sqrt(n))
         low, high = mean - half, mean + half
     if bounds is not None:
         low, high = float(np.clip(low, *bounds)), float(np.clip(high, *bounds))
@@ -153,7 +183,7 @@ TaskScores = Mapping[object, Sequence[float]]  # task -> per-seed scores
 def iqm(scores: Sequence[float] | np.ndarray) -> float:
     """Interquartile mean: drop the lowest and highest floor(N/4), average the rest."""
     x = np.asarray(scores, np.float64).ravel()
-    return float(sps.trim_mean(x, 0.25)) if len(x) else float("nan")
+    return float(trim_mean(x, 0.25)) if len(x) else float("nan")
 
 
 def _tasks(scores: TaskScores) -> list:
@@ -177,7 +207,7 @@ def iqm_bootstrap(
     point = iqm(np.concatenate(arrays))
     rng = np.random.default_rng(seed)
     pooled = np.concatenate([a[rng.integers(0, len(a), size=(reps, len(a)))] for a in arrays], axis=1)
-    boot = sps.trim_mean(pooled, 0.25, axis=1)
+    boot = trim_mean(pooled, 0.25, axis=1)
     return (point, *_percentiles(boot, confidence))
 
 

@@ -147,3 +147,45 @@ def test_the_specialists_table_puts_each_run_beside_the_league_and_the_best_scri
     assert rows["hold"][:6] == ["h-MADDPG", "hold", "default", "20%", "70% [60, 78]", "54%"]
     assert rows["hold"][7:] == ["95% [91, 97]", "pursuit 49%"]  # the league against hold; the best scripted red
     assert rows["pursuit"][0] == "MADDPG" and rows["pursuit"][-1] == "hold 34%"
+
+
+# ---- past 10 vs 10 (Table R26, the scale_up figure) ----------------------------------------------
+
+
+def _scale_rows() -> pd.DataFrame:
+    """The paper's h-MADDPG (two seeds) and the league (one) at 10v10 and 20v20, and the scripted pursuit red."""
+    rate = {"heuristic": 0.9, "pursuit": 0.3, "evade": 0.8, "flank": 0.6, "hold": 0.2, "swarm": 0.4, "idle": 1.0}
+    rows = []
+    for scale in (10, 20):
+        for policy, seeds in (("hmaddpg", (0, 1)), ("hmaddpg_league_panel", (0,)), ("pursuit", (0,))):
+            for seed in seeds:
+                for opponent, w in (*rate.items(), (f"hmaddpg_{scale}v{scale}_s0", 0.5)):
+                    w = 0.5 if policy == "hmaddpg_league_panel" else w + 0.02 * seed
+                    rows.append({"policy": policy, "seed": seed, "opponent": opponent, "scale": scale,
+                                 "obstacles": False, "win_rate": w, "draw_rate": 0.0, "loss_rate": 1 - w,
+                                 "kills": 1.0, "losses": 1.0, "episodes": 200, "episode_seed": 50_000 + scale})  # fmt: skip
+    return pd.DataFrame(rows)
+
+
+def test_the_scale_table_sets_past_10v10_beside_10v10(tmp_path):
+    build_crossplay(_scale_rows(), tmp_path)
+    text = markdown.render_block("scale_up", markdown._tables(tmp_path), tmp_path)
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
+    rows = {(row[0], row[1]): row for row in cells[2:]}
+    assert set(rows) == {
+        (s, p) for s in ("10v10", "20v20") for p in ("h-MADDPG (paper)", "h-MADDPG, league", "pursuit (red)")
+    }
+    paper = rows["20v20", "h-MADDPG (paper)"]
+    assert paper[2] == "2" and paper[3].startswith("91%")  # two seeds, 0.90 and 0.92 against the heuristic
+    # pursuit, evade, flank, hold, swarm: (0.3 + 0.8 + 0.6 + 0.2 + 0.4) / 5 + 0.01; idle is no tactic
+    assert paper[4] == "47%" and paper[5].startswith("hold 21%") and paper[6] == "51%"
+
+
+def test_the_scale_figure_is_drawn_past_the_papers_scales_only(tmp_path):
+    paths = build_crossplay(_scale_rows(), tmp_path)
+    assert tmp_path / "figures" / "scale_up_20v20.png" in paths
+    assert not (tmp_path / "figures" / "scale_up_10v10.png").exists()
+    first = (tmp_path / "figures" / "scale_up_20v20.png").read_bytes()
+    draw_heatmaps(tmp_path)
+    assert (tmp_path / "figures" / "scale_up_20v20.png").read_bytes() == first
+    assert not any("scale_up" in p.name for p in build_crossplay(_rows(), tmp_path / "paper_only"))

@@ -112,3 +112,15 @@ def test_probability_of_improvement_hand_cases():
 def test_poi_of_identical_distributions_is_one_half():
     x = {"a": [0.1, 0.2, 0.3], "b": [0.5, 0.6]}
     assert stats.probability_of_improvement(x, x) == pytest.approx(0.5)
+
+
+def test_the_quantiles_and_the_trimmed_mean_are_scipy_stats_own_bit_for_bit():
+    for p in (0.025, 0.5, 0.975, 0.995):
+        assert stats.normal_quantile(p) == sps.norm.ppf(p)
+        for df in (1, 2, 4, 29):
+            assert stats.t_quantile(p, df) == sps.t.ppf(p, df)
+    rng = np.random.default_rng(3)
+    for shape, axis in (((7,), 0), ((40,), 0), ((1000, 13), 1), ((9, 6), 0)):
+        a = rng.random(shape)
+        assert np.array_equal(stats.trim_mean(a, 0.25, axis=axis), sps.trim_mean(a, 0.25, axis=axis))
+    assert stats.trim_mean(np.arange(8), 0.25) == sps.trim_mean(np.arange(8), 0.25) == 3.5  # integers too
