@@ -8,8 +8,11 @@ Replay   the paper's 500,000 transitions: a 20v20 ring is about 10 GB as allocat
          h-MADDPG writes one row per arena decision, 200,000 in 1M env steps (about 4 GB
          touched), so two jobs fit in 24 GiB.
 Consumes the skills of pretrain_skills and robust.
-Writes   as train_high. Not in the registry of `make reproduce` yet (its runs are not
-         published): `python -m pipeline reproduce --stages-module stages.scale_up`.
+Writes   as train_high; `scale_up_policies` exports every learner run into
+         results/policies/scale_up/, where the crossplay stage finds them (Tables R20, R24
+         and R26 of results/REPORT.md, figures/scale_up_20v20.png). Published a part at a
+         time, as robust is, so not in the registry of `make reproduce`: `python -m pipeline
+         reproduce --stages-module stages.scale_up [--runs PATTERN]`.
 """
 
 from __future__ import annotations

@@ -44,6 +44,11 @@ SLOWEST_FIRST = [
 ]
 TESTS = Path(__file__).resolve().parent
 
+# One torch thread, as `import pipeline` gives every command (pipeline/__init__.py), which
+# cannot here: torch is loaded before it. Two pytest workers share two cores, and two torch
+# threads each made the in-process replays (crashes, masking) twice as slow.
+torch.set_num_threads(1)
+
 
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
     rank = {name: k for k, name in enumerate(SLOWEST_FIRST)}

@@ -1,6 +1,7 @@
-"""`import pipeline` caps numpy's OpenBLAS at one thread (pipeline/__init__.py), unless the
-user chose a number. Counted from the threads the fresh interpreter holds after numpy loads:
-OpenBLAS starts its pool when it loads."""
+"""`import pipeline` caps numpy's OpenBLAS and torch's OpenMP pool at one thread
+(pipeline/__init__.py), unless the user chose a number. Counted from the threads the fresh
+interpreter holds after numpy loads (OpenBLAS starts its pool when it loads), and from torch's
+own count."""
 
 from __future__ import annotations
 
@@ -33,3 +34,17 @@ def test_import_pipeline_leaves_numpy_one_blas_thread():
 def test_without_it_numpy_starts_a_thread_per_core_and_a_chosen_number_is_kept():
     assert threads_after("numpy")[0] > 1  # what the cap prevents
     assert threads_after("pipeline", OPENBLAS_NUM_THREADS="2") == (2, "2")
+
+
+def torch_threads(imports: str, **env: str) -> int:
+    base = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    code = f"import {imports}; import torch; print(torch.get_num_threads())"
+    out = subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True, check=True)
+    return int(out.stdout)
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="torch starts one thread per core")
+def test_import_pipeline_leaves_torch_one_thread_unless_chosen():
+    assert torch_threads("os") > 1  # what the cap prevents
+    assert torch_threads("pipeline") == 1
+    assert torch_threads("pipeline", OMP_NUM_THREADS="2") == 2

@@ -108,9 +108,15 @@ def test_a_death_in_the_last_step_still_ends_the_episode_for_rllib():
 def local_ray():
     import ray
 
+    # RLlib's seeding turns on torch's deterministic algorithms for the whole process
+    # (ray.rllib.utils.torch_utils.set_torch_seed, without CUDA); the tests after these in the
+    # same pytest worker get the process back as it was
+    deterministic, cudnn = torch.are_deterministic_algorithms_enabled(), torch.backends.cudnn.deterministic
     ray.init(num_cpus=1, include_dashboard=False, log_to_driver=False)
     yield
     ray.shutdown()
+    torch.use_deterministic_algorithms(deterministic)
+    torch.backends.cudnn.deterministic = cudnn
 
 
 def ppo_config(env_name, **module):
