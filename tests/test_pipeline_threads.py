@@ -14,15 +14,20 @@ import pytest
 pytestmark = pytest.mark.skipif(not os.path.isdir("/proc/self/task"), reason="counts threads in /proc")
 
 
+def fresh(code: str, **env: str) -> list[str]:
+    """What `code` prints in a fresh interpreter with no thread variable but `env`, split."""
+    base = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
+    return subprocess.run(
+        [sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True, check=True
+    ).stdout.split()
+
+
 def threads_after(imports: str, **env: str) -> tuple[int, str]:
     code = (
         f"import {imports}, os; import numpy as np; np.ones((256, 256), np.float32) @ np.ones((256, 256), np.float32); "
         "print(len(os.listdir('/proc/self/task')), os.environ.get('OPENBLAS_NUM_THREADS', '-'))"
     )
-    base = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
-    out = subprocess.run(
-        [sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True, check=True
-    ).stdout.split()
+    out = fresh(code, **env)
     return int(out[0]), out[1]
 
 
@@ -37,10 +42,7 @@ def test_without_it_numpy_starts_a_thread_per_core_and_a_chosen_number_is_kept()
 
 
 def torch_threads(imports: str, **env: str) -> int:
-    base = {k: v for k, v in os.environ.items() if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")}
-    code = f"import {imports}; import torch; print(torch.get_num_threads())"
-    out = subprocess.run([sys.executable, "-c", code], env={**base, **env}, capture_output=True, text=True, check=True)
-    return int(out.stdout)
+    return int(fresh(f"import {imports}; import torch; print(torch.get_num_threads())", **env)[0])
 
 
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="torch starts one thread per core")

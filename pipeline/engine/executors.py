@@ -193,9 +193,9 @@ class LocalExecutor:
 
     Workers come from a fork server ("forkserver", the default) that has imported
     `pipeline.engine.worker` and torch (`FORKSERVER_PRELOAD`) and run nothing, so each starts
-    clean and cheaply; "spawn" starts each from a fresh interpreter. Either way a worker takes the driver's environment as it
-    was when the pool started and sets one BLAS/OpenMP/torch thread before the run's module
-    is imported. A worker that dies (SIGKILL, out of memory, segfault) breaks the pool: the
+    clean and cheaply; "spawn" starts each from a fresh interpreter. Either way a worker
+    takes the driver's environment as it was when the pool started and sets one
+    BLAS/OpenMP/torch thread before the run's module is imported. A worker that dies (SIGKILL, out of memory, segfault) breaks the pool: the
     runs in flight at that moment are reported failed and the next submit starts a fresh
     pool, so the remaining runs go on. As with any multiprocessing code, a script that drives
     the engine itself needs the `if __name__ == "__main__":` guard (`python -m pipeline` has it).

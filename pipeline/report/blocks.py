@@ -20,7 +20,15 @@ import numpy as np
 import pandas as pd
 
 from pipeline.env import SCALES
-from pipeline.report.crossplay import ROBUST_HOME, ROBUST_LEFT_OUT, ROBUST_PANEL, robust_label, wilson
+from pipeline.report.crossplay import (
+    ROBUST_HOME,
+    ROBUST_LEFT_OUT,
+    ROBUST_PANEL,
+    UNTACTICAL,
+    robust_label,
+    scripted_panel,
+    wilson,
+)
 from pipeline.report.stats import final_scores, t_interval
 from pipeline.report.table import ReportError
 
@@ -775,12 +783,6 @@ def _paper_learned(opponent: str) -> bool:
     return re.fullmatch(r"hmaddpg_\d+v\d+_s\d+", opponent) is not None
 
 
-def _scripted(opponents: set[str]) -> list[str]:
-    """The scripted panel, the training opponent first (learned opponents are `<algo>_<n>v<n>_s<k>`)."""
-    names = sorted(o for o in opponents if not re.search(r"_\d+v\d+", o))
-    return [o for o in ("heuristic",) if o in names] + [o for o in names if o != "heuristic"]
-
-
 def _red_teams(
     t: Tables, order: Callable[[set[str]], list[str]], scales: Callable[[list[int]], list[int]] = list
 ) -> Iterator[tuple[int, str, dict[str, Any]]]:
@@ -802,7 +804,7 @@ def _red_teams(
     "tables/crossplay.csv",
 )
 def _crossplay_block(t: Tables) -> str:
-    rows, opponents = [], _scripted({k[1] for k in _crossplay(t) if not k[3]})
+    rows, opponents = [], scripted_panel({k[1] for k in _crossplay(t) if not k[3]})
     for scale, policy, mine in _red_teams(t, _crossplay_rows):
         learned = [r.mean for o, r in mine.items() if o not in opponents]
         rows.append(
@@ -840,7 +842,7 @@ def _crossplay_worst(t: Tables) -> str:
 def _robust(t: Tables) -> tuple[dict[tuple, Any], list[str]]:
     """The cross-play rows without obstacles of every red team, and the scripted panel."""
     c = {k: r for k, r in _crossplay(t).items() if not k[3]}
-    return c, _scripted({k[1] for k in c})
+    return c, scripted_panel({k[1] for k in c})
 
 
 def _named_rate(name: str, r) -> str:
@@ -979,8 +981,8 @@ SCALE_UP_NAMES = {**CROSSPLAY_NAMES, "hmaddpg": "h-MADDPG (paper)", "hmaddpg_lea
     "tables/crossplay.csv",
 )
 def _scale_up(t: Tables) -> str:
-    scripted = _scripted({k[1] for k in _crossplay(t) if not k[3]})
-    tactical = [o for o in scripted if o not in ("heuristic", "idle", "random")]
+    scripted = scripted_panel({k[1] for k in _crossplay(t) if not k[3]})
+    tactical = [o for o in scripted if o != "heuristic" and o not in UNTACTICAL]
 
     def scales(there: list[int]) -> list[int]:  # the paper's largest beside every larger one
         beyond = [s for s in there if s > max(SCALES)]

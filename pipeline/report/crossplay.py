@@ -207,7 +207,14 @@ SCALE_BARS = (
     ("pursuit", "pursuit (scripted red)"),
 )
 UNTACTICAL = ("idle", "random")
-"""Panel members that are sanity checks rather than tactics: left out of the scale figure."""
+"""Panel members that are sanity checks rather than tactics: left out of the scale figure and Table R26."""
+
+
+def scripted_panel(opponents) -> list[str]:
+    """The scripted opponents among `opponents`, the heuristic (the training opponent) first;
+    learned opponents are named `<algo>_<n>v<n>_s<k>`."""
+    names = sorted(o for o in opponents if not re.search(r"_\d+v\d+", o))
+    return [o for o in ("heuristic",) if o in names] + [o for o in names if o != "heuristic"]
 
 
 def scale_figure(table: pd.DataFrame, scale: int) -> Figure | None:
@@ -218,8 +225,7 @@ def scale_figure(table: pd.DataFrame, scale: int) -> Figure | None:
     present = set(t["policy"])
     if scale <= max(SCALES) or not present & {"hmaddpg", "hmaddpg_league_panel"}:
         return None
-    scripted = sorted(o for o in set(t["opponent"]) if not re.search(r"_\d+v\d+", o) and o not in UNTACTICAL)
-    members = [o for o in ("heuristic",) if o in scripted] + [o for o in scripted if o != "heuristic"]
+    members = [o for o in scripted_panel(set(t["opponent"])) if o not in UNTACTICAL]
     bars = [(_fixed(p), name) for p, name in SCALE_BARS if p in present]
     title = f"Past 10 vs 10: red teams at {scale}v{scale}, no obstacles"
     return bar_chart(t, members, bars, (ROBUST_PANEL, "goal (league)"), "blue opponent", title, ncol=3)
