@@ -11,7 +11,9 @@ Runs     one per red team and scale: the published policies of this profile (pip
 Opponents every registered scripted team (the panel: docs/panel.md) and every published
          policy of the scale flying blue (mirrored, pipeline.env.mirror), one entry each.
 Episodes `crossplay_episodes` fixed episodes of the scale's own stream (rng.crossplay_seed).
-Writes   (after hook) results/tables/crossplay.csv (mean over seeds, Student-t 95% CI;
+Writes   (after hook, only when every run of the stage is done: a reproduce cut by `--runs`
+         still writes the whole table, reading the other runs from the cache, and writes
+         nothing rather than drop the rows of runs the cache lacks) results/tables/crossplay.csv (mean over seeds, Student-t 95% CI;
          Wilson over episodes for a red team without seeds), crossplay_seeds.csv (every run's
          rows), crossplay_worst.csv (each policy's worst opponent) and
          results/figures/crossplay_<scale>v<scale>[_obstacles].png (`pipeline figures` redraws
@@ -20,11 +22,13 @@ Writes   (after hook) results/tables/crossplay.csv (mean over seeds, Student-t 9
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 import pandas as pd
 
 from pipeline import zoo
+from pipeline.engine import cache
 from pipeline.env import ENEMY_POLICIES, SCALES, SwarmConfig
 from pipeline.report.crossplay import build_crossplay
 
@@ -73,8 +77,22 @@ def runs(profile: Profile) -> list[RunSpec]:
 
 
 def after(ctx: StageContext) -> None:
-    rows = pd.concat([pd.read_parquet(rdir / "crossplay.parquet") for _, rdir in ctx.runs], ignore_index=True)
-    build_crossplay(rows, ctx.results)
+    specs = runs(ctx.profile)
+    chosen = {spec.key() for spec, _ in ctx.runs}  # done: the engine calls after() only then
+    missing = [s.name for s in specs if s.key() not in chosen and cache.status(s, ctx.results) != "done"]
+    if missing:
+        shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+        print(
+            f"crossplay: tables not written: {len(missing)} of the stage's {len(specs)} runs are not done "
+            f"({shown}); run the whole stage (`--stages crossplay`) to publish them"
+        )
+        return
+    tables([cache.run_dir(ctx.results, spec) for spec in specs], ctx.results)
+
+
+def tables(run_dirs: list[Path], results: Path) -> None:
+    """The cross-play tables and heatmaps from these runs' rows, in their order."""
+    build_crossplay(pd.concat([pd.read_parquet(d / "crossplay.parquet") for d in run_dirs], ignore_index=True), results)
 
 
 STAGE = Stage("crossplay", "1", runs, after=after, doc=__doc__.splitlines()[0])

@@ -924,6 +924,17 @@ def _robust_panel(t: Tables) -> str:
     return markdown_table(header, rows)
 
 
+def _league_3v3(t: Tables) -> dict[str, Any]:
+    """The whole-panel league's cross-play record at 3v3 without obstacles, by opponent."""
+    return {k[1]: r for k, r in _crossplay(t).items() if k[0] == "hmaddpg_league_panel" and k[2:] == (3, False)}
+
+
+def _wilson_rate(rate: float, episodes: int) -> str:
+    """One run's win rate with its Wilson 95% interval over the episodes."""
+    low, high = wilson(rate, episodes)
+    return f"{_pct(rate)} [{100 * low:.0f}, {100 * high:.0f}]"
+
+
 @_block(
     "robust_ceiling",
     "Table R25",
@@ -938,14 +949,13 @@ def _robust_panel(t: Tables) -> str:
 )
 def _robust_ceiling(t: Tables) -> str:
     d = t.frame("studies/robust_ceiling.csv").sort_values("env_steps", kind="stable")
-    league = {k[1]: r for k, r in _crossplay(t).items() if k[0] == "hmaddpg_league_panel" and k[2:] == (3, False)}
+    league = _league_3v3(t)
     scripted = t.frame("studies/scripted_matchups.csv")
     best = scripted.loc[scripted.groupby("blue")["win_rate"].idxmax()].set_index("blue")
     names = {"hmaddpg": "h-MADDPG", "maddpg": "MADDPG"}
     rows = []
     for _, run in d.groupby("run", sort=False):
         first, last = run.iloc[0], run.iloc[-1]
-        low, high = wilson(float(last.win_rate), int(last.episodes))
         top = best.loc[last.opponent] if last.opponent in best.index else None
         rows.append(
             [
@@ -953,7 +963,7 @@ def _robust_ceiling(t: Tables) -> str:
                 last.opponent,
                 last.variant.replace("_", " "),
                 _pct(first.win_rate) if first.env_steps == 0 else "-",
-                f"{_pct(last.win_rate)} [{100 * low:.0f}, {100 * high:.0f}]",
+                _wilson_rate(float(last.win_rate), int(last.episodes)),
                 _pct(run.win_rate.tail(5).mean()),
                 _pct(last.draw_rate),
                 _rate(league.get(last.opponent)),
@@ -965,6 +975,53 @@ def _robust_ceiling(t: Tables) -> str:
         "league, whole panel | best scripted red"
     )
     return markdown_table(header, rows)
+
+
+@_block(
+    "robust_mix",
+    "Table R27",
+    "What the training mix buys (3v3, seed 0, 1M env steps, over the skills of the whole-panel run): h-MADDPG "
+    "trained against one member, two, or the panel with the heuristic drawn half the time, each final policy "
+    "against every tactical member of the panel (200 episodes on the panel's reference stream: win rate [Wilson "
+    "95% interval]); beside them, the league trained on the whole panel (cross-play, mean over seeds [95% CI])",
+    "studies/robust_mix.csv",
+    "tables/crossplay.csv",
+)
+def _robust_mix(t: Tables) -> str:
+    d = t.frame("studies/robust_mix.csv")
+    panel = list(dict.fromkeys(d.opponent))
+    league = _league_3v3(t)
+    rows = []
+    for training, run in d.groupby("training", sort=False):
+        rate = run.set_index("opponent")
+        cells = [_wilson_rate(float(rate.win_rate[o]), int(rate.episodes[o])) for o in panel]
+        rows.append([training, *cells, _pct(float(rate.win_rate.min()))])
+    if league:
+        rows.append(
+            ["league of the panel (Table R24)", *[_rate(league.get(o)) for o in panel]]
+            + [_pct(min(league[o].mean for o in panel if o in league))]
+        )
+    return markdown_table(["trained against", *[f"vs {o}" for o in panel], "lowest"], rows)
+
+
+@_block(
+    "scripted_formations",
+    "Table R28",
+    "Two hand-written formations flying red at 3v3 (no training): for each tactic, the best of its grid of "
+    "settings against each tactical member of the panel (each setting 400 episodes on the panel's reference "
+    "stream; the best setting differs from column to column, so a row is an upper bound no single setting "
+    "reaches), beside the pursuit mirror",
+    "studies/scripted_formations.csv",
+)
+def _scripted_formations(t: Tables) -> str:
+    d = t.frame("studies/scripted_formations.csv")
+    panel = list(dict.fromkeys(d.blue))
+    rows = []
+    for tactic, runs in d.groupby("tactic", sort=False):
+        best = runs.groupby("blue").win_rate.max()
+        settings = runs.params.fillna("").nunique()
+        rows.append([tactic, str(settings), *[_pct(float(best[o])) for o in panel]])
+    return markdown_table(["red team", "settings", *[f"vs {o}" for o in panel]], rows)
 
 
 SCALE_UP_ROWS = ("hmaddpg", "hmaddpg_league_panel", "expert_macro", "random_macro", "heuristic", "pursuit")

@@ -149,6 +149,46 @@ def test_the_specialists_table_puts_each_run_beside_the_league_and_the_best_scri
     assert rows["pursuit"][0] == "MADDPG" and rows["pursuit"][-1] == "hold 34%"
 
 
+TACTICAL = ("heuristic", "pursuit", "evade", "flank", "hold", "swarm")
+
+
+def test_the_mix_table_puts_every_run_against_every_member_beside_the_league(tmp_path):
+    rates = {"heuristic alone": (0.9, 0.3), "heuristic and pursuit, half each": (0.6, 0.45)}
+    rows = [
+        {"run": training, "training": training, "opponent": opponent, "episodes": 200, "seed": 40_003,
+         "win_rate": w, "draw_rate": 0.0, "loss_rate": 1 - w}
+        for training, (home, away) in rates.items()
+        for opponent, w in zip(TACTICAL, (home, away, away, away, away, away))
+    ]  # fmt: skip
+    (tmp_path / "studies").mkdir()
+    pd.DataFrame(rows).to_csv(tmp_path / "studies" / "robust_mix.csv", index=False)
+    text = _render(tmp_path, "robust_mix")
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
+    assert cells[0] == ["trained against", *[f"vs {o}" for o in TACTICAL], "lowest"]
+    table = {row[0]: row for row in cells[2:]}
+    assert table["heuristic alone"][1:3] == ["90% [85, 93]", "30% [24, 37]"]  # Wilson over 200 episodes
+    assert table["heuristic and pursuit, half each"][-1] == "45%"
+    assert table["league of the panel (Table R24)"][1].startswith("95%")  # the league's cross-play record
+
+
+def test_the_formations_table_takes_each_tactics_best_setting_per_member(tmp_path):
+    rows = [
+        {"tactic": tactic, "params": params, "blue": blue, "episodes": 400, "seed": 40_003,
+         "win_rate": w, "draw_rate": 0.0, "loss_rate": 1 - w}
+        for tactic, params, rates in (
+            ("pursuit", None, (0.5, 0.46)),
+            ("wedge", "out=300", (0.7, 0.3)),
+            ("wedge", "out=600", (0.4, 0.38)),
+        )
+        for blue, w in zip(("heuristic", "pursuit"), rates)
+    ]  # fmt: skip
+    (tmp_path / "studies").mkdir()
+    pd.DataFrame(rows).to_csv(tmp_path / "studies" / "scripted_formations.csv", index=False)
+    text = _render(tmp_path, "scripted_formations")
+    cells = [[c.strip() for c in line.strip("|").split("|")] for line in text.splitlines() if line.startswith("| ")]
+    assert cells[2:] == [["pursuit", "1", "50%", "46%"], ["wedge", "2", "70%", "38%"]]
+
+
 # ---- past 10 vs 10 (Table R26, the scale_up figure) ----------------------------------------------
 
 

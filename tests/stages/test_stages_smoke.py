@@ -98,6 +98,26 @@ def test_second_reproduce_is_all_cache_hits_and_figures_regenerate_identically(s
     assert "153 runs: 153 done, 0 partial, 0 missing" in status.stdout + status.stderr
 
 
+def test_a_reproduce_cut_by_runs_publishes_the_whole_crossplay_table_or_none(smoke, tmp_path):
+    results, _ = smoke
+    tables = sorted((results / "tables").glob("crossplay*.csv"))
+    before = {p.name: digest(p) for p in tables}
+    one = ("reproduce", "--profile", "smoke", "--results", str(results), "--stages", "crossplay")
+    out = cli(*one, "--runs", "crossplay/heuristic_3v3")
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert {p.name: digest(p) for p in tables} == before  # the other runs read from the cache, not left out
+    # a run the cache has lost: the published tables stay as they were rather than lose its rows
+    lost = (results / "runs" / "smoke" / "crossplay" / "pursuit_5v5").resolve()
+    lost.rename(tmp_path / lost.name)
+    try:
+        out = cli(*one, "--runs", "crossplay/heuristic_3v3")
+    finally:
+        (tmp_path / lost.name).rename(lost)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "crossplay: tables not written: 1 of the stage's 12 runs are not done (pursuit_5v5)" in out.stdout
+    assert {p.name: digest(p) for p in tables} == before
+
+
 def test_figures_regenerate_from_the_published_results_alone(smoke, tmp_path):
     """What a fresh clone has: the tables and the published recordings, no cache."""
     import shutil

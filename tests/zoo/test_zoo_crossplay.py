@@ -55,7 +55,7 @@ def test_run_and_tables(graph, tmp_path):
     assert ((rows["win_rate"] + rows["draw_rate"] + rows["loss_rate"]).round(9) == 1).all()
     assert rows.set_index("opponent").loc["idle", "loss_rate"] == 0  # idle never fires
     results = tmp_path / "results"
-    crossplay_stage.after(type("Ctx", (), {"runs": dirs, "results": results})())
+    crossplay_stage.tables([rdir for _, rdir in dirs], results)
     for name in (TABLE, SEEDS_TABLE, WORST_TABLE):
         assert (results / "tables" / name).exists()
     assert (results / "figures" / "crossplay_2v2.png").exists()
