@@ -104,14 +104,21 @@ def test_record_flies_a_published_policy(published, tmp_path, capsys):
 
 
 COMMITTED = [e for e in zoo.policy.catalog_of(zoo.policy.REPO_STORE) if e.algo == "hmaddpg"]
+# one policy per stage folder and scale plays: evaluating each of the ~80 would cost a minute
+PLAYED = list({(e.path.parent.parent.name, e.scale, e.obstacles): e for e in COMMITTED}.values())
 
 
-@pytest.mark.parametrize("entry", COMMITTED, ids=[e.name for e in COMMITTED])
+def test_every_committed_policy_loads_as_its_catalog_says():
+    for entry in COMMITTED:
+        p = zoo.load_policy(entry.path)
+        assert p.sha256 == entry.sha256 and p.config.env.n_per_team == entry.scale, entry.name
+
+
+@pytest.mark.parametrize("entry", PLAYED, ids=[e.name for e in PLAYED])
 def test_committed_policies_play_as_they_evaluate(entry, capsys):
-    """Every published h-MADDPG policy loads from the repository and `play` prints the rates of
-    `evaluate` (the must-show runs 500 episodes on seed 77000; 20 here)."""
+    """A published h-MADDPG policy of every stage and scale loads from the repository and `play`
+    prints the rates of `evaluate` (the must-show runs 500 episodes on seed 77000; 20 here)."""
     p = zoo.load_policy(entry.path)
-    assert p.sha256 == entry.sha256 and p.config.env.n_per_team == entry.scale
     want = p.evaluate(dataclasses.replace(p.config.env, enemy="pursuit"), 20, 77000)
     args = ["play", "--policy", str(entry.path), "--enemy", "pursuit", "--episodes", "20", "--seed", "77000"]
     assert main(args) == 0
