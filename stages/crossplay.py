@@ -11,10 +11,10 @@ Runs     one per red team and scale: the published policies of this profile (pip
 Opponents every registered scripted team (the panel: docs/panel.md) and every published
          policy of the scale flying blue (mirrored, pipeline.env.mirror), one entry each.
 Episodes `crossplay_episodes` fixed episodes of the scale's own stream (rng.crossplay_seed).
-Writes   (after hook, only when every run of the stage is done: a reproduce cut by `--runs`
-         still writes the whole table, reading the other runs from the cache, and writes
-         nothing rather than drop the rows of runs the cache lacks) results/tables/crossplay.csv (mean over seeds, Student-t 95% CI;
-         Wilson over episodes for a red team without seeds), crossplay_seeds.csv (every run's
+Writes   (after hook, from every run of the stage: a reproduce cut by `--runs` reads the
+         others from the cache, and writes nothing rather than drop the rows of runs the cache
+         lacks) results/tables/crossplay.csv (mean over seeds, Student-t 95% CI; Wilson over
+         episodes for a red team without seeds), crossplay_seeds.csv (every run's
          rows), crossplay_worst.csv (each policy's worst opponent) and
          results/figures/crossplay_<scale>v<scale>[_obstacles].png (`pipeline figures` redraws
          them from the CSV).
