@@ -5,7 +5,8 @@ VENV   := .venv
 PY     := $(VENV)/bin/python
 STAMP  := $(VENV)/.installed
 PROFILE ?= paper
-RESULTS ?= results
+# RESULTS: the results folder; unset, each profile's own (results/ for paper, results-<profile>/)
+RESULTS ?=
 
 .PHONY: install test bench reproduce figures status clean chromium browser-test
 
@@ -14,7 +15,7 @@ install: $(STAMP)
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e '.[dev,ray,clients]'
+	$(PY) -m pip install --quiet -e '.[dev,ray,clients,remote]'
 	touch $(STAMP)
 
 # One pytest worker per core, a test file per worker, the slowest files first (tests/conftest.py);
@@ -26,13 +27,13 @@ bench: $(STAMP)
 	$(PY) -m pipeline bench
 
 reproduce: $(STAMP)
-	$(PY) -m pipeline reproduce --profile $(PROFILE) --results $(RESULTS)
+	$(PY) -m pipeline reproduce --profile $(PROFILE) $(if $(RESULTS),--results $(RESULTS))
 
 figures: $(STAMP)
-	$(PY) -m pipeline figures --results $(RESULTS)
+	$(PY) -m pipeline figures --results $(or $(RESULTS),results)
 
 status: $(STAMP)
-	$(PY) -m pipeline status --profile $(PROFILE) --results $(RESULTS)
+	$(PY) -m pipeline status --profile $(PROFILE) $(if $(RESULTS),--results $(RESULTS))
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -11,6 +11,7 @@ ablation switches learner.action_mask, learner.death_mask, env.state_mode, hiera
 
 from __future__ import annotations
 
+from pipeline.agents import ON_POLICY
 from pipeline.agents.hmaddpg import HierarchyConfig
 from pipeline.core.fields import dotted
 from pipeline.core.io import copy_atomic
@@ -23,6 +24,9 @@ from pipeline.training.config import train_config
 REFERENCES = ("expert", "random")
 
 TRAIN = "stages.runs:train_learner"
+EXPLOIT = "stages.runs:train_exploiter"
+LEARNER_RUNS = (TRAIN, EXPLOIT)
+"""The run functions whose runs are learner runs (exported as policies)."""
 PRETRAIN = "stages.runs:pretrain_skills"
 REFERENCE = "stages.runs:evaluate_reference"
 COLLECT = "stages.runs:collect_results"
@@ -37,18 +41,22 @@ def learner_config(
     learner: dict | None = None,
     env: dict | None = None,
     hierarchy: dict | None = None,
+    ppo: dict | None = None,
 ) -> dict:
     """The resolved config of one learner run: `pipeline.training.config.train_config` (the
-    command line's builder) with the changes given, then the profile."""
+    command line's builder) with the changes given, then the profile (whose learning_starts
+    is the DDPG family's: an on-policy learner learns from its first rollout)."""
 
     changes = {
         "env": {"n_per_team": scale, "obstacles": obstacles, **(env or {})},
         "learner": learner or {},
         "hierarchy": hierarchy or {},
+        "ppo": ppo or {},
     }
     base = train_config(algo, dotted(changes)).to_dict()
     del base["seed"]  # the spec's seed
-    return profile.apply(base, steps=steps_budget, **{"learner.learning_starts": "learning_starts"})
+    starts = {} if algo in ON_POLICY else {"learner.learning_starts": "learning_starts"}
+    return profile.apply(base, steps=steps_budget, **starts)
 
 
 def reference_config(profile: Profile, policy: str, scale: int, obstacles: bool) -> dict:
@@ -88,6 +96,8 @@ __all__ = [
     "ALGORITHMS",
     "REFERENCES",
     "TRAIN",
+    "EXPLOIT",
+    "LEARNER_RUNS",
     "PRETRAIN",
     "REFERENCE",
     "COLLECT",

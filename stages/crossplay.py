@@ -3,17 +3,21 @@ its own scale (issue 22): how far the learned swarms generalise beyond the blue 
 trained against.
 
 Runs     one per red team and scale: the published policies of this profile (pipeline.zoo,
-         read from the policy stores when the graph is built: the graph is a function of the
-         committed files, named by SHA-256, so it runs on a fresh clone without training);
+         read from the policy stores, `<results>/policies/` first, when the stage is planned:
+         the graph is a function of the published files, named by SHA-256, so it runs on a
+         fresh clone without training, and in a command that runs the policies stage too it
+         is planned once that stage has published them: `plans_after`);
          the expert and random macro references over each published h-MADDPG seed's skills
          and over the scripted low level; the scripted red teams heuristic and pursuit.
          Without obstacles, and with obstacles where obstacle policies are published.
 Opponents every registered scripted team (the panel: docs/panel.md) and every published
          policy of the scale flying blue (mirrored, pipeline.env.mirror), one entry each.
-Episodes `crossplay_episodes` fixed episodes of the scale's own stream (rng.crossplay_seed).
+Episodes `crossplay_episodes` fixed episodes of the scale's own stream (rng.crossplay_seed),
+         of at most `crossplay_max_steps` steps (the scenario's own 200 but in smoke).
 Writes   (after hook, from every run of the stage: a reproduce cut by `--runs` reads the
          others from the cache, and writes nothing rather than drop the rows of runs the cache
-         lacks) results/tables/crossplay.csv (mean over seeds, Student-t 95% CI; Wilson over
+         lacks; an uncut one that cannot publish fails with the reason)
+         results/tables/crossplay.csv (mean over seeds, Student-t 95% CI; Wilson over
          episodes for a red team without seeds), crossplay_seeds.csv (every run's
          rows), crossplay_worst.csv (each policy's worst opponent) and
          results/figures/crossplay_<scale>v<scale>[_obstacles].png (`pipeline figures` redraws
@@ -29,6 +33,7 @@ import pandas as pd
 
 from pipeline import zoo
 from pipeline.engine import cache
+from pipeline.engine.spec import NotPublished
 from pipeline.env import ENEMY_POLICIES, SCALES, SwarmConfig
 from pipeline.report.crossplay import build_crossplay
 
@@ -72,7 +77,8 @@ def runs(profile: Profile) -> list[RunSpec]:
             opponents = panel + [{"label": e.name, "enemy": f"policy:{e.sha256}"} for e in mine]
             for red, label, name, seed in _reds(mine, scale, obstacles):
                 base = {"red": red, "policy": label, "env": env, "opponents": opponents, "crossplay_episodes": 0}
-                specs.append(STAGE.run(name, CROSSPLAY, profile.apply(base), seed))
+                config = profile.apply(base, **{"env.max_steps": "crossplay_max_steps"})
+                specs.append(STAGE.run(name, CROSSPLAY, config, seed))
     return specs
 
 
@@ -82,11 +88,10 @@ def after(ctx: StageContext) -> None:
     missing = [s.name for s in specs if s.key() not in chosen and cache.status(s, ctx.results) != "done"]
     if missing:
         shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
-        print(
-            f"crossplay: tables not written: {len(missing)} of the stage's {len(specs)} runs are not done "
+        raise NotPublished(
+            f"tables not written: {len(missing)} of the stage's {len(specs)} runs are not done "
             f"({shown}); run the whole stage (`--stages crossplay`) to publish them"
         )
-        return
     tables([cache.run_dir(ctx.results, spec) for spec in specs], ctx.results)
 
 
@@ -95,4 +100,4 @@ def tables(run_dirs: list[Path], results: Path) -> None:
     build_crossplay(pd.concat([pd.read_parquet(d / "crossplay.parquet") for d in run_dirs], ignore_index=True), results)
 
 
-STAGE = Stage("crossplay", "1", runs, after=after, doc=__doc__.splitlines()[0])
+STAGE = Stage("crossplay", "1", runs, after=after, doc=__doc__.splitlines()[0], plans_after=("policies",))

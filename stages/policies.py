@@ -18,7 +18,7 @@ from pipeline.report.io import write_csv
 from pipeline.zoo.policy import POLICY_FILE, SKILLS_DIR, catalog_of
 
 from . import baselines, obstacles, train_high
-from ._common import TRAIN, Profile, RunSpec, Stage, StageContext
+from ._common import LEARNER_RUNS, Profile, RunSpec, Stage, StageContext
 
 EXPORT = "stages.runs:export_policy"
 SOURCES = (train_high, baselines, obstacles)
@@ -35,7 +35,7 @@ def exports(name: str, sources: tuple[Stage, ...]) -> Stage:
     `stages.robust`), publishing as this one does."""
 
     def runs(profile: Profile) -> list[RunSpec]:
-        learners = [spec for stage in sources for spec in stage.runs(profile) if spec.fn == TRAIN]
+        learners = [spec for stage in sources for spec in stage.runs(profile) if spec.fn in LEARNER_RUNS]
         return [export_run(stage, profile, spec) for spec in learners]
 
     stage = Stage(name, "1", runs, after=publish, doc=__doc__.splitlines()[0])

@@ -1,8 +1,10 @@
 """The run functions the stages declare: each is `fn(config, seed, ctx)` over a real learner.
 
     pretrain_skills    the five low-level skills of one seed (pipeline.training.pretrain)
-    train_learner      one i-DDPG, MADDPG or h-MADDPG run (pipeline.training.train); h-MADDPG
+    train_learner      one learner run (pipeline.training.train); a hierarchical learner
                        flies the skills of its `skills` input
+    train_exploiter    a learner run against the policies its input runs export (an
+                       exploiter, stages.champion)
     evaluate_reference the expert or random macro policy over the pretrained skills of its
                        `skills` input, on the learners' evaluation episodes
     collect_results    the tidy tables (runs.parquet, references.parquet) of its inputs
@@ -34,7 +36,7 @@ import pandas as pd
 
 from pipeline.core import checkpoint as ckpt
 from pipeline import zoo
-from pipeline.core.io import timing_columns
+from pipeline.core.io import copy_atomic, timing_columns
 from pipeline.engine.cache import RunContext
 from pipeline.env import SwarmConfig, get_enemy, rollout
 from pipeline.env.rng import crossplay_seed
@@ -176,8 +178,18 @@ def train_learner(config: dict, seed: int, ctx: RunContext) -> None:
 
     hierarchical = config.get("hierarchy") is not None
     cfg = _train_config(config, seed, _skills_path(ctx) if hierarchical else None)
+    _train(cfg, ctx)
+
+
+def _train(cfg: TrainConfig, ctx: RunContext) -> None:
+    """Train in the run directory, then keep a copy of the skills flown beside the run
+    (skills/<sha256>.pt, the export layout): the path final.pt records is the input's on the
+    machine that trained, which another machine pulling the run does not have."""
     ctx.report_progress(0, total=cfg.steps)
     train(cfg, ctx.run_dir, progress=False, on_progress=lambda steps: ctx.report_progress(steps, total=cfg.steps))
+    if cfg.hierarchy is not None and cfg.hierarchy.skills:
+        skills = Path(cfg.hierarchy.skills)
+        copy_atomic(skills, ctx.run_dir / zoo.SKILLS_DIR / f"{zoo.file_sha256(skills)}.pt")
 
 
 def _check_train(config: dict) -> None:
@@ -203,6 +215,54 @@ def _digest_learner(run_dir: Path) -> str:
 
 train_learner.check_config = _check_train  # type: ignore[attr-defined]
 train_learner.digest = _digest_learner  # type: ignore[attr-defined]
+
+
+# ---- exploiters --------------------------------------------------------------------------
+
+EXPLOIT_KEYS = {"train", "blue"}
+INPUT_REF = "input:"
+
+
+def _blue_team(blue: list[str], ctx: RunContext) -> str:
+    """The exploiter's blue team as an enemy name: `mix:` of its members, each `policy:<sha256>`
+    or `input:<name>`, the policy file of the export run `ctx.inputs[name]` (found by its
+    hash in this process, as a policy given by path is)."""
+    refs = []
+    for ref in blue:
+        if not ref.startswith(INPUT_REF):
+            refs.append(ref)
+            continue
+        name = ref.removeprefix(INPUT_REF)
+        if name not in ctx.inputs:
+            raise ValueError(f"exploiter's blue member {ref}: no input named {name!r}")
+        path = zoo.resolve(ctx.inputs[name] / zoo.POLICY_FILE)
+        refs.append(f"policy:{zoo.file_sha256(path)}")
+    return "mix:" + "+".join(refs)
+
+
+def train_exploiter(config: dict, seed: int, ctx: RunContext) -> None:
+    """A learner run against a blue team known when the run starts (an exploiter of a policy
+    an input run exports): `config["train"]` with its enemy the mix of `config["blue"]`."""
+    _check_exploit(config)
+    learner = {**config["train"], "env": {**config["train"]["env"], "enemy": _blue_team(config["blue"], ctx)}}
+    hierarchical = learner.get("hierarchy") is not None
+    cfg = _train_config(learner, seed, _skills_path(ctx) if hierarchical else None)
+    # the run's config as train writes it: the folder then holds this run (its spec.json names
+    # the exploiter's config, whose enemy the inputs decide, which train cannot recognise)
+    (ctx.run_dir / "config.json").write_text(json.dumps(cfg.to_dict(), indent=2) + "\n")
+    _train(cfg, ctx)
+
+
+def _check_exploit(config: dict) -> None:
+    if set(config) != EXPLOIT_KEYS:
+        raise ValueError(f"exploiter config: keys must be {sorted(EXPLOIT_KEYS)}, got {sorted(config)}")
+    if not config["blue"] or not all(isinstance(r, str) for r in config["blue"]):
+        raise ValueError("exploiter config: blue must name at least one member")
+    _check_train(config["train"])
+
+
+train_exploiter.check_config = _check_exploit  # type: ignore[attr-defined]
+train_exploiter.digest = _digest_learner  # type: ignore[attr-defined]
 
 
 # ---- references --------------------------------------------------------------------------

@@ -27,6 +27,8 @@ SLOWEST_FIRST = [
     "stages/test_stages_smoke_finals.py",
     "stages/test_stages_smoke_crashes.py",
     "engine/test_engine_orphans.py",
+    "engine/test_engine_remote_ray.py",
+    "engine/test_engine_remote.py",
     "record/test_web_viewer.py",
     "stages/test_stages_quarantine.py",
     "test_cli_errors.py",

@@ -33,6 +33,8 @@ TRAIN = [
     "--eval-episodes",
     "2",
     "--no-progress",
+    "--set",
+    "learning_starts=599",  # learns at all: no small-budget warning line beside the error
 ]
 
 
@@ -75,14 +77,15 @@ def test_every_refused_set_item_is_one_line_naming_it(tmp_path, item, words):
     assert all(w in line for w in words), line
 
 
-def test_a_bad_flag_value_names_the_field(tmp_path):
+def test_a_bad_flag_value_is_said_in_the_flags_words(tmp_path):
+    """A flag names its value; `--set` names the config's field, so it keeps the field's name."""
     line = one_error_line(cli(*[a if a != "600" else "0" for a in TRAIN], "--out", str(tmp_path / "run")))
-    assert line == "error: --steps 0: TrainConfig.steps must be >= 1, got 0"
+    assert line == "error: --steps 0: must be >= 1"
 
 
 def test_a_hierarchy_flag_is_refused_for_a_primitive_learner(tmp_path):
     line = one_error_line(cli(*TRAIN, "--interval", "3", "--out", str(tmp_path / "run")))
-    assert line == "error: --interval is for --algo hmaddpg, not maddpg"
+    assert line == "error: --interval is for --algo hmaddpg/hmappo, not maddpg"
     assert not (tmp_path / "run").exists()
 
 

@@ -36,62 +36,17 @@ On CPU in float32 every step is the one it was before devices existed, bit for b
 from __future__ import annotations
 
 import copy
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from pipeline.agents.buffer import Batch
-from pipeline.agents.gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, sample_actions
+from pipeline.agents.configs import DDPGConfig  # the config of this file's learner, torch-free there
+from pipeline.agents.gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, policy_logits, sample_actions
 from pipeline.agents.networks import Actor, Critic
-from pipeline.core.device import DEVICES, PRECISIONS, configure, to_device, to_host
-from pipeline.core.fields import Config, bounded, strict_init
+from pipeline.core.device import configure
 from pipeline.env import NUM_ACTIONS
-
-
-@strict_init
-@dataclass(frozen=True)
-class DDPGConfig(Config):
-    """Hyperparameters of a DDPG-family learner; defaults are the paper's (section 5.1)."""
-
-    lr_actor: float = bounded(4e-4, gt=0, le=1.0)
-    """Adam learning rate of the actor (paper)."""
-    lr_critic: float = bounded(1e-3, gt=0, le=1.0)
-    """Adam learning rate of the critic (paper)."""
-    gamma: float = bounded(0.95, ge=0, le=1.0)
-    """Discount factor (paper)."""
-    batch_size: int = bounded(256, ge=1, le=1_000_000)
-    """Transitions per update, each with all n red agents, so B x n critic rows (paper: 256)."""
-    buffer_size: int = bounded(500_000, ge=1, le=1_000_000_000)
-    """Replay capacity in transitions (arena-steps) (paper)."""
-    update_every: int = bounded(100, ge=1, le=1_000_000)
-    """Environment steps (arena-steps) per gradient update (paper: every 100 steps)."""
-    tau: float = bounded(0.01, gt=0, le=1.0)
-    """Soft target update rate [ours]."""
-    hidden: tuple[int, ...] = bounded((128, 128), ge=1, le=65_536)
-    """Hidden layer widths of actor and critic (paper: 2 x 128)."""
-    gumbel_temperature: float = bounded(1.0, gt=0, le=1000.0)
-    """Temperature of the straight-through Gumbel-softmax in the actor loss [ours]."""
-    logit_reg: float = bounded(1e-3, ge=0, le=1e6)
-    """Weight of the mean squared logit in the actor loss [ours, MADDPG reference code]."""
-    grad_clip: float = bounded(0.5, ge=0, le=1e9)
-    """Global gradient-norm clip of both networks [ours, MADDPG reference code]; 0 turns it off."""
-    learning_starts: int = bounded(5_000, ge=0)
-    """Environment steps collected before the first update [ours]."""
-    action_mask: bool = True
-    """Mask unavailable actions' logits with -inf (paper section 4.4)."""
-    death_mask: bool = True
-    """Zero dead agents' critic inputs and drop their actor loss (paper section 4.4)."""
-    critic_on_dead: bool = True
-    """Dead agents' samples still train the critic (their target is the win bonus) [ours]."""
-    device: str = bounded("cpu", choices=DEVICES, omit_default=True)
-    """Torch device of the networks and updates: cpu, cuda, or auto (cuda where torch sees one)
-    [ours]. The command line resolves auto before a config is stored, so a run's config (and
-    key) names the device its numbers came from; left out of the config dict at cpu."""
-    precision: str = bounded("fp32", choices=PRECISIONS, omit_default=True)
-    """fp32, or bf16: bfloat16 autocast of the forward passes' matrix products [ours, an option
-    for GPUs and CPUs with AMX]; left out of the config dict at fp32."""
 
 
 @torch.no_grad()
@@ -114,6 +69,9 @@ class DDPGLearner:
     collector = "primitive"
     """How a run gathers this learner's experience: "primitive" (one transition per arena-step)
     or "macro" (one per macro decision); `pipeline.training.collectors` maps it to a class."""
+    on_policy = False
+    """Whether the learner trains on rollouts of its current policy (the PPO family) rather
+    than on a replay ring of past experience (`train.Run` keeps the memory its kind needs)."""
 
     def __init__(
         self,
@@ -155,14 +113,15 @@ class DDPGLearner:
     # ---- acting ----------------------------------------------------------------------
     def act(self, view, explore: bool) -> np.ndarray:
         """Actions [E, n] for a RedView: a softmax-policy sample, or the argmax when greedy."""
-        with torch.no_grad():
-            obs = to_device(torch.from_numpy(np.ascontiguousarray(view.obs, np.float32)), self.device)
-            logits = to_host(self.actor(obs))
-        if self.cfg.action_mask:  # on the host: the mask never travels
-            logits = np.where(np.asarray(view.action_mask, bool), logits, np.float32(-np.inf))
+        logits = policy_logits(self.actor, view, self.device, self.cfg.action_mask)
         if explore:
             return sample_actions(logits, self.rng)
         return logits.argmax(-1)
+
+    def sampled(self) -> dict[str, np.ndarray]:
+        """What the last exploring `act` adds to a transition: nothing here (the replay keeps
+        the action that ran); the on-policy learners add the sample's log-probability."""
+        return {}
 
     def _mask(self, mask: torch.Tensor) -> torch.Tensor | None:
         return mask if self.cfg.action_mask else None
@@ -261,7 +220,7 @@ class DDPGLearner:
         """Weights, optimiser moments and generator states, as CPU tensors (on CPU: the
         learner's own tensors, no copies)."""
         return {
-            **{name: _on_cpu(getattr(self, name).state_dict()) for name in _STATEFUL},
+            **{name: on_cpu(getattr(self, name).state_dict()) for name in _STATEFUL},
             "generator": self.generator.get_state(),
             "rng": self.rng.bit_generator.state,
         }
@@ -277,12 +236,12 @@ class DDPGLearner:
 _STATEFUL = ("actor", "critic", "actor_target", "critic_target", "actor_opt", "critic_opt")
 
 
-def _on_cpu(obj):
+def on_cpu(obj):
     """A (nested) state dict with every tensor on the CPU; CPU tensors are kept, not copied."""
     if isinstance(obj, torch.Tensor):
         return obj.cpu()
     if isinstance(obj, dict):
-        return {k: _on_cpu(v) for k, v in obj.items()}
+        return {k: on_cpu(v) for k, v in obj.items()}
     if isinstance(obj, list):
-        return [_on_cpu(v) for v in obj]
+        return [on_cpu(v) for v in obj]
     return obj

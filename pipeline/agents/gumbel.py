@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from pipeline.core.device import to_device
+from pipeline.core.device import to_device, to_host
 
 
 def masked_logits(logits: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -56,3 +56,15 @@ def gumbel_sample(logits: torch.Tensor, generator: torch.Generator | None = None
 def sample_actions(logits: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Gumbel-max sampling of int actions [...] from masked numpy logits [..., A]."""
     return np.argmax(logits + rng.gumbel(size=logits.shape).astype(logits.dtype), axis=-1)
+
+
+def policy_logits(actor: torch.nn.Module, view, device: torch.device, action_mask: bool) -> np.ndarray:
+    """The actor's logits [E, n, A] for a RedView's observations, on the host: one transfer
+    there and one back, and the mask (-inf where unavailable, with `action_mask`) applied on
+    the host, so the mask never travels (every learner's `act`)."""
+    with torch.no_grad():
+        obs = to_device(torch.from_numpy(np.ascontiguousarray(view.obs, np.float32)), device)
+        logits = to_host(actor(obs))
+    if action_mask:
+        logits = np.where(np.asarray(view.action_mask, bool), logits, np.float32(-np.inf))
+    return logits

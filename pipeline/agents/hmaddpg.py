@@ -26,52 +26,16 @@ Algorithm 1 to the code.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 import torch
 
 from pipeline.agents.buffer import Batch
+from pipeline.agents.configs import HIGH_LEVEL_LEARNER as HIGH_LEVEL_LEARNER  # re-exported, as
+from pipeline.agents.configs import REWARD_MODES as REWARD_MODES  # re-exported, as
+from pipeline.agents.configs import HierarchyConfig  # the hierarchy's config: torch-free in configs.py
 from pipeline.agents.maddpg import MADDPG
-from pipeline.core.fields import Config, bounded, strict_init
 from pipeline.env import RedView
 from pipeline.hierarchy import NUM_MACROS, MacroView
-
-REWARD_MODES = ("agent", "team")
-
-HIGH_LEVEL_LEARNER = {"logit_reg": 1e-2}
-"""Where the high level's DDPGConfig differs from the defaults the primitive learners use
-[ours]. The logit penalty (MADDPG reference code: 1e-3) ten times stronger keeps the macro
-softmax exploratory: every h-MADDPG run starts on a plateau near 50% wins where the greedy
-high level flies Cruise and Chase and never Escape, and with 1e-3 some seeds never leave it
-within 1M env steps. Chosen on training seeds 10-13 (never the reported 0-4) from their
-training win rate; the runs are results/studies/tuning_logit_reg.csv (docs/deviations.md)."""
-
-
-@strict_init
-@dataclass(frozen=True)
-class HierarchyConfig(Config):
-    """The hierarchy's own settings (the high level's hyperparameters are a DDPGConfig)."""
-
-    skills: str | None = None
-    """Path of the pretrained `skills.pt`; None flies the scripted low level instead [ours, for
-    sanity checks and the references]."""
-    interval: int = bounded(5, ge=1, le=10_000)
-    """Primitive steps per macro decision, n (paper: 5)."""
-    fire_interrupt: bool = True
-    """A macro yields to Fire wherever Fire is available [ours]; False is the literal reading
-    (a macro cannot fire before the next decision)."""
-    smdp_discount: bool = False
-    """Discount within and across intervals by the steps taken (module docstring) [ours, off]."""
-    reward: str = bounded("agent", choices=REWARD_MODES)
-    """"agent": each UAV's own extrinsic reward (paper); "team": every UAV gets the team's mean
-    [ours, an option: DESIGN.md's prototype collapsed to all-escape draws with per-agent reward]."""
-    obstacle_guard: bool = bounded(False, omit_default=True)
-    """The scripted low level's obstacle swerve overrides the skills' action wherever it applies
-    and the macro's subset allows the turn (`pipeline.hierarchy.with_obstacle_guard`) [ours, an
-    option, off: the pretrained skills fly about one h-MADDPG UAV in ten into an obstacle per
-    episode]. Left out of the config dict when off, so the cache keys of runs made before it
-    existed still hold."""
 
 
 class HMADDPG(MADDPG):

@@ -25,7 +25,7 @@ import pandas as pd
 import torch
 
 from pipeline.agents import make_learner
-from pipeline.agents.base import DDPGConfig
+from pipeline.agents.base import DDPGConfig, DDPGLearner
 from pipeline.agents.buffer import ReplayBuffer
 from pipeline.analysis.throughput import training_throughput
 from pipeline.core.device import PRECISIONS, available_cores, cuda_available, this_machine
@@ -198,6 +198,28 @@ def run_training(seconds: float) -> pd.DataFrame:
     ]
 
 
+MODERN_RUNS = [(algo, n) for n in (3, 10) for algo in ("ippo", "mappo", "hmappo", "hmaddpg")]
+"""(learner, n per team) of the modern baseline's rows (issue 36): the PPO family beside
+h-MADDPG, the high levels over the scripted low level, one thread each."""
+LONG_RUN_HOURS = 2.0
+"""The second budget of issue 36: the longest at which one 10v10 run takes at most this long
+on one core."""
+
+
+def run_modern(seconds: float) -> pd.DataFrame:
+    """`training_throughput` of each of MODERN_RUNS, with one 1M-step run's projected hours."""
+    table = pd.DataFrame([training_throughput(algo, n, seconds=seconds) for algo, n in MODERN_RUNS])
+    table["hours_per_1m"] = 1e6 / table.env_steps_per_s / 3600
+    return table[["algo", "scale", "env_steps_per_s", "env_steps_per_cpu_s", "update_share", "hours_per_1m"]]
+
+
+def long_budget(table: pd.DataFrame, hours: float = LONG_RUN_HOURS) -> int:
+    """The second budget: whole millions of env steps the slowest learner of `table` takes
+    at 10v10 in `hours` on one core, by its CPU-time rate (less sensitive to other load)."""
+    slowest = table[table.scale == 10].env_steps_per_cpu_s.min()
+    return int(hours * 3600 * slowest // 1_000_000) * 1_000_000
+
+
 # ---- devices: the learner's update, and training on a GPU beside the CPU -------------------
 
 UPDATE_ALGO = "maddpg"
@@ -231,6 +253,7 @@ def update_stepper(
     from a buffer of 64 arenas x 24 steps of the learner's own play."""
     env = SwarmConfig(n_per_team=scale)
     learner = make_learner(algo, DDPGConfig(device=device, precision=precision), env, seed=0)
+    assert isinstance(learner, DDPGLearner)  # the replayed batch below is the DDPG family's
     sim = SwarmBatch(env, num_envs=64, seed=0)
     view = sim.reset()
     state = "store" if learner.uses_state else "none"

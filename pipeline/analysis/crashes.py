@@ -24,19 +24,21 @@ kept (the paper profile is published a part at a time: README, "Reproduce the pa
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from pipeline.analysis.finals import finished_runs
-from pipeline.analysis.replay import check_replay, load_final
+from pipeline.analysis.replay import check_replay, load_final, published_key, published_run
 from pipeline.env import SwarmConfig
 from pipeline.env.rollout import play
 from pipeline.hierarchy import REFERENCES, scripted_low_level
 from pipeline.hierarchy.skills import load_skills
 from pipeline.report.stats import t_interval
 from pipeline.training.evaluate import macro_evaluation_batch
+from pipeline.zoo.policy import catalog
 
 
 def replay(run_dir: Path) -> dict:
@@ -50,7 +52,7 @@ def replay(run_dir: Path) -> dict:
         run.final["env_steps"],
         run.cfg.eval_episodes,
         stats,
-        run_dir,
+        run_dir.name,
     )
 
 
@@ -71,11 +73,11 @@ def replay_reference(run_dir: Path) -> list[dict]:
         )
         stats = play(sim, lambda v: REFERENCES[name](env, v.swarm, v.macro_mask), low_level=low)
         check_replay(run_dir, recorded, stats, pd.read_parquet(run_dir / recorded).iloc[0])
-        rows.append(_row(label, env.n_per_team, spec["seed"], 0, episodes, stats, run_dir))
+        rows.append(_row(label, env.n_per_team, spec["seed"], 0, episodes, stats, run_dir.name))
     return rows
 
 
-def _row(algorithm: str, n: int, seed: int, env_steps: int, episodes: int, stats: dict, run_dir: Path) -> dict:
+def _row(algorithm: str, n: int, seed: int, env_steps: int, episodes: int, stats: dict, run_key: str) -> dict:
     return {
         "algorithm": algorithm,
         "scale": n,
@@ -87,13 +89,15 @@ def _row(algorithm: str, n: int, seed: int, env_steps: int, episodes: int, stats
         "red_crashed": stats["red_crashed"],
         "blue_lost": stats["kills"],
         "blue_crashed": stats["blue_crashed"],
-        "run_key": run_dir.name,
+        "run_key": run_key,
     }
 
 
-def crash_table(results: Path, keys) -> pd.DataFrame:
+def crash_table(results: Path, keys, each: Callable[[list[Path]], Iterable[Path]] = iter) -> pd.DataFrame:
+    """A row per finished run of `keys` it applies to; `each` hands out the runs (a progress
+    bar's wrapper)."""
     rows = []
-    for run_dir in finished_runs(results, keys):
+    for run_dir in each(finished_runs(results, keys)):
         spec = json.loads((run_dir / "spec.json").read_text())
         if not spec["config"]["env"]["obstacles"]:
             continue
@@ -101,6 +105,22 @@ def crash_table(results: Path, keys) -> pd.DataFrame:
             rows += replay_reference(run_dir)
         else:
             rows.append(replay(run_dir))
+    return _table(rows)
+
+
+def published_crash_table(profile: str, each: Callable[[list], Iterable] = iter) -> pd.DataFrame:
+    """`crash_table` from the published policies of `profile` with obstacles (`pipeline.zoo.catalog`):
+    what a clone without the cache can measure. Each replay is checked against the final win rate
+    the policy's source records; the macro references are not published, so they have no rows."""
+    rows = []
+    for entry in each([e for e in catalog(profile) if e.obstacles]):
+        run = published_run(entry)
+        steps, episodes = run.final["env_steps"], run.cfg.eval_episodes
+        rows.append(_row(entry.label, entry.scale, entry.seed, steps, episodes, run.play(), published_key(entry)))
+    return _table(rows)
+
+
+def _table(rows: list[dict]) -> pd.DataFrame:
     if not rows:
         return pd.DataFrame()
     return pd.DataFrame(rows).sort_values(["scale", "algorithm", "seed"], kind="stable", ignore_index=True)

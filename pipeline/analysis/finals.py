@@ -32,6 +32,14 @@ It lists the runs that differ and exits 1 if any do; runs the tables do not hold
 published runs not rerun yet) are counted, not errors. This is how a rerun of the profile is
 checked before `--tables` replaces what was published. The command's options are in
 `pipeline.cli.finals`.
+
+Bit for bit holds only on one kind of CPU (docs/pipeline.md). Where runs differ, `--check` also
+gives a verdict per cell (KEYS: algorithm, scale, obstacles, variant, env_steps), `verdicts`:
+the final rates of the cell's rerun seeds against those of its published seeds, by the
+equivalence test of `pipeline.report.stats.equivalence` (TOST over seeds, margin and level
+printed, with its power at the seed counts in hand): "agrees within 0.10", "differs" or "too
+few seeds to tell". It says whether the replication holds on this host (each run's spec.json
+names it); `--merge` still takes only runs identical bit for bit.
 """
 
 from __future__ import annotations
@@ -44,6 +52,7 @@ import pandas as pd
 
 from pipeline.engine import build_plan, load_stages
 from pipeline.engine.profiles import get_profile, parse_overrides
+from pipeline.report import stats
 from pipeline.report.io import write_parquet
 from pipeline.report.table import (
     METRICS,
@@ -107,11 +116,125 @@ def final_rates(runs: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
     rates, with a learner run's budget among the keys)."""
     learners = pd.DataFrame(columns=KEYS + RATE_COLUMNS)
     if not runs.empty:
-        budget = runs.groupby(["run_key"])["env_steps"].transform("max")
-        learners = learner_rates(runs.assign(budget=budget), KEYS[:-1] + ["budget"])
+        learners = learner_rates(_budgeted(runs), KEYS[:-1] + ["budget"])
     references = reference_rates(refs, KEYS[:3]).assign(variant="reference", env_steps=0)
     rows = learners.rename(columns={"budget": "env_steps"}).to_dict("records") + references.to_dict("records")
     return pd.DataFrame(rows, columns=KEYS + RATE_COLUMNS)
+
+
+def _budgeted(runs: pd.DataFrame) -> pd.DataFrame:
+    """The learner rows with their run's budget (its last evaluation's env steps), a key of
+    the finals: runs of different budgets are not mixed."""
+    return runs.assign(budget=runs.groupby(["run_key"])["env_steps"].transform("max"))
+
+
+def seed_scores(runs: pd.DataFrame, refs: pd.DataFrame) -> pd.DataFrame:
+    """KEYS + seed, run_key, score: one row per run, its final rate (`final_rates`' rule); a
+    run a table holds once per stage that declares it counts once per cell."""
+    columns = KEYS + ["seed", "run_key", "score"]
+    learners = pd.DataFrame(columns=columns)
+    if not runs.empty:
+        runs = runs.drop_duplicates(["run_key", "variant", "env_steps"])
+        scores = stats.final_scores(_budgeted(runs), KEYS[:-1] + ["budget", "run_key"])
+        learners = scores.rename(columns={"budget": "env_steps"})
+    references = (
+        refs.drop_duplicates("run_key").rename(columns={"win_rate": "score"}).assign(variant="reference", env_steps=0)
+    )
+    return pd.concat([learners[columns], references[columns]], ignore_index=True)
+
+
+VERDICTS = {"agrees": "agrees within {margin:.2f}", "differs": "differs", "too few seeds": "too few seeds to tell"}
+VERDICT_COLUMNS = KEYS + [
+    "rerun_seeds",
+    "published_seeds",
+    "rerun_mean",
+    "published_mean",
+    "difference",
+    "ci_low",
+    "ci_high",
+    "p_equivalent",
+    "p_different",
+    "power",
+    "verdict",
+]
+
+
+def verdicts(
+    runs: pd.DataFrame,
+    refs: pd.DataFrame,
+    published: Path,
+    report: pd.DataFrame,
+    margin: float = stats.EQUIVALENCE_MARGIN,
+    alpha: float = stats.EQUIVALENCE_ALPHA,
+) -> pd.DataFrame:
+    """One row per cell (KEYS) holding a run of `runs`/`refs` (the finished runs, collected)
+    that `report` (`compare_tables`') finds different: its rerun seeds' final rates against
+    its published seeds' by `stats.equivalence`, the verdict in words (module docstring)."""
+    mine = seed_scores(runs, refs)
+    published_refs = load_references(published)
+    theirs = seed_scores(load_runs(published), empty_references() if published_refs is None else published_refs)
+    differ = set(report.loc[report["status"] == "differs", "run_key"])
+    published_by_cell = {cell: part["score"].to_numpy() for cell, part in theirs.groupby(KEYS, sort=False)}
+    rows = []
+    for cell, part in mine.groupby(KEYS, sort=True):
+        if not differ & set(part["run_key"]):
+            continue
+        rerun, before = part["score"].to_numpy(), published_by_cell.get(cell, [])
+        e = stats.equivalence(rerun, before, margin, alpha)
+        rows.append(
+            {
+                **dict(zip(KEYS, cell)),
+                "rerun_seeds": e.n_a,
+                "published_seeds": e.n_b,
+                "rerun_mean": float(rerun.mean()),
+                "published_mean": float(before.mean()) if len(before) else float("nan"),
+                "difference": e.difference,
+                "ci_low": e.low,
+                "ci_high": e.high,
+                "p_equivalent": e.p_equivalent,
+                "p_different": e.p_different,
+                "power": e.power,
+                "verdict": VERDICTS[e.verdict].format(margin=margin),
+            }
+        )
+    return pd.DataFrame(rows, columns=VERDICT_COLUMNS)
+
+
+def verdict_summary(table: pd.DataFrame, margin: float, alpha: float) -> str:
+    """The verdicts as `finals --check` prints them, with the test's margin and level."""
+    if table.empty:
+        return ""
+    level = f"{1 - 2 * alpha:.0%}"
+    lines = [
+        f"equivalence where runs differ: per cell, the rerun seeds' final win rates against the published "
+        f"seeds' (two one-sided Welch t tests over seeds, TOST: margin {margin:.2f}, alpha {alpha:.2f}; "
+        f"the difference with its {level} interval; power at a true difference of 0)"
+    ]
+    for r in table.itertuples():
+        where = f"{r.algorithm} {r.scale}v{r.scale}{' obstacles' if r.obstacles else ''} {r.variant}"
+        budget = f" {r.env_steps:,} env steps" if r.env_steps else ""
+        interval = "" if pd.isna(r.ci_low) else f" [{r.ci_low:+.3f}, {r.ci_high:+.3f}]"
+        test = "" if pd.isna(r.p_equivalent) else f", TOST p {r.p_equivalent:.3f}, Welch p {r.p_different:.3f}"
+        published = "" if pd.isna(r.published_mean) else f" {r.published_mean:.3f}"
+        difference = "" if pd.isna(r.difference) else f", difference {r.difference:+.3f}{interval}"
+        lines.append(
+            f"  {where}{budget}: rerun {_seeds(r.rerun_seeds)} {r.rerun_mean:.3f}, published "
+            f"{_seeds(r.published_seeds)}{published}{difference}{test}, power {r.power:.2f}: {r.verdict}"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def _seeds(n: int) -> str:
+    return f"{n} seed" + ("" if n == 1 else "s")
+
+
+def hosts(run_dirs: Iterable[Path]) -> str:
+    """The hosts the runs were prepared on (their spec.json), with how many runs each."""
+    counts: dict[str, int] = {}
+    for rdir in run_dirs:
+        name = json.loads((rdir / "spec.json").read_text()).get("host") or "not recorded"
+        counts[name] = counts.get(name, 0) + 1
+    return "; ".join(f"{name} ({n} runs)" for name, n in sorted(counts.items()))
 
 
 def check_against(results: Path, published: Path, keys: Iterable[str] | None = None) -> pd.DataFrame:

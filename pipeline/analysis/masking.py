@@ -26,6 +26,7 @@ The command's options are in `pipeline.cli.masking`.
 from __future__ import annotations
 
 import json
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -33,12 +34,13 @@ import pandas as pd
 import torch
 
 from pipeline.analysis.finals import finished_runs
-from pipeline.analysis.replay import FinalRun, load_final
+from pipeline.analysis.replay import FinalRun, load_final, published_key, published_run
 from pipeline.core.device import to_device, to_host
 from pipeline.env.rollout import Decision
 from pipeline.hierarchy import MACRO_NAMES, NUM_MACROS
 from pipeline.report.stats import t_interval
 from pipeline.report.table import labels_from_spec
+from pipeline.zoo.policy import catalog
 
 VARIANTS = ("default", "no_action_mask", "no_death_mask", "concat_obs")
 
@@ -80,26 +82,48 @@ def unmasked_argmax(run: FinalRun, view) -> np.ndarray:
     return raw.argmax(-1)
 
 
-def masking_table(results: Path, keys) -> pd.DataFrame:
+def masking_table(results: Path, keys, each: Callable[[list[Path]], Iterable[Path]] = iter) -> pd.DataFrame:
+    """A row per finished run of `keys` it applies to; `each` hands out the runs (a progress
+    bar's wrapper)."""
     rows = []
-    for run_dir in finished_runs(results, keys):
+    for run_dir in each(finished_runs(results, keys)):
         spec = json.loads((run_dir / "spec.json").read_text())
         labels = labels_from_spec(spec)
         if labels.algorithm != "hmaddpg" or labels.obstacles or labels.variant not in VARIANTS:
             continue
-        run = load_final(run_dir)
-        rows.append(
-            {
-                "stage": labels.stage,
-                "variant": labels.variant,
-                "scale": labels.scale,
-                "seed": labels.seed,
-                "env_steps": run.final["env_steps"],
-                "episodes": run.cfg.eval_episodes,
-                **measure(run),
-                "run_key": run_dir.name,
-            }
-        )
+        rows.append(_row(labels.stage, labels.variant, labels.scale, labels.seed, load_final(run_dir), run_dir.name))
+    return _table(rows)
+
+
+def published_masking_table(profile: str, each: Callable[[list], Iterable] = iter) -> pd.DataFrame:
+    """`masking_table` from the published h-MADDPG policies of `profile` without obstacles
+    (`pipeline.zoo.catalog`): what a clone without the cache can measure. Each replay is
+    checked against the final win rate the policy's source records."""
+    rows = []
+    for entry in each([e for e in catalog(profile) if e.algo == "hmaddpg" and not e.obstacles]):
+        variant = entry.label.removeprefix("hmaddpg").removeprefix("_") or "default"
+        if variant in VARIANTS:
+            run = published_run(entry)
+            rows.append(
+                _row(entry.source.get("stage", ""), variant, entry.scale, entry.seed, run, published_key(entry))
+            )
+    return _table(rows)
+
+
+def _row(stage: str, variant: str, scale: int, seed: int, run: FinalRun, run_key: str) -> dict:
+    return {
+        "stage": stage,
+        "variant": variant,
+        "scale": scale,
+        "seed": seed,
+        "env_steps": run.final["env_steps"],
+        "episodes": run.cfg.eval_episodes,
+        **measure(run),
+        "run_key": run_key,
+    }
+
+
+def _table(rows: list[dict]) -> pd.DataFrame:
     if not rows:
         return pd.DataFrame()
     return pd.DataFrame(rows).sort_values(["scale", "variant", "seed"], kind="stable", ignore_index=True)

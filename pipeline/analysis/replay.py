@@ -25,6 +25,7 @@ from pipeline.agents import make_learner
 from pipeline.core import checkpoint as ckpt
 from pipeline.training.collectors import MacroCollector, collector_for
 from pipeline.training.config import TrainConfig
+from pipeline.zoo.policy import Entry, load_policy
 
 
 @dataclass
@@ -61,18 +62,33 @@ def load_final(run_dir: Path) -> FinalRun:
     cfg = TrainConfig.from_dict(json.loads((run_dir / "config.json").read_text()))
     final = ckpt.load(run_dir / "final.pt")
     options = collector_for(cfg.algo).learner_options(cfg)
-    learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **options)
+    learner = make_learner(cfg.algo, cfg.learner_config, cfg.env, cfg.seed, **options)
     learner.load_state_dict(final["learner"])
     return FinalRun(run_dir, cfg, learner, final)
 
 
 def check_replay(run_dir: Path, recorded: str, stats: dict, want) -> None:
-    """Raise unless the replay's win rate and red losses are those of the recorded evaluation."""
-    if stats["win_rate"] != want["win_rate"] or stats["losses"] != want["losses"]:
+    """Raise unless the replay's win rate and red losses are those of the recorded evaluation
+    (the win rate alone where that is all it records: a published policy's source)."""
+    if stats["win_rate"] != want["win_rate"] or ("losses" in want and stats["losses"] != want["losses"]):
+        losses = f" and {want['losses']}" if "losses" in want else ""
         raise ValueError(
             f"{run_dir}: the replay gives win rate {stats['win_rate']} and {stats['losses']} red "
-            f"losses, {recorded}'s last evaluation {want['win_rate']} and {want['losses']}"
+            f"losses, {recorded}'s last evaluation {want['win_rate']}{losses}"
         )
+
+
+def published_key(entry: Entry) -> str:
+    """A published policy's run key (its source's; a hand export has none: its hash's start)."""
+    return str(entry.source.get("run_key") or entry.sha256[:16])
+
+
+def published_run(entry: Entry) -> FinalRun:
+    """A published policy as the run it was exported from: its config, its actor, and as the
+    last evaluation the final one its source records (win, draw and loss rates)."""
+    policy = load_policy(entry.path)
+    final = {"env_steps": int(entry.source["env_steps"]), "table": [dict(entry.source["final"])]}
+    return FinalRun(entry.path.parent, policy.config, policy.learner, final)
 
 
 def merge_published(published: Path, df: pd.DataFrame, by: tuple[str, ...]) -> pd.DataFrame:

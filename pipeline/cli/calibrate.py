@@ -12,13 +12,10 @@ import csv
 import os
 from pathlib import Path
 
-import pandas as pd
-
 from pipeline.core.errors import UserError
-from pipeline.env.calibrate import calibration_table
+from pipeline.core.progress import progress
 from pipeline.env.config import SwarmConfig
 from pipeline.env.rng import CALIBRATION_SEED
-from pipeline.hierarchy.calibrate import settings_table
 
 OBSTACLES = {"off": (False,), "on": (True,), "both": (False, True)}
 
@@ -30,7 +27,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="the macro references over the scripted low level, per setting (interval, fire interrupt)",
     )
     p.add_argument("--episodes", type=int, default=1000, help="episodes per row")
-    p.add_argument("--scales", type=int, nargs="+", default=[3, 5, 10])
+    p.add_argument(
+        "--scales", type=int, nargs="+", default=[3, 5, 10], help="UAVs per team, a row each (default 3 5 10)"
+    )
     p.add_argument("--obstacles", choices=list(OBSTACLES), default=None, help="default: both; with --macro, off")
     p.add_argument(
         "--seed",
@@ -42,6 +41,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # pandas and the hierarchy load here, not when the parser is built: --help answers at once
+    import pandas as pd
+
+    from pipeline.env.calibrate import calibration_table
+    from pipeline.hierarchy.calibrate import settings_table
+
     check_arguments(args)
     obst = OBSTACLES[args.obstacles or ("off" if args.macro else "both")]
     if args.macro:
@@ -53,7 +58,10 @@ def run(args: argparse.Namespace) -> int:
         if args.out:
             _write(args.out, lambda out: _write_rows(out, rows))
         return 0
-    table = pd.DataFrame(calibration_table(args.episodes, tuple(args.scales), obst, seed=args.seed))
+    rows = calibration_table(
+        args.episodes, tuple(args.scales), obst, seed=args.seed, each=lambda cases: progress(cases, "calibrate", "row")
+    )
+    table = pd.DataFrame(rows)
     print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     if args.out:
         _write(args.out, lambda out: table.to_csv(out, index=False, float_format="%.4f"))

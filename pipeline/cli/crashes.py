@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import argparse
 
-from pipeline.analysis.crashes import crash_table, to_markdown
 from pipeline.cli.tables import add_replay_arguments, publish_table
 
 
@@ -14,6 +13,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # the replays (torch) load here, not when the parser is built: --help answers at once
+    from pipeline.analysis.crashes import published_crash_table, crash_table, to_markdown
+
     return publish_table(
         args,
         "crashes",
@@ -21,4 +23,5 @@ def run(args: argparse.Namespace) -> int:
         to_markdown,
         by=("scale", "algorithm", "seed"),
         empty="no finished learner run with obstacles in this profile's graph",
+        from_published=published_crash_table,
     )

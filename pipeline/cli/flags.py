@@ -31,7 +31,8 @@ class Flag:
     name: str | None = None
     """Default: the field's name, `--no-` before it for a switch on by default."""
     help: str | None = None
-    """Default: the first sentence of the field's docstring."""
+    """Default: the first sentence of the field's docstring (a switch's, for `--no-x`, after
+    "switch off what is on by default:"); give one that says what `--no-x` does."""
     choices: tuple | None = None
     """Default: the field's declared choices."""
     required: bool = False
@@ -95,7 +96,8 @@ def add_flags(parser: Any, root: Any, flags: tuple[Flag, ...]) -> None:
         kwargs: dict[str, Any] = {"dest": _DEST + flag.path, "default": None, "required": flag.required}
         if kind is bool:
             kwargs.update(action="store_const", const=not default)
-            text = f"{'turn off' if default else 'turn on'}: {text[:1].lower()}{text[1:]}"
+            if default and flag.help is None:  # the docstring says what the flag switches off
+                text = f"switch off what is on by default: {text[:1].lower()}{text[1:]}"
         else:
             bounds = f.metadata.get("bounds")
             choices = flag.choices or (bounds.choices if bounds is not None else None)

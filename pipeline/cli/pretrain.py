@@ -14,20 +14,22 @@ from __future__ import annotations
 
 import argparse
 
-import pandas as pd
-
 from pipeline.cli.flags import Flag, add_flags, add_set, changes
 from pipeline.core.errors import UserError
 from pipeline.core.fields import apply_overrides
-from pipeline.training.pretrain import PretrainConfig, pretrain
+from pipeline.training.config import PretrainConfig
 
 DEFAULTS = PretrainConfig()
 FLAGS = (
     Flag("steps"),
     Flag("seed"),
     Flag("env.n_per_team", "--scale", "UAVs per team of the training arenas"),
-    Flag("env.obstacles"),
-    Flag("env.enemy", "--opponents", "blue team of the training arenas: a registered name or mix:NAME+NAME*W"),
+    Flag("env.obstacles", help="pretrain in arenas without the obstacle discs"),
+    Flag(
+        "env.enemy",
+        "--opponents",
+        "blue team of the training arenas: a registered name, mix:NAME+NAME*W or a policy (as play --enemy takes it)",
+    ),
     Flag("num_envs"),
     Flag("interval"),
     Flag("threads"),
@@ -53,6 +55,10 @@ def config_from(args: argparse.Namespace) -> PretrainConfig:
     if args.quality_episodes < 0:
         raise UserError(f"--quality-episodes must be >= 0 (0 skips the report), got {args.quality_episodes}")
     values, labels = changes(args, DEFAULTS, FLAGS)
+    if "env.enemy" in values:  # the policy zoo (torch, pandas) only for a team named: other refusals come at once
+        from pipeline.cli.teams import opponents
+
+        opponents(values, labels)
     values = {"quality_episodes": max(args.quality_episodes, 1), **values}
     labels = {"quality_episodes": f"--quality-episodes {args.quality_episodes}", **labels}
     return apply_overrides(DEFAULTS, values, labels)
@@ -60,6 +66,11 @@ def config_from(args: argparse.Namespace) -> PretrainConfig:
 
 def run(args: argparse.Namespace) -> int:
     cfg = config_from(args)
+    # the skills' loop (torch) and its table (pandas) load once the config holds: a refused flag answers at once
+    import pandas as pd
+
+    from pipeline.training.pretrain import pretrain
+
     path, table = pretrain(cfg, args.out, progress=not args.no_progress, quality=args.quality_episodes > 0)
     print(f"skills: {path}")
     if table is not None:

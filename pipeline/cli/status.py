@@ -11,6 +11,11 @@ DONE marker" resumes in place; "corrupt: ..." and "stale: ..." are moved to
 It ends with the profile's wall time so far: the sum over the
 `reproduce` invocations logged in `<results>/logs/<profile>/` (`walltime.py`), and the
 run-seconds of the done runs. Nothing is written.
+
+Its first lines say what the folder publishes (tables, figures, policies) and, where the
+cache is absent (a fresh clone: the cache is not committed), what can be checked without it;
+the runs are listed one a line only with --verbose. Without --profile the folder's own profile
+is used (its profile.json), else paper.
 """
 
 from __future__ import annotations
@@ -18,16 +23,27 @@ from __future__ import annotations
 import argparse
 import sys
 
+from pathlib import Path
+
 from pipeline.cli.reproduce import add_common_arguments, resolve_common
 from pipeline.core.errors import UserError
 from pipeline.engine import graph
+from pipeline.engine.profiles import PAPER, folder_profile
 from pipeline.engine.progress import clock
 from pipeline.engine.walltime import invocations, log_dir
+
+CHECKS = (
+    "without it: `python -m pipeline figures` regenerates every figure and table from the published "
+    "runs.parquet; `play`, `record` and `--enemy` fly the published policies and `masking` measures "
+    "them (docs/usage.md)"
+)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     add_common_arguments(p)
-    p.add_argument("--summary", action="store_true", help="counts per stage only, no run list")
+    profile = next(a for a in p._actions if a.dest == "profile")
+    profile.default, profile.help = None, "budgets (default: the --results folder's own profile, else paper)"
+    p.add_argument("--verbose", action="store_true", help="every run, one a line, with its reason where partial")
     p.add_argument("--fast", action="store_true", help="check output sizes, not checksums")
 
 
@@ -38,7 +54,10 @@ def _steps(state) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-
+    if args.results is not None and not args.results.exists():
+        raise UserError(f"--results {args.results}: no such folder")
+    if args.profile is None:
+        args.profile = (folder_profile(args.results) if args.results is not None else None) or PAPER
     stages, profile = resolve_common(args)
     try:
         plan = graph.build_plan(stages, profile, args.stages, args.runs)
@@ -52,15 +71,19 @@ def run(args: argparse.Namespace) -> int:
         return ", ".join(f"{n} {s}" for s, n in tally.items())
 
     out.write(f"status (profile {profile.name}, {args.results}/cache): {len(plan.runs)} runs: {counts(plan.runs)}\n")
+    out.write(_published(Path(args.results)))
     width = max((len(plan.runs[k].name) for keys in plan.declared.values() for k in keys), default=0)
     for stage_name, keys in plan.declared.items():
         out.write(f"\n{stage_name}: {len(keys)} runs: {counts(keys)}\n")
-        if args.summary:
+        if not args.verbose:
             continue
         for key in keys:
             st = states[key]
             detail = "  ".join(x for x in (_steps(st), st.reason) if x)
             out.write(f"  {st.state:<8} {plan.runs[key].name:<{width}}  {key}  {detail}".rstrip() + "\n")
+    partial = sum(states[k].state == "partial" for k in plan.runs)
+    if partial and not args.verbose:
+        out.write(f"\n{partial} partial run(s): --verbose lists every run, and why each partial one is\n")
     rebuild = sum(states[k].rebuild for k in plan.runs)
     if rebuild:
         out.write(
@@ -79,6 +102,26 @@ def _time_summary(plan, states, results) -> str:
     wall = sum(inv.seconds for inv in logged)
     return (
         f"time: {clock(wall)} of wall time in {len(logged)} reproduce invocation(s) logged in "
-        f"{log_dir(results, plan.profile.name)}/; {clock(run_seconds)} of run time in the "
-        f"{len(done)} done runs"
+        f"{log_dir(results, plan.profile.name)}/ (every reproduction of this folder, here or where "
+        f"it was made); {clock(run_seconds)} of run time in the {len(done)} done runs of its cache"
     )
+
+
+def _published(results: Path) -> str:
+    """What the folder publishes, and, without its cache, that the cache is not committed and
+    what can be checked without it; empty for a folder that publishes nothing."""
+    from pipeline.zoo.policy import POLICY_FILE  # torch: here, not when the parser is built
+
+    counts = {
+        "tables": len(list((results / "tables").glob("*"))),
+        "figures": len(list((results / "figures").glob("*"))),
+        "policies": len(list((results / "policies").rglob(POLICY_FILE))),
+    }
+    if not any(counts.values()):
+        return ""
+    lines = [f"published in {results}/: " + ", ".join(f"{n} {what} ({results}/{what}/)" for what, n in counts.items())]
+    if not (results / "cache").is_dir():
+        lines.append(
+            f"{results}/cache/ does not exist: the runs themselves are not committed (a fresh clone); {CHECKS}"
+        )
+    return "".join(line + "\n" for line in lines)

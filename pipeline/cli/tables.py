@@ -5,15 +5,16 @@ tables the write to results/tables/<name>.csv and .md."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Callable
 
-from pipeline.analysis.finals import profile_keys
-from pipeline.analysis.replay import merge_published
-from pipeline.core import checkpoint as ckpt
 from pipeline.cli.flags import add_set
 from pipeline.core.errors import UserError
-from pipeline.report.io import write_bytes
+from pipeline.core.progress import progress
+
+# The analyses (pandas, torch) load in the functions a command's run calls, not when its
+# parser is built: --help answers at once.
 
 
 def add_graph_arguments(p: argparse.ArgumentParser) -> None:
@@ -25,11 +26,16 @@ def add_graph_arguments(p: argparse.ArgumentParser) -> None:
 
 def graph_of(args: argparse.Namespace) -> tuple[Path, list[str]]:
     """(results folder, run keys of the graph) from `add_graph_arguments`' options."""
+    from pipeline.analysis.finals import profile_keys
+
     results = Path(args.results)
     if results.exists() and not results.is_dir():
         raise UserError(f"--results {results}: is a file, not a results directory")
     if not (results / "cache").is_dir():
-        raise UserError(f"{results / 'cache'} does not exist: nothing has run yet")
+        raise UserError(
+            f"{results / 'cache'} does not exist: nothing has run into {results} here (the cache is not "
+            f"committed; the published tables are in {results / 'tables'}/, and `status` says what else is)"
+        )
     try:
         return results, profile_keys(args.profile, args.overrides)
     except ValueError as err:
@@ -43,13 +49,29 @@ def add_replay_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def publish_table(
-    args: argparse.Namespace, name: str, table_of: Callable, to_markdown: Callable, by: tuple[str, ...], empty: str
+    args: argparse.Namespace,
+    name: str,
+    table_of: Callable,
+    to_markdown: Callable,
+    by: tuple[str, ...],
+    empty: str,
+    from_published: Callable | None = None,
 ) -> int:
-    """`table_of(results, keys)` over the graph of `add_replay_arguments`' options, (merged and)
-    written to results/tables/<name>.csv and <name>.md, and the markdown printed."""
+    """`table_of(results, keys, each)` over the graph of `add_replay_arguments`' options (`each`
+    puts a bar over the runs it replays), (merged and) written to results/tables/<name>.csv
+    and <name>.md, and the markdown printed. Without a cache (a fresh clone: it is not
+    committed), `from_published(profile, each)` measures the published policies instead, and
+    its table is printed, not written over the published one."""
+    from pipeline.analysis.replay import merge_published
+    from pipeline.core import checkpoint as ckpt
+    from pipeline.report.io import write_bytes
+
+    cache = Path(args.results) / "cache"
+    if from_published is not None and not cache.is_dir() and not Path(args.results).is_file():
+        return _print_published(args, name, from_published, to_markdown, cache)
     results, keys = graph_of(args)
     try:
-        df = table_of(results, keys)
+        df = table_of(results, keys, lambda runs: progress(runs, f"{name}: replaying"))
     except (ValueError, ckpt.CheckpointError) as err:
         raise UserError(str(err)) from None
     if df.empty:
@@ -62,5 +84,28 @@ def publish_table(
             raise UserError(str(err)) from None
     write_bytes(published, df.to_csv(index=False, float_format="%.4f").encode())
     write_bytes(published.with_suffix(".md"), to_markdown(df).encode())
+    print(to_markdown(df), end="")
+    return 0
+
+
+def _print_published(
+    args: argparse.Namespace, name: str, from_published: Callable, to_markdown: Callable, cache: Path
+) -> int:
+    from pipeline.core import checkpoint as ckpt
+
+    try:
+        df = from_published(args.profile, lambda entries: progress(entries, f"{name}: replaying", "policy"))
+    except (ValueError, ckpt.CheckpointError) as err:
+        raise UserError(str(err)) from None
+    if df.empty:
+        raise UserError(
+            f"{cache} does not exist (the cache is not committed), and no published policy of profile "
+            f"{args.profile} is one `{name}` measures; the published table is {Path(args.results) / 'tables'}/{name}.md"
+        )
+    print(
+        f"{cache} does not exist (the cache is not committed): measured from the {len(df)} published "
+        f"policies of profile {args.profile} instead; nothing written",
+        file=sys.stderr,
+    )
     print(to_markdown(df), end="")
     return 0

@@ -14,16 +14,15 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import sys
 from pathlib import Path
 
-from pipeline.agents import HIERARCHICAL
-from pipeline.agents.base import DDPGConfig
+from pipeline.agents.configs import HIERARCHICAL, ON_POLICY, DDPGConfig, PPOConfig
 from pipeline.cli.flags import Flag, add_flags, add_set, changes, given
 from pipeline.core.device import resolve_device
 from pipeline.core.errors import ConfigError, UserError
 from pipeline.core.fields import split_set
 from pipeline.training.config import LeagueConfig, TrainConfig, train_config
-from pipeline.training.train import train
 
 DEFAULTS = TrainConfig()
 FLAGS = (
@@ -42,12 +41,18 @@ FLAGS = (
         "env.enemy",
         "--opponents",
         "blue team: a registered name (default heuristic), mix:NAME+NAME*W (a population: each arena's "
-        "episode is flown by one member, drawn by weight) or policy:<sha256> (a published policy)",
+        "episode is flown by one member, drawn by weight) or a policy (as play --enemy takes it)",
     ),
-    Flag("learner.action_mask"),
-    Flag("learner.death_mask"),
+    Flag(
+        "learner.action_mask",
+        help="let the actors pick unavailable actions (no -inf mask on their logits, paper section 4.4)",
+    ),
+    Flag(
+        "learner.death_mask",
+        help="keep dead agents' critic inputs and actor loss (no death masking, paper section 4.4)",
+    ),
     Flag("learner.device"),
-    Flag("record"),
+    Flag("record", help="write no Rerun recordings (an evaluation episode, the curves) after the final evaluation"),
     Flag("keep_checkpoint"),
 )
 HIERARCHY_FLAGS = (
@@ -56,13 +61,17 @@ HIERARCHY_FLAGS = (
         help="pretrained skills.pt (`python -m pipeline pretrain`); without it the scripted low level flies the macros",
     ),
     Flag("hierarchy.interval"),
-    Flag("hierarchy.fire_interrupt"),
+    Flag(
+        "hierarchy.fire_interrupt",
+        help="a macro runs to the next decision without yielding to Fire (the literal reading)",
+    ),
     Flag("hierarchy.smdp_discount"),
     Flag("hierarchy.reward"),
     Flag("hierarchy.obstacle_guard"),
 )
 TOP = tuple(f.name for f in dataclasses.fields(TrainConfig))
 LEARNER = tuple(f.name for f in dataclasses.fields(DDPGConfig))
+PPO_FIELDS = tuple(f.name for f in dataclasses.fields(PPOConfig))
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -80,13 +89,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _learner_alias(key: str) -> str:
-    """A bare learner field of --set names it under `learner.`."""
-    return f"learner.{key}" if key not in TOP and key in LEARNER else key
+    """A bare learner field of --set names it under `learner.` (`ppo.` for --algo ippo, mappo,
+    hmappo: `config_from` moves it)."""
+    return f"learner.{key}" if key not in TOP and (key in LEARNER or key in PPO_FIELDS) else key
 
 
 def _check_bare_keys(items: list[str]) -> None:
     for key, text in split_set(items).items():
-        if "." not in key and key not in TOP + LEARNER:
+        if "." not in key and key not in TOP + LEARNER + PPO_FIELDS:
             raise ConfigError(
                 f"--set {key}={text}: unknown key {key!r}: not a TrainConfig field ({', '.join(TOP)}) "
                 f"nor a DDPGConfig one ({', '.join(LEARNER)}), which --set takes bare too; "
@@ -99,12 +109,18 @@ def config_from(args: argparse.Namespace) -> TrainConfig:
     its flag or --set item, raised before anything is written."""
     _check_bare_keys(args.set)
     values, labels = changes(args, DEFAULTS, FLAGS + HIERARCHY_FLAGS, alias=_learner_alias)
+    if "env.enemy" in values:  # the policy zoo (torch, pandas) only for a team named: other refusals come at once
+        from pipeline.cli.teams import opponents
+
+        opponents(values, labels)
     if args.league and not any(k.startswith("league.") for k in values):
         values["league.snapshot_every"] = LeagueConfig().snapshot_every  # the defaults switched on
         labels["league.snapshot_every"] = "--league"
     if "learner.device" in values:  # the config names the device its numbers come from, never auto
         values["learner.device"] = resolve_device(str(values["learner.device"]).strip(), labels["learner.device"])
     algo = values["algo"]
+    if algo in ON_POLICY:  # the masking and device flags set the PPO family's own fields
+        values, labels = _to_ppo(values), _to_ppo(labels)
     extra = given(args, DEFAULTS, HIERARCHY_FLAGS)
     if extra and algo not in HIERARCHICAL:
         raise UserError(f"{'/'.join(extra)} is for --algo {'/'.join(HIERARCHICAL)}, not {algo}")
@@ -116,8 +132,44 @@ def config_from(args: argparse.Namespace) -> TrainConfig:
     return train_config(algo, values, labels)
 
 
+def _to_ppo(d: dict) -> dict:
+    """`learner.KEY` as `ppo.KEY` where the PPO family has that field (its flags, bare --set keys)."""
+    return {f"ppo.{k[8:]}" if k.startswith("learner.") and k[8:] in PPO_FIELDS else k: v for k, v in d.items()}
+
+
+def budget_warning(cfg: TrainConfig) -> str | None:
+    """One line saying why a budget this small will show no learning, or None."""
+    if cfg.ppo is not None:
+        first = cfg.ppo.rollout * cfg.num_envs
+        if cfg.steps < first:
+            return (
+                f"warning: --steps {cfg.steps} ends before the first rollout is full ({cfg.ppo.rollout} steps x "
+                f"{cfg.num_envs} arenas, about {first} env steps; --set ppo.rollout=N): the run makes no update"
+            )
+    starts = cfg.learner.learning_starts if cfg.ppo is None else 0
+    if cfg.steps <= starts:
+        return (
+            f"warning: --steps {cfg.steps} ends before learning starts at {starts} env steps "
+            f"(--set learning_starts=N): the run makes no update"
+        )
+    if cfg.steps < cfg.eval_every:
+        return (
+            f"warning: --steps {cfg.steps} is under one --eval-every ({cfg.eval_every}): "
+            f"the curve has only its first and last evaluations"
+        )
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     cfg = config_from(args)
+    # the training loop (torch, pandas, rerun) loads once the config holds: --help and a refused flag answer at once
+    import pipeline.zoo  # noqa: F401 - registers the loader of policy:<sha256> teams (league.published, env.enemy)
+    from pipeline.training.train import check_run_folder, train
+
+    check_run_folder(cfg, args.out)  # a bad --out is the one line, before any warning
+    warning = budget_warning(cfg)
+    if warning is not None:
+        print(warning, file=sys.stderr)
     table = train(cfg, args.out, progress=not args.no_progress)
     last, n = table.iloc[-1], cfg.env.n_per_team
     print(

@@ -8,6 +8,10 @@ came from. On CUDA, `configure` turns on torch's deterministic algorithms and cu
 workspace (`CUBLAS_WORKSPACE_CONFIG`, read when cuBLAS starts, so it is set before CUDA
 initialises): the same config on the same GPU and software gives the same numbers. On CPU it
 does nothing: every CPU kernel used here is deterministic already.
+
+torch is imported by the functions that ask it something, not with this module: the configs'
+device fields (`DEVICES`, `PRECISIONS`, the choices of `train --device`) are read where torch
+is not loaded, as `train --help` reads them.
 """
 
 from __future__ import annotations
@@ -18,12 +22,14 @@ import shutil
 import subprocess
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ContextManager
+from typing import TYPE_CHECKING, ContextManager
 
 import numpy as np
-import torch
 
 from pipeline.core.errors import UserError
+
+if TYPE_CHECKING:
+    import torch
 
 DEVICES = ("cpu", "cuda", "auto")
 """The values of `DDPGConfig.device` (and of `--device`)."""
@@ -43,6 +49,8 @@ MPS_PIPE = Path(os.environ.get("CUDA_MPS_PIPE_DIRECTORY", "/tmp/nvidia-mps"))
 
 
 def cuda_available() -> bool:
+    import torch
+
     return torch.cuda.is_available()
 
 
@@ -55,6 +63,8 @@ def resolve_device(name: str, where: str | None = None) -> str:
     if name == "auto":
         return "cuda" if cuda_available() else "cpu"
     if name == "cuda" and not cuda_available():
+        import torch
+
         raise UserError(f"{where}: torch {torch.__version__} sees no CUDA device on this machine")
     return name
 
@@ -67,6 +77,8 @@ def configure(device: str, where: str | None = None) -> str:
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", CUBLAS_WORKSPACE)
     name = resolve_device(device, where)
     if name == "cuda":
+        import torch
+
         # on CPU this would only cost a 2 s import of torch._inductor: its kernels are deterministic
         torch.use_deterministic_algorithms(True)
         torch.backends.cudnn.benchmark = False
@@ -94,6 +106,8 @@ def to_host(x: torch.Tensor) -> np.ndarray:
 def autocast(device: torch.device, precision: str) -> ContextManager:
     """bfloat16 autocast of the matrix products on `device` for precision "bf16"; nothing for fp32."""
     if precision == "bf16":
+        import torch
+
         return torch.autocast(device.type, dtype=torch.bfloat16)
     return contextlib.nullcontext()
 
@@ -106,6 +120,8 @@ def replay_device(learner: torch.device, nbytes: int) -> str | None:
     no part of a run's key."""
     if learner.type != "cuda":
         return None
+    import torch
+
     jobs = max(1, int(os.environ.get(JOBS_ENV) or 1))
     free, _ = torch.cuda.mem_get_info(learner)
     share = int(free * GPU_SHARE) // jobs - RUN_GPU_BYTES
@@ -164,6 +180,8 @@ def _nvidia_smi() -> tuple[str, int] | None:
 
 
 def _torch_gpu() -> tuple[str, int]:
+    import torch
+
     free, _ = torch.cuda.mem_get_info(0)
     return torch.cuda.get_device_name(0), free
 

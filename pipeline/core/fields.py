@@ -28,6 +28,7 @@ and `apply_overrides` replaces fields of a config, parsing text by each field's 
 from __future__ import annotations
 
 import dataclasses
+import re
 import functools
 import json
 import math
@@ -378,7 +379,18 @@ def apply_overrides(config: Any, overrides: Mapping[str, Any], labels: Mapping[s
         blamed = [k for k in reversed(list(paths)) if _blames(str(err), paths[k])]
         if not blamed:
             raise
-        raise ConfigError(f"{label[blamed[0]]}: {err}") from None
+        raise ConfigError(f"{label[blamed[0]]}: {in_flag_words(label[blamed[0]], str(err))}") from None
+
+
+FIELD_MESSAGE = re.compile(r"(?P<field>\w+\.\w+) (?P<why>.+), got .+")
+
+
+def in_flag_words(label: str, message: str) -> str:
+    """A field's error as the user wrote it: after a flag (`--scale 0`), which names the
+    value, without the config's own name for the field and the value again (`must be in [1,
+    1000]`); after `--set key=value`, whose key is the field's, as it is."""
+    m = FIELD_MESSAGE.fullmatch(message)
+    return m["why"] if m and label.startswith("--") and not label.startswith("--set ") else message
 
 
 def _blames(message: str, names: list[str]) -> bool:

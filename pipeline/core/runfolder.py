@@ -70,14 +70,19 @@ def check_folder(out: Path, same_config: Callable[[dict], bool], run_fn: str) ->
     raise UserError(f"{out}: is not empty and is not a run folder (it holds {shown}); give --out a new or empty folder")
 
 
-@contextlib.contextmanager
-def claim(out: Path, same_config: Callable[[dict], bool], run_fn: str) -> Iterator[Path]:
-    """Check `out` (`check_folder`), create it, hold its lock, check again under the lock."""
+def prepare(out: Path, same_config: Callable[[dict], bool], run_fn: str) -> None:
+    """Check `out` (`check_folder`) and create it (a UserError naming it where it cannot be)."""
     check_folder(out, same_config, run_fn)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise UserError(f"{out}: cannot be created ({err.strerror or err})") from None
+
+
+@contextlib.contextmanager
+def claim(out: Path, same_config: Callable[[dict], bool], run_fn: str) -> Iterator[Path]:
+    """`prepare` `out`, hold its lock, check again under the lock."""
+    prepare(out, same_config, run_fn)
     with folder_lock(out):
         check_folder(out, same_config, run_fn)
         yield out

@@ -3,7 +3,8 @@
 A stage (stages/<name>.py) declares runs; the engine computes each run once, caches it under
 results/cache/<key>/, resumes it after a kill, and fans runs out over a local process pool
 or a Ray cluster. See spec.py (what a stage declares), cache.py (the run directory),
-profiles.py (budgets), graph.py (execution), executors.py (where runs execute).
+profiles.py (budgets), graph.py (execution), executors.py (where runs execute), remote.py
+(a remote cache shared between machines) and sync.py (a plan's runs pulled from one).
 
 Public names:
     RunSpec, Stage, StageContext     spec.py

@@ -272,11 +272,12 @@ def quarantine_root(results: str | os.PathLike) -> Path:
     return Path(results) / QUARANTINE_DIR
 
 
-def quarantine(results: str | os.PathLike, key: str) -> Path:
-    """Move results/cache/<key>/ whole to results/quarantine/<key>-<n>/ (n the first free
-    integer from 1) and return where it went. Nothing in it is changed or removed; nothing
-    that reads runs looks there. The caller holds the results lock (graph.ResultsLock)."""
-    src = run_dir(results, key)
+def quarantine(results: str | os.PathLike, key: str, src: Path | None = None) -> Path:
+    """Move results/cache/<key>/ (or `src`, a folder pulled for that key that failed its
+    check: remote.py) whole to results/quarantine/<key>-<n>/ (n the first free integer from
+    1) and return where it went. Nothing in it is changed or removed; nothing that reads runs
+    looks there. The caller holds the results lock (graph.ResultsLock)."""
+    src = run_dir(results, key) if src is None else src
     base = quarantine_root(results)
     base.mkdir(parents=True, exist_ok=True)
     n = 1

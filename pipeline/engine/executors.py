@@ -9,9 +9,15 @@
 
 `LocalExecutor(jobs)` is a process pool on this machine (spawned workers, one thread each).
 `RayExecutor(address)` sends the same `worker.execute` to a Ray cluster as one task per run;
-its workers must see the results directory at the same absolute path (a shared file system)
-and must be able to import `pipeline` and the stages' run functions.
-Neither changes what a run computes, so a stage never knows which one ran it.
+its workers must be able to import `pipeline` and the stages' run functions, and, without a
+remote, see the results directory at the same absolute path (a shared file system).
+`RemoteExecutor(inner, remote)` (what `make_executor(..., remote=...)` gives) adds a remote
+cache (remote.py): over a local pool it pushes each run once it is done; over Ray the
+workers need no shared disk: each runs in a node-local scratch folder, pulls the runs and
+policy files its run consumes (the driver pushes those it has first) and pushes the run, and
+the driver pulls each finished run, checked, before reporting it done, so no stage's after
+hook reads a run that is not in the driver's results.
+None changes what a run computes, so a stage never knows which one ran it.
 
 Neither leaves anything running after its driver (the process that made the executor) dies,
 `kill -9` included: a local pool's workers and its fork server watch the driver and exit
@@ -24,6 +30,7 @@ from __future__ import annotations
 
 import concurrent.futures as cf
 import contextlib
+import dataclasses
 import multiprocessing
 import multiprocessing.forkserver
 import os
@@ -37,6 +44,7 @@ from typing import Any, Protocol
 
 from pipeline.engine import worker
 from pipeline.engine.cache import LOG, run_dir
+from pipeline.engine.remote import Remote, RemoteError, named_hashes
 from pipeline.engine.worker import Job, RunResult
 
 
@@ -95,16 +103,8 @@ def _start_forkserver(link: worker.DriverLink) -> None:
     it, and with one thread for the math libraries it preloads (`FORKSERVER_PRELOAD`); the
     variables are this process's only while the fork server starts."""
     changes = {worker.DRIVER_ENV: f"{link.pid}:{link.start}", **dict.fromkeys(worker.THREAD_VARS, "1")}
-    old = {name: os.environ.get(name) for name in changes}
-    os.environ.update(changes)
-    try:
+    with worker.environ(changes):
         multiprocessing.forkserver.ensure_running()
-    finally:
-        for name, value in old.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
 
 
 def process_table() -> dict[int, tuple[int, int]]:
@@ -356,9 +356,105 @@ class RayExecutor:
             self._reaper = None
 
 
-def make_executor(name: str, jobs: int | None = None, address: str | None = None) -> Executor:
+class RemoteExecutor:
+    """`inner` with the remote cache `remote` (module docstring). `scratch` (a Ray cluster
+    without a shared disk: the default for Ray) runs each job in its worker's scratch folder,
+    `scratch_dir` where given (else the worker's default, `worker.scratch_folder`); otherwise
+    the workers write the driver's results folder and the driver pushes each finished run.
+    A run the remote holds done is pulled (checked) instead of sent. A run whose push or
+    pull fails is reported failed, with the reason."""
+
+    def __init__(self, inner: Executor, remote: Remote, scratch: bool = False, scratch_dir: str | None = None):
+        self.inner, self.remote, self.scratch, self.scratch_dir = inner, remote, scratch, scratch_dir
+        self.jobs = inner.jobs
+        self._jobs: dict[Any, Job] = {}
+        self._settled: dict[object, RunResult] = {}  # handles of jobs not sent: pulled, or refused
+        self._shared: set[str] = set()  # keys the remote holds as the driver's results do
+        self._policies_pushed = False
+
+    def submit(self, job: Job) -> Any:
+        pulled = self._pulled(job)
+        if pulled is not None:
+            handle = object()
+            self._settled[handle] = pulled
+            return handle
+        if self.scratch:
+            try:
+                self._share_inputs(job)
+            except Exception as err:  # noqa: BLE001 - the run fails, the others go on
+                handle = object()
+                self._settled[handle] = _crashed(job, RuntimeError(f"could not push what it consumes: {err}"))
+                return handle
+            job = dataclasses.replace(job, remote=self.remote.url, scratch=self.scratch_dir)
+        handle = self.inner.submit(job)
+        self._jobs[handle] = job
+        return handle
+
+    def _pulled(self, job: Job) -> RunResult | None:
+        """The run pulled, checked, if the remote holds it done: a stage planned in a later
+        round (`graph._replan`) has runs that `sync.pull_plan` could not see. None: run it."""
+        spec = job.spec
+        try:
+            if not self.remote.pull_run(spec.key(), job.results):
+                return None
+        except RemoteError as err:  # refused (quarantined) or unreadable: trained instead
+            print(f"{spec.label} ({spec.key()}): {err}; it will be trained", file=sys.stderr, flush=True)
+            return None
+        self._shared.add(spec.key())
+        return RunResult(spec.key(), spec.label, True, "", str(run_dir(job.results, spec.key()) / LOG), 0.0)
+
+    def _share_inputs(self, job: Job) -> None:
+        """Push the inputs of `job` and the driver's policy files, where the remote lacks them."""
+        for inp in job.spec.inputs.values():
+            key = inp.key()
+            if key not in self._shared:
+                self.remote.push_run(run_dir(job.results, key), key)
+                self._shared.add(key)
+        if not self._policies_pushed and named_hashes(job.spec.config):
+            from pipeline.zoo.policy import stores  # only a run that names policy files needs them
+
+            self.remote.push_policies([Path(job.results) / "policies", *stores()])
+            self._policies_pushed = True
+
+    def wait(self, handles: list[Any], timeout: float) -> list[tuple[Any, RunResult]]:
+        settled = [(h, self._settled.pop(h)) for h in handles if h in self._settled]
+        if settled:
+            return settled
+        out = []
+        for handle, res in self.inner.wait(handles, timeout):
+            job = self._jobs.pop(handle)
+            out.append((handle, self._settle(job, res) if res.ok else res))
+        return out
+
+    def _settle(self, job: Job, res: RunResult) -> RunResult:
+        """A finished run made the driver's: pulled (checked) from the remote, or pushed to it."""
+        key = job.spec.key()
+        rdir = run_dir(job.results, key)
+        try:
+            if self.scratch:
+                if not self.remote.pull_run(key, job.results):
+                    raise RemoteError(f"its worker reported it done, but {self.remote.shown} has no DONE of it")
+                res = dataclasses.replace(res, log=str(rdir / LOG))
+            else:
+                self.remote.push_run(rdir, key)
+        except Exception as err:  # noqa: BLE001 - the run fails, the others go on
+            where = "pull it from" if self.scratch else "push it to"
+            return dataclasses.replace(res, ok=False, error=f"could not {where} {self.remote.shown}: {err}")
+        self._shared.add(key)
+        return res
+
+    def close(self, cancel: bool = False) -> None:
+        self.inner.close(cancel)
+
+
+def make_executor(
+    name: str, jobs: int | None = None, address: str | None = None, remote: Remote | None = None
+) -> Executor:
+    """`name`'s executor; with a remote, a RemoteExecutor over it (Ray: scratch folders)."""
     if name == "local":
-        return LocalExecutor(jobs)
-    if name == "ray":
-        return RayExecutor(jobs, address=address)
-    raise ValueError(f"unknown executor {name!r} (known: local, ray)")
+        inner: Executor = LocalExecutor(jobs)
+    elif name == "ray":
+        inner = RayExecutor(jobs, address=address)
+    else:
+        raise ValueError(f"unknown executor {name!r} (known: local, ray)")
+    return inner if remote is None else RemoteExecutor(inner, remote, scratch=name == "ray")

@@ -12,6 +12,14 @@ to run), with at most `jobs` in flight; among the runs ready to start, the first
 that do not depend on it go on; the runs downstream of it are not started; the exit code is
 non-zero. `reproduce(...)` does all four.
 
+A stage that plans after another stage of the command (`Stage.plans_after`: cross-play reads
+the policy files the policies stage publishes) is left out of the first round; once the
+stages it plans after have finished (runs done, after hooks run), it is planned again from
+what they published and executed in a round of its own (Snakemake's checkpoints), so one
+uncut `reproduce` reaches the state a second leaves unchanged. A plan cut by `--runs` is
+executed as planned, in one round. An after hook that raises `NotPublished` (its stage left
+its published files as they were) is an error of an uncut `reproduce` and a note of a cut one.
+
 A run whose DONE fails its check (corrupt, or stale: an input it consumed was rebuilt with
 different content, cache.py) is moved whole to results/quarantine/<key>-<n>/ by the driver,
 under the results lock, before it is submitted, and runs again from nothing; the log says
@@ -23,6 +31,7 @@ digest, and moved aside and run again if it differs. `status` uses the same chec
 from __future__ import annotations
 
 import bisect
+import contextlib
 import fcntl
 import fnmatch
 import os
@@ -37,7 +46,7 @@ from pipeline.engine import cache, walltime
 from pipeline.engine.executors import Executor, make_executor
 from pipeline.engine.profiles import BUDGET_KEYS, Profile
 from pipeline.engine.progress import Progress
-from pipeline.engine.spec import RunSpec, Stage, StageContext, resolve
+from pipeline.engine.spec import NotPublished, RunSpec, Stage, StageContext, resolve
 from pipeline.engine.worker import Job, RunResult
 
 LOCK = ".lock"
@@ -50,6 +59,7 @@ class Plan:
     stages: list[Stage]  # the selected stages, in registry order
     declared: dict[str, list[str]]  # stage name -> keys of the runs it declares (or pulls in)
     runs: dict[str, RunSpec]  # key -> spec, inputs before the runs that consume them
+    cut: bool = False  # cut by --runs (`only`): executed as planned, in one round
 
     def consumers(self) -> dict[str, list[str]]:
         out: dict[str, list[str]] = defaultdict(list)
@@ -65,6 +75,19 @@ def build_plan(
     """Collect and check the runs of the selected stages (all by default) and of everything
     upstream of them; with `only` (shell patterns over "stage/name"), keep just the runs that
     match and the runs they consume. Raises ValueError on any inconsistency; touches no file."""
+    plan = _collect(stages, profile, select)
+    for dotted in profile.config_overrides:
+        if not any(has_path(spec.config, dotted) for spec in plan.runs.values()):
+            raise ValueError(
+                f"--set {dotted}: no run of the selected stages has a config key {dotted!r} "
+                f"(budget keys: {', '.join(BUDGET_KEYS)})"
+            )
+    return _only(plan, list(only)) if only else plan
+
+
+def _collect(stages: Iterable[Stage], profile: Profile, select: Iterable[str] | None = None) -> Plan:
+    """`build_plan` before the `--set` keys are checked and the plan is cut (a stage planned
+    again in a later round is checked with the whole command's runs, not alone)."""
     stages = list(stages)
     by_name: dict[str, Stage] = {}
     for stage in stages:
@@ -130,14 +153,7 @@ def build_plan(
                     f"({runs[other].label} and {runs[key].label}): give them different names"
                 )
 
-    for dotted in profile.config_overrides:
-        if not any(has_path(spec.config, dotted) for spec in runs.values()):
-            raise ValueError(
-                f"--set {dotted}: no run of the selected stages has a config key {dotted!r} "
-                f"(budget keys: {', '.join(BUDGET_KEYS)})"
-            )
-    plan = Plan(profile=profile, stages=chosen, declared=declared, runs=runs)
-    return _only(plan, list(only)) if only else plan
+    return Plan(profile=profile, stages=chosen, declared=declared, runs=runs)
 
 
 def _only(plan: Plan, patterns: list[str]) -> Plan:
@@ -161,8 +177,13 @@ def _only(plan: Plan, patterns: list[str]) -> Plan:
             f"--runs {' '.join(map(repr, unused))}: no run of the selected stages matches "
             f"(patterns are over stage/name, e.g. 'obstacles/iddpg_*')"
         )
+    return _closure(plan, matched, plan.stages, cut=True)
+
+
+def _closure(plan: Plan, keys: Iterable[str], stages: list[Stage], cut: bool = False) -> Plan:
+    """The plan of `stages` cut down to the runs `keys` and every run upstream of them."""
     keep: set[str] = set()
-    stack = list(matched)
+    stack = list(keys)
     while stack:
         key = stack.pop()
         if key not in keep:
@@ -171,10 +192,23 @@ def _only(plan: Plan, patterns: list[str]) -> Plan:
     declared = {stage: [k for k in keys if k in keep] for stage, keys in plan.declared.items()}
     return Plan(
         profile=plan.profile,
-        stages=plan.stages,
+        stages=stages,
         runs={k: s for k, s in plan.runs.items() if k in keep},
         declared={stage: keys for stage, keys in declared.items() if keys},
+        cut=cut,
     )
+
+
+def _split(plan: Plan) -> tuple[Plan, list[Stage]]:
+    """(the plan's first round, the stages planned after it): a stage that plans after a
+    stage of the plan waits for it (module docstring); a cut plan is one round."""
+    names = {stage.name for stage in plan.stages}
+    later = [] if plan.cut else [s for s in plan.stages if names & set(s.plans_after)]
+    if not later:
+        return plan, []
+    first = [s for s in plan.stages if s not in later]
+    wanted = {key for stage, keys in plan.declared.items() if stage not in {s.name for s in later} for key in keys}
+    return _closure(plan, wanted, first), later
 
 
 def check_configs(plan: Plan) -> None:
@@ -216,8 +250,10 @@ class Summary:
     failed: list[RunResult] = field(default_factory=list)
     blocked: list[tuple[str, str, str]] = field(default_factory=list)  # (key, label, why)
     after_errors: list[str] = field(default_factory=list)
-    cached: int = 0  # runs already done at the start
+    cached: int = 0  # runs already done at the start (of the round that planned them)
     interrupted: bool = False
+    planned: int = 0  # the runs of every round
+    finished: set[str] = field(default_factory=set)  # the stages whose after hook ran (or had none)
 
     @property
     def ok(self) -> bool:
@@ -286,29 +322,100 @@ def execute(
     tty: bool | None = None,
     interval: float = 2.0,
 ) -> Summary:
-    """Execute every run of the plan that is not done; then each selected stage's `after`."""
+    """Execute every run of the plan that is not done, then each selected stage's `after`;
+    the stages planned after others, round by round (module docstring)."""
     results = Path(results).resolve()
     stream = stream or sys.stderr
     command = command if command is not None else " ".join(sys.argv)
     summary = Summary()
-    with ResultsLock(results):
-        states = plan_status(plan, results)
-        todo = [k for k in plan.runs if states[k].state != "done"]
-        summary.cached = len(plan.runs) - len(todo)
-        with walltime.open_log(results, plan.profile.name, command, enabled=bool(todo)) as log:
-            display = Progress(
-                total=len(plan.runs), done=summary.cached, stream=stream, tty=tty, interval=interval, log=log
-            )
-            if todo:
-                _run_todo(plan, results, todo, states, executor, jobs, display, command, keep_checkpoints, summary)
+    workers = _Workers(executor, jobs)
+    display = Progress(total=0, stream=stream, tty=tty, interval=interval)
+    seen: set[str] = set()
+    with ResultsLock(results), contextlib.ExitStack() as logs:
+        current, later = _split(plan)
+        cancel = False
+        try:
+            while True:
+                states = plan_status(current, results)
+                todo = [k for k in current.runs if states[k].state != "done"]
+                new = [k for k in current.runs if k not in seen]
+                seen.update(new)
+                cached = sum(states[k].state == "done" for k in new)
+                summary.planned, summary.cached = len(seen), summary.cached + cached
+                display.planned(len(new), cached)
+                if todo and display.log is None:
+                    display.log = logs.enter_context(walltime.open_log(results, plan.profile.name, command))
+                ran = len(summary.ran)
+                if todo:
+                    _run_todo(current, results, todo, states, workers, display, command, keep_checkpoints, summary)
+                this_round = summary.ran[ran:]
+                finished = {r.key for r in this_round if r.ok}
+                rerun = {r.key for r in this_round} | {r.key for r in summary.failed}
+                _link_runs(
+                    current, results, [k for k in current.runs if (k not in todo and k not in rerun) or k in finished]
+                )
+                if summary.interrupted:
+                    break
+                _run_after_hooks(current, results, summary, stream)
+                if not later:
+                    break
+                current, later = _replan(plan, later, summary)
+        except BaseException:
+            cancel = True
+            raise
+        finally:
+            workers.close(cancel=cancel or summary.interrupted)
             display.close()
-        finished = {r.key for r in summary.ran if r.ok}
-        rerun = {r.key for r in summary.ran} | {r.key for r in summary.failed}
-        _link_runs(plan, results, [k for k in plan.runs if (k not in todo and k not in rerun) or k in finished])
-        if not summary.interrupted:
-            _run_after_hooks(plan, results, summary)
-    _report(plan, summary, stream)
+    _report(summary, plan.profile.name, stream)
     return summary
+
+
+def _replan(plan: Plan, later: list[Stage], summary: Summary) -> tuple[Plan, list[Stage]]:
+    """The next round: the stages of `later` whose `plans_after` stages of the command all
+    finished, planned now (from what those published), and the stages still to wait; a stage
+    that cannot be planned is an error of the summary, and so are the stages waiting on it."""
+    names = {stage.name for stage in plan.stages}
+    ready = []
+    for stage in later:
+        waits = [n for n in stage.plans_after if n in names and n not in summary.finished]
+        if waits and not any(n in {s.name for s in later} for n in waits):
+            summary.after_errors.append(f"stage {stage.name}: not planned: stage {', '.join(waits)} did not finish")
+        else:
+            ready.append(stage)
+    if not ready:
+        return Plan(plan.profile, [], {}, {}), []
+    try:
+        nxt = _collect(ready, plan.profile)
+        check_configs(nxt)
+    except ValueError as err:
+        summary.after_errors.append(f"stages {', '.join(s.name for s in ready)}: not planned: {err}")
+        return Plan(plan.profile, [], {}, {}), []
+    return _split(nxt)
+
+
+class _Workers:
+    """The executor of every round of one `execute`, made when the first run is submitted."""
+
+    def __init__(self, executor: str | Executor | Callable[[], Executor], jobs: int | None):
+        self._given, self.jobs = executor, jobs
+        self._ex: Executor | None = None
+
+    def get(self) -> Executor:
+        if self._ex is None:
+            given = self._given
+            if isinstance(given, str):
+                ex: Executor = make_executor(given, self.jobs)
+            elif callable(given) and not hasattr(given, "submit"):
+                ex = given()
+            else:
+                ex = given  # type: ignore[assignment]
+            self._ex = ex
+        return self._ex
+
+    def close(self, cancel: bool) -> None:
+        if self._ex is not None:
+            self._ex.close(cancel=cancel)
+            self._ex = None
 
 
 def _set_aside(plan: Plan, results: Path, key: str, reason: str, display: Progress) -> RunResult | None:
@@ -336,8 +443,7 @@ def _run_todo(
     results: Path,
     todo: list[str],
     states: dict[str, cache.RunState],
-    executor,
-    jobs: int | None,
+    workers: _Workers,
     display: Progress,
     command: str,
     keep_checkpoints: bool,
@@ -363,15 +469,9 @@ def _run_todo(
                 _block_downstream(plan, key, consumers, pending, summary)
     ready = [k for k in todo if k in pending and settled(k)]
     ready_set = set(ready)
-    if isinstance(executor, str):
-        ex: Executor = make_executor(executor, jobs)
-    elif callable(executor) and not hasattr(executor, "submit"):
-        ex = executor()
-    else:
-        ex = executor
-    limit = max(1, min(jobs or ex.jobs, ex.jobs))
+    ex = workers.get()
+    limit = max(1, min(workers.jobs or ex.jobs, ex.jobs))
     in_flight: dict[object, str] = {}
-    cancel = False
     try:
         while ready or in_flight:
             while ready and len(in_flight) < limit:
@@ -409,13 +509,8 @@ def _run_todo(
                     _block_downstream(plan, key, consumers, pending, summary)
             display.tick()
     except KeyboardInterrupt:
-        summary.interrupted = cancel = True
+        summary.interrupted = True
         display.note(f"interrupted: {len(in_flight)} run(s) in flight left partial; run again to resume them")
-    except BaseException:
-        cancel = True
-        raise
-    finally:
-        ex.close(cancel=cancel)
 
 
 def _stale_consumers(
@@ -469,12 +564,14 @@ def _block_downstream(
         stack.extend(consumers.get(key, []))
 
 
-def _run_after_hooks(plan: Plan, results: Path, summary: Summary) -> None:
+def _run_after_hooks(plan: Plan, results: Path, summary: Summary, stream: TextIO) -> None:
     bad = {r.key for r in summary.failed} | {key for key, _, _ in summary.blocked}
     for stage in plan.stages:
-        if stage.after is None:
-            continue
         keys = plan.declared.get(stage.name, [])
+        if stage.after is None:
+            if not any(k in bad for k in keys):
+                summary.finished.add(stage.name)
+            continue
         if not keys:  # cut away by --runs: publishing nothing must not overwrite
             continue  # what an earlier reproduce of the stage published
         if any(k in bad for k in keys):
@@ -485,14 +582,21 @@ def _run_after_hooks(plan: Plan, results: Path, summary: Summary) -> None:
         )
         try:
             stage.after(ctx)
+        except NotPublished as why:
+            if plan.cut:  # a part of the graph: the other parts' published files stay
+                stream.write(f"{stage.name}: {why}\n")
+            else:
+                summary.after_errors.append(f"stage {stage.name}: {why}")
         except Exception as err:  # noqa: BLE001 - reported, the exit code says it
             summary.after_errors.append(f"stage {stage.name}: after() failed: {type(err).__name__}: {err}")
+        else:
+            summary.finished.add(stage.name)
 
 
-def _report(plan: Plan, summary: Summary, stream: TextIO) -> None:
+def _report(summary: Summary, profile: str, stream: TextIO) -> None:
     ran_ok = sum(r.ok for r in summary.ran)
     stream.write(
-        f"reproduce ({plan.profile.name}): {len(plan.runs)} runs, {summary.cached} already done, "
+        f"reproduce ({profile}): {summary.planned} runs, {summary.cached} already done, "
         f"{ran_ok} run now, {len(summary.failed)} failed, {len(summary.blocked)} not started\n"
     )
     for res in summary.failed:

@@ -14,15 +14,25 @@ Keys are replaced, never added (`pipeline.core.fields.apply_overrides` on a plai
 config instance as `base` stands for its `to_dict()` less its seed. `profile.seeds` is the list of seeds a grid spans.
 An unknown profile, budget key or override key is a ValueError that names it; the graph
 checks override keys against every run's config before anything is written.
+
+One profile per results folder: `<results>/profile.json` ({"profile": NAME}) names the profile
+that owns the folder's cache, tables and figures (`folder_profile`). `reproduce` refuses a
+folder another profile owns and records itself in one that names none (`claim_folder`), so a
+smoke run never lands among the paper's published files; `default_results(profile)` is each
+profile's own folder: `results/` the paper's, `results-<name>/` (ignored by git) the others'.
 """
 
 from __future__ import annotations
 
 import copy
+import json
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Mapping
 
+from pipeline.core.errors import UserError
 from pipeline.core.fields import Config, apply_overrides, has_path, parse_set
+from pipeline.core.io import atomic_write
 
 # budget key -> what it means (every profile sets every key)
 BUDGET_KEYS: dict[str, str] = {
@@ -34,10 +44,13 @@ BUDGET_KEYS: dict[str, str] = {
     "sweep_env_steps": "environment steps of one ablation or interval-sweep run",
     "learning_starts": "environment steps collected before a learner's first update",
     "crossplay_episodes": "episodes of each policy-opponent pair of the cross-play stage",
+    "crossplay_max_steps": "steps of one cross-play episode at most (the scenario's max_steps)",
 }
 
 # [ours] The paper's x-axes end near 1M environment steps; quick keeps every figure's shape
-# in minutes, smoke only proves the graph runs end to end.
+# in minutes, smoke only proves the graph runs end to end. Cross-play episodes end at the
+# scenario's 200 steps (SwarmConfig.max_steps) but in smoke, whose 84 cross-play runs would
+# otherwise cost more than the rest of its graph (its barely trained swarms rarely end a fight).
 PROFILES: dict[str, dict[str, int]] = {
     "smoke": {
         "seeds": 2,
@@ -48,6 +61,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_episodes": 4,
         "learning_starts": 500,
         "crossplay_episodes": 2,
+        "crossplay_max_steps": 40,
     },
     "quick": {
         "seeds": 5,
@@ -58,6 +72,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_episodes": 20,
         "learning_starts": 2_000,
         "crossplay_episodes": 50,
+        "crossplay_max_steps": 200,
     },
     "paper": {
         "seeds": 5,
@@ -68,6 +83,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_episodes": 100,
         "learning_starts": 5_000,
         "crossplay_episodes": 200,
+        "crossplay_max_steps": 200,
     },
 }
 
@@ -153,3 +169,54 @@ def get_profile(
             budget[key] = overrides[key]
     _check_budget(name, budget)
     return Profile(name=name, budget=budget, overrides=overrides)
+
+
+# ---- one profile per results folder ------------------------------------------------------
+
+PROFILE_FILE = "profile.json"
+PAPER = "paper"  # the profile whose folder is the repository's results/
+
+
+def default_results(profile: str) -> Path:
+    """The folder `reproduce --profile profile` works in without --results (module docstring)."""
+    return Path("results") if profile == PAPER else Path(f"results-{profile}")
+
+
+def folder_profile(results: str | Path) -> str | None:
+    """The profile that owns `results` (its profile.json), None where the folder records none
+    (a new folder, or one written before folders recorded their profile); a record that is
+    unreadable or not `{"profile": NAME}` is a UserError naming the file."""
+    path = Path(results) / PROFILE_FILE
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        return None
+    except OSError as err:
+        raise UserError(f"{path}: cannot read the folder's profile record: {err}") from None
+    try:
+        name = json.loads(text)["profile"]
+    except (ValueError, KeyError, TypeError):
+        name = None
+    if not isinstance(name, str) or not name:
+        raise UserError(f'{path}: not a profile record (expected {{"profile": NAME}}); fix or remove it')
+    return name
+
+
+def check_folder(results: str | Path, profile: str) -> None:
+    """Refuse (UserError) a results folder that another profile owns; writes nothing."""
+    owner = folder_profile(results)
+    if owner is not None and owner != profile:
+        raise UserError(
+            f"--results {results} belongs to profile {owner!r} ({Path(results) / PROFILE_FILE}); "
+            f"give profile {profile!r} a folder of its own (default {default_results(profile)}/)"
+        )
+
+
+def claim_folder(results: str | Path, profile: str) -> None:
+    """Record `profile` as the owner of `results` where the folder records none yet (after
+    `check_folder`, before the first run writes into it)."""
+    check_folder(results, profile)
+    path = Path(results) / PROFILE_FILE
+    if not path.exists():
+        text = json.dumps({"profile": profile}) + "\n"
+        atomic_write(path, lambda f: f.write(text.encode()))

@@ -66,6 +66,11 @@ class Progress:
             self.failed += 1
             self._event(f"FAIL  {label}: {error} (log: {log})")
 
+    def planned(self, runs: int, done: int) -> None:
+        """A round of the command planned `runs` more runs, `done` of them already done."""
+        self.total += runs
+        self.done += done
+
     def note(self, text: str) -> None:
         self._event(text)
 

@@ -23,6 +23,8 @@ from pathlib import Path
 from types import ModuleType
 from typing import TYPE_CHECKING, Any, Callable
 
+from pipeline.engine.walltime import host
+
 if TYPE_CHECKING:  # pragma: no cover
     from pipeline.engine.profiles import Profile
 
@@ -127,7 +129,9 @@ class RunSpec:
         return f"{self.stage}/{self.name}"
 
     def to_json(self) -> dict:
-        """What spec.json records (besides the command): enough to read the run without code."""
+        """What spec.json records (besides the command): enough to read the run without code,
+        and the host that prepares it (the worker's, which writes spec.json: `walltime.host`),
+        whose CPU decides the last bits of its numbers. Not part of the key."""
         return {
             "key": self.key(),
             "stage": self.stage,
@@ -137,6 +141,7 @@ class RunSpec:
             "seed": self.seed,
             "code_version": self.code_version,
             "inputs": {name: spec.key() for name, spec in self.inputs.items()},
+            "host": host(),
         }
 
     def __eq__(self, other: object) -> bool:
@@ -147,6 +152,12 @@ class RunSpec:
 
     def __repr__(self) -> str:
         return f"RunSpec({self.label}, key={self.key()})"
+
+
+class NotPublished(Exception):
+    """An after hook leaves its stage's published files as they are (some run they need is
+    not done): an error of an uncut `reproduce`, a note of one cut by `--runs`, whose runs
+    are a part of the graph."""
 
 
 @dataclass(frozen=True)
@@ -169,7 +180,13 @@ class Stage:
     after(ctx: StageContext) -> None, optional
         runs in the driver once every run of the stage is done: cheap work that reads the
         runs' directories (publish a figure, gather a table). It runs on every reproduce,
-        so anything expensive belongs in a run instead.
+        so anything expensive belongs in a run instead. One that must leave what the stage
+        published as it is raises `NotPublished` with the reason.
+    plans_after
+        the stages whose published files `runs` reads (cross-play reads the policies that
+        the policies stage's after hook writes): where one of them is in the same command,
+        the engine plans this stage only once that one has finished, as Snakemake
+        re-plans after a checkpoint, so one command plays what it published.
     """
 
     name: str
@@ -177,6 +194,7 @@ class Stage:
     runs: Callable[["Profile"], list[RunSpec]]
     after: Callable[[StageContext], None] | None = None
     doc: str = ""
+    plans_after: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
         if not isinstance(self.name, str) or not _NAME.match(self.name):
@@ -185,6 +203,8 @@ class Stage:
             raise ValueError(f"stage {self.name}: runs must be callable (profile -> list[RunSpec])")
         if self.after is not None and not callable(self.after):
             raise ValueError(f"stage {self.name}: after must be callable or None")
+        if not isinstance(self.plans_after, tuple) or not all(isinstance(n, str) for n in self.plans_after):
+            raise ValueError(f"stage {self.name}: plans_after must be a tuple of stage names")
 
     def run(self, name: str, fn: str, config: dict, seed: int = 0, inputs: dict[str, RunSpec] | None = None) -> RunSpec:
         """A RunSpec labelled with this stage and carrying its code version.

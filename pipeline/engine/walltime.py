@@ -13,6 +13,7 @@ The logs are small text and meant to be committed beside the results they produc
 from __future__ import annotations
 
 import contextlib
+import functools
 import platform
 import re
 import time
@@ -72,10 +73,12 @@ def open_log(results: Path, profile: str, command: str, enabled: bool = True) ->
 VECTOR_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_tile", "asimd", "sve")
 
 
+@functools.lru_cache(maxsize=1)
 def host() -> str:
     """The CPU model, its vector extensions and the numeric libraries' versions: what decides
     the last bits of a run's numbers (the same config and seed give the same results on the
-    same host kind; another kind takes other kernel paths, so its trajectories drift apart)."""
+    same host kind; another kind takes other kernel paths, so its trajectories drift apart).
+    Once a process: a run's spec.json records it too (`spec.RunSpec.to_json`)."""
     model, flags = platform.machine(), set()
     with contextlib.suppress(OSError):
         for line in Path("/proc/cpuinfo").read_text().splitlines():

@@ -24,11 +24,14 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import dataclasses
 import io
+import json
 import os
 import select
 import signal
 import sys
+import tempfile
 import threading
 import time
 import traceback
@@ -37,7 +40,7 @@ from multiprocessing import context, reduction
 from pathlib import Path
 
 from pipeline.core.io import FolderBusy, folder_lock
-from pipeline.engine import cache
+from pipeline.engine import cache, remote
 from pipeline.engine.spec import RunSpec, resolve
 
 THREAD_VARS = (
@@ -51,12 +54,18 @@ THREAD_VARS = (
 
 @dataclass(frozen=True)
 class Job:
-    """A run as shipped to a worker. `results` is absolute, so any worker's cwd will do."""
+    """A run as shipped to a worker. `results` is absolute, so any worker's cwd will do.
+
+    With `remote` (a remote cache's URL, remote.py) the worker never touches `results`, the
+    driver's folder, which it may not see: it runs in `scratch` (`scratch_folder`), pulls
+    what the run consumes from the remote and pushes the run there once it is done."""
 
     spec: RunSpec
     results: str
     command: str = ""
     keep_checkpoints: bool = False
+    remote: str | None = None
+    scratch: str | None = None
 
 
 @dataclass(frozen=True)
@@ -263,6 +272,8 @@ def _redirect_output(log_path: Path):
 def execute(job: Job) -> RunResult:
     """Run one job to DONE (see module docstring), holding its run folder's lock throughout;
     a folder another live process holds is reported failed and left untouched."""
+    if job.remote is not None:
+        return _execute_in_scratch(job)
     spec = job.spec
     key, label = spec.key(), spec.label
     rdir = cache.run_dir(job.results, key)
@@ -284,6 +295,110 @@ def execute(job: Job) -> RunResult:
     finally:
         _in_flight.pop()
         lock.__exit__(None, None, None)
+
+
+SCRATCH_ENV = "PIPELINE_SCRATCH"  # a node's scratch folder for runs with a remote (default: in the temp dir)
+
+
+def scratch_folder(job: Job) -> Path:
+    """Where a job with a remote runs on this node: its `scratch`, else $PIPELINE_SCRATCH,
+    else a folder of this user's in the temp dir. Runs stay there after their push, so the
+    runs of the node that consume them pull nothing."""
+    default = Path(tempfile.gettempdir()) / f"pipeline-scratch-{os.getuid()}"
+    return Path(job.scratch or os.environ.get(SCRATCH_ENV) or default).resolve()
+
+
+def _execute_in_scratch(job: Job) -> RunResult:
+    """`execute` for a job with a remote: pull its inputs and the policy files its config
+    names into the scratch folder, run it there, push it."""
+    spec = job.spec
+    key, label = spec.key(), spec.label
+    scratch = scratch_folder(job)
+    log = str(cache.run_dir(scratch, key) / cache.LOG)
+    shown = remote.redact(job.remote or "")
+    try:
+        rem = _remote(job.remote or "")
+        _fetch_inputs(rem, spec, scratch)
+        store = _pull_policies(rem, spec.config, scratch / remote.POLICIES)
+    except Exception as err:  # noqa: BLE001 - reported, never raised
+        return RunResult(key, label, False, f"could not pull what it consumes from {shown}: {err}", log)
+    with _policy_store(store):
+        res = execute(dataclasses.replace(job, results=str(scratch), remote=None, scratch=None))
+    if not res.ok:
+        return res
+    try:
+        rem.push_run(cache.run_dir(scratch, key), key)
+    except Exception as err:  # noqa: BLE001
+        return dataclasses.replace(res, ok=False, error=f"could not push it to {shown}: {err}")
+    return res
+
+
+_remotes: dict[tuple[int, str], "remote.Remote"] = {}  # (pid, url): a Ray worker runs many runs
+
+
+def _remote(url: str) -> "remote.Remote":
+    if (os.getpid(), url) not in _remotes:
+        _remotes[(os.getpid(), url)] = remote.open_remote(url)
+    return _remotes[(os.getpid(), url)]
+
+
+def _fetch_inputs(rem: "remote.Remote", spec: RunSpec, scratch: Path) -> None:
+    """The runs `spec` consumes into `scratch`, and, where the remote holds them, the runs
+    those consumed: a learner run's final.pt names its skills file by its absolute path (in
+    the scratch folder, the same path on every node of a cluster), which exporting it reads."""
+    direct = [inp.key() for inp in spec.inputs.values()]
+    stack, seen = list(direct), set()
+    while stack:
+        key = stack.pop()
+        if key in seen:
+            continue
+        seen.add(key)
+        try:
+            rem.fetch_run(key, scratch)
+        except remote.RemoteError:
+            if key in direct:
+                raise
+            continue
+        with contextlib.suppress(OSError, ValueError, AttributeError):
+            stack.extend(json.loads((cache.run_dir(scratch, key) / cache.SPEC).read_text()).get("inputs", {}).values())
+
+
+def _pull_policies(rem: "remote.Remote", config: dict, store: Path) -> Path | None:
+    """The policy files `config` names, and the skills files those fly, pulled into `store`;
+    the store if it holds any."""
+    pulled = rem.pull_policies(remote.named_hashes(config), store)
+    if not pulled:
+        return None
+    from pipeline.zoo.policy import catalog_of  # a run that names policies imports torch anyway
+
+    wanted = set(pulled)
+    skills = sorted({e.skills_sha256 for e in catalog_of(store) if e.sha256 in wanted and e.skills_sha256})
+    rem.pull_policies(skills, store)
+    return store
+
+
+def _policy_store(store: Path | None) -> contextlib.AbstractContextManager:
+    """The zoo searches `store` first while the run runs (a Ray worker runs many runs)."""
+    if store is None:
+        return contextlib.nullcontext()
+    from pipeline.zoo.policy import STORE_ENV
+
+    return environ({STORE_ENV: os.pathsep.join(filter(None, [str(store), os.environ.get(STORE_ENV)]))})
+
+
+@contextlib.contextmanager
+def environ(changes: dict[str, str]):
+    """These environment variables set while the block runs, then as they were."""
+    old = {name: os.environ.get(name) for name in changes}
+    os.environ.update(changes)
+    try:
+        yield
+    finally:
+        for name, value in old.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
 def _execute(job: Job) -> RunResult:

@@ -5,6 +5,8 @@ Each arena of one batch plays one episode, so 1,000 episodes are one batch run t
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
+
 from pipeline.env import rollout
 from pipeline.env.config import SwarmConfig
 from pipeline.env.policies import get_enemy
@@ -29,12 +31,13 @@ def play(cfg: SwarmConfig, red_policy: str, episodes: int, seed: int = CALIBRATI
 
 
 def calibration_table(
-    episodes: int = 1000, scales=(3, 5, 10), obstacles=(False, True), seed: int = CALIBRATION_SEED
+    episodes: int = 1000,
+    scales=(3, 5, 10),
+    obstacles=(False, True),
+    seed: int = CALIBRATION_SEED,
+    each: Callable[[list], Iterable] = iter,
 ) -> list[dict]:
-    """`play` for every obstacle setting x scale x scripted red team."""
-    rows = []
-    for obst in obstacles:
-        for n in scales:
-            for red in ("heuristic", "pursuit"):
-                rows.append(play(SwarmConfig(n_per_team=n, obstacles=obst), red, episodes, seed))
-    return rows
+    """`play` for every obstacle setting x scale x scripted red team; `each` hands out the
+    list of (obstacles, scale, red team) rows (a progress bar's wrapper)."""
+    rows = [(obst, n, red) for obst in obstacles for n in scales for red in ("heuristic", "pursuit")]
+    return [play(SwarmConfig(n_per_team=n, obstacles=obst), red, episodes, seed) for obst, n, red in each(rows)]

@@ -85,4 +85,7 @@ def either_side(red_team: RedTeam, name: str | None = None) -> Callable[[SwarmCo
         return np.ascontiguousarray(np.asarray(red_team(cfg, mirror_state(cfg, state)))[:, ::-1])
 
     team.__name__ = str(name or getattr(red_team, "__name__", "team"))
+    for memory in ("state_dict", "load_state_dict"):  # a stateful team's checkpoint (pipeline.training.league)
+        if hasattr(red_team, memory):
+            setattr(team, memory, getattr(red_team, memory))
     return team

@@ -95,7 +95,20 @@ def heatmap(table: pd.DataFrame, scale: int, obstacles: bool) -> Figure:
     scripted = sorted(o for o in t["opponent"].unique() if f"_{scale}v{scale}" not in o)
     cols = _order(scripted, ("heuristic",)) + sorted(o for o in t["opponent"].unique() if o not in scripted)
     grid = t.pivot(index="policy", columns="opponent", values="win_rate_mean").reindex(index=rows, columns=cols)
-    fig = Figure(figsize=(1.0 + 0.62 * len(cols), 1.2 + 0.42 * len(rows)))
+    setting = "with obstacles" if obstacles else "without obstacles"
+    return grid_figure(grid, f"Cross-play win rate of red, {scale}v{scale} {setting}")
+
+
+def grid_figure(
+    grid: pd.DataFrame,
+    title: str,
+    cell: tuple[float, float] = (0.62, 0.42),
+    text: Callable[[float], str] = "{:.2f}".format,
+) -> Figure:
+    """A win-rate grid (red teams down, blue opponents across, rates in [0, 1]) as a heatmap
+    with each cell's rate written in it by `text`; `cell` is a cell's size in inches."""
+    rows, cols = list(grid.index), list(grid.columns)
+    fig = Figure(figsize=(1.0 + cell[0] * len(cols), 1.2 + cell[1] * len(rows)))
     FigureCanvasAgg(fig)
     ax = fig.subplots()
     ax.imshow(grid.to_numpy(np.float64), cmap="RdYlGn", vmin=0.0, vmax=1.0, aspect="auto")
@@ -103,13 +116,12 @@ def heatmap(table: pd.DataFrame, scale: int, obstacles: bool) -> Figure:
         for j in range(len(cols)):
             v = grid.iat[i, j]
             if np.isfinite(v):
-                ax.text(j, i, f"{v:.2f}", ha="center", va="center", fontsize=7)
+                ax.text(j, i, text(v), ha="center", va="center", fontsize=7)
     ax.set_xticks(range(len(cols)), cols, rotation=60, ha="right", fontsize=7)
     ax.set_yticks(range(len(rows)), rows, fontsize=7)
     ax.set_xlabel("blue opponent")
     ax.set_ylabel("red team")
-    setting = "with obstacles" if obstacles else "without obstacles"
-    ax.set_title(f"Cross-play win rate of red, {scale}v{scale} {setting}", fontsize=9)
+    ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
 

@@ -238,10 +238,15 @@ def _style_panel(ax, scale: int, xmax: float, setting: str) -> None:
     if xmax == 0:
         _no_data(ax, f"no {scale}v{scale} runs {setting} yet")
         ax.set_xticks([])
+    _style_rate_axes(ax, xmax, f"{scale} vs. {scale}")
+
+
+def _style_rate_axes(ax, xmax: float, title: str) -> None:
+    """A rate in [0, 1] against env steps up to `xmax`, as every curve panel draws it."""
     ax.set_xlim(0, xmax if xmax > 0 else 1)
     ax.set_ylim(0, 1)
     ax.xaxis.set_major_formatter(FuncFormatter(_steps_label))
-    ax.set_title(f"{scale} vs. {scale}", fontsize=10)
+    ax.set_title(title, fontsize=10)
     ax.set_xlabel("environment steps", fontsize=9)
     ax.tick_params(labelsize=8)
     ax.grid(True, color="0.9", linewidth=0.6)
@@ -256,6 +261,31 @@ def _curve_legend(fig: Figure, series: list[Series], drawn: set[str], levels: pd
         handles.append(Line2D([], [], color=color, linestyle="--", linewidth=1.0))
         labels.append(label)
     fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=8, frameon=False)
+
+
+RATES = (("win_rate", "win rate"), ("draw_rate", "draw rate"), ("loss_rate", "loss rate"))
+
+
+def runs_figure(runs: list[tuple[str, pd.DataFrame]]) -> Figure:
+    """Win, draw and loss rates against env steps of single runs (`python -m pipeline plot`):
+    one panel per rate, one curve per (label, evaluation table), in the curve figures' style;
+    the points are the run's own evaluations, unsmoothed."""
+    fig, axes = _figure(len(RATES), bottom=0.32 if len(runs) > 3 else 0.28)
+    colors = _viridis(len(runs))
+    xmax = max(float(table["env_steps"].max()) for _, table in runs)
+    for ax, (column, title) in zip(axes, RATES):
+        for color, (label, table) in zip(colors, runs):
+            # unclipped: a rate of exactly 0 or 1 lies on the frame and would be hidden under it
+            ax.plot(
+                table["env_steps"], table[column], color=color, linewidth=1.4, marker=".", label=label, clip_on=False
+            )
+        _style_rate_axes(ax, xmax, title)
+    axes[0].set_ylabel("rate over the evaluation episodes", fontsize=9)
+    handles = [Line2D([], [], color=color, linewidth=1.6) for color in colors]
+    fig.legend(
+        handles, [label for label, _ in runs], loc="lower center", ncol=min(len(runs), 4), fontsize=8, frameon=False
+    )
+    return fig
 
 
 def _curve_table(rows: list[dict], variant_csv: bool) -> pd.DataFrame:

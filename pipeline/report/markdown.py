@@ -29,6 +29,9 @@ from pathlib import Path
 
 from pipeline.report.blocks import RESULT_BLOCKS, Block, Tables, markdown_table
 from pipeline.report.io import write_text
+from pipeline.report.champion import CHAMPION_BLOCKS
+from pipeline.report.modern import MODERN_BLOCKS
+from pipeline.report.ratings import RATING_BLOCKS
 from pipeline.report.table import ReportError
 
 BEGIN = "<!-- table: {name} -->"
@@ -48,6 +51,8 @@ PROSE_CHECKED = ("REPORT.md",)
 # match wins). TABLES.md lists it; a file no pattern matches is reported by `check_report`.
 WRITERS: tuple[tuple[str, str], ...] = (
     ("REPORT.md", "prose by hand; its tables: `python -m pipeline figures`"),
+    ("profile.json", "`python -m pipeline reproduce` (the profile that owns the folder, before its first run)"),
+    ("quick/profile.json", "`make reproduce PROFILE=quick RESULTS=results/quick` (the profile that owns the folder)"),
     ("TABLES.md", "prose by hand; its index: `python -m pipeline figures`"),
     ("runs.parquet", "`python -m pipeline reproduce` (figures stage), or `python -m pipeline finals --tables --merge`"),
     (
@@ -55,10 +60,35 @@ WRITERS: tuple[tuple[str, str], ...] = (
         "`python -m pipeline reproduce` (figures stage), or `python -m pipeline finals --tables --merge`",
     ),
     ("figures/fig*", "`python -m pipeline figures`"),
+    ("figures/crossplay_grouped_*", "`python -m pipeline figures` (from tables/crossplay_seeds.csv)"),
     ("figures/crossplay_*", "`python -m pipeline figures` (from tables/crossplay.csv)"),
     ("figures/robust_transfer_*", "`python -m pipeline figures` (from tables/crossplay.csv)"),
     ("figures/scale_up_*", "`python -m pipeline figures` (from tables/crossplay.csv)"),
+    ("tables/ratings*", "`python -m pipeline figures` (from tables/crossplay_seeds.csv)"),
+    ("figures/ratings.png", "`python -m pipeline figures` (from tables/ratings.csv)"),
     ("tables/crossplay*", "`python -m pipeline reproduce --stages crossplay` (crossplay stage)"),
+    (
+        "tables/exploit.csv",
+        "`python -m pipeline reproduce --stages-module stages.champion` (exploit and champion stages, their finished runs)",
+    ),
+    (
+        "tables/champion*",
+        "`python -m pipeline reproduce --stages-module stages.champion --stages champion` (the champion's cross-play runs)",
+    ),
+    ("figures/exploit.png", "`python -m pipeline figures` (from tables/exploit.csv)"),
+    (
+        "policies/selfplay/*",
+        "`python -m pipeline reproduce --stages-module stages.champion --stages selfplay_policies`",
+    ),
+    (
+        "policies/exploit/*",
+        "`python -m pipeline reproduce --stages-module stages.champion --stages exploit_policies`",
+    ),
+    (
+        "tables/modern*",
+        "`python -m pipeline reproduce --stages-module stages.modern` (modern stage, its finished runs)",
+    ),
+    ("figures/modern.png", "`python -m pipeline figures` (from tables/modern_curves.csv and runs.parquet)"),
     (
         "tables/policies.csv",
         "`python -m pipeline reproduce --stages policies` (policies stage, the index of policies/)",
@@ -156,6 +186,9 @@ def _index(t: Tables) -> str:
 
 BLOCKS: dict[str, Block] = {
     **RESULT_BLOCKS,
+    **MODERN_BLOCKS,
+    **RATING_BLOCKS,
+    **CHAMPION_BLOCKS,
     "index": Block("Index", "Every committed file under results/ and the command that writes it", (), _index),
 }
 

@@ -16,6 +16,16 @@ Final win rate of a configuration: each seed's score is the mean of its last 3 e
 i.e. the last point of its smoothed curve (so Table 1 and the figures' right ends agree),
 then mean over seeds with the same t interval.
 
+Equivalence of two sets of seeds (`equivalence`: a rerun on another CPU against the published
+runs, whose floats cannot agree bit for bit): Welch's t over the seeds' final rates, the
+difference d = mean(a) - mean(b) with standard error se = sqrt(s_a^2/n_a + s_b^2/n_b) and the
+Welch-Satterthwaite degrees of freedom; two one-sided tests (TOST, Schuirmann 1987) of
+|d| >= margin give p_equivalent = max(P(T >= (d + margin)/se), P(T <= (d - margin)/se)),
+"agrees" below alpha (the 1 - 2 alpha interval of d lies inside +-margin); else Welch's
+two-sided test of d = 0 below alpha "differs"; else, or with fewer than 2 seeds on a side (no
+spread to estimate), "too few seeds". `power` is the TOST's chance of "agrees" at a true d = 0
+with the spread and seed counts in hand, 2 T(margin/se - t_{1-alpha}) - 1 (0 at worst).
+
 Aggregates across tasks (task = scale x obstacles), after Agarwal et al. 2021 ("Deep RL at the
 edge of the statistical precipice", the rliable library):
   - IQM: the interquartile mean of all (task, seed) final scores pooled, i.e.
@@ -31,11 +41,12 @@ edge of the statistical precipice", the rliable library):
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
-from scipy.special import ndtri, stdtrit
+from scipy.special import ndtri, stdtr, stdtrit
 
 WINDOW = 3
 CONFIDENCE = 0.95
@@ -173,6 +184,53 @@ def final_rates(
     out = pd.DataFrame(rows, columns=columns)
     out["seeds"] = out["seeds"].astype(np.int64)
     return out
+
+
+# ---- equivalence of two sets of seeds ------------------------------------------------------
+
+EQUIVALENCE_MARGIN = 0.10  # a win rate within 10 points of the published one agrees
+EQUIVALENCE_ALPHA = 0.05
+
+
+@dataclass(frozen=True)
+class Equivalence:
+    """`equivalence(a, b)`: the verdict and what it rests on (module docstring)."""
+
+    verdict: str  # "agrees", "differs" or "too few seeds"
+    n_a: int
+    n_b: int
+    difference: float  # mean(a) - mean(b)
+    low: float  # the 1 - 2 alpha interval of the difference (NaN with fewer than 2 seeds a side)
+    high: float
+    p_equivalent: float  # the TOST's p
+    p_different: float  # Welch's two-sided p
+    power: float  # of the TOST at a true difference 0
+
+
+def equivalence(
+    a: Sequence[float] | np.ndarray,
+    b: Sequence[float] | np.ndarray,
+    margin: float = EQUIVALENCE_MARGIN,
+    alpha: float = EQUIVALENCE_ALPHA,
+) -> Equivalence:
+    """Do the seeds `a` and `b` agree within `margin` (module docstring)?"""
+    x, y = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    nan = float("nan")
+    d = float(x.mean() - y.mean()) if len(x) and len(y) else nan
+    if len(x) < 2 or len(y) < 2:
+        return Equivalence("too few seeds", len(x), len(y), d, nan, nan, nan, nan, 0.0)
+    va, vb = x.var(ddof=1) / len(x), y.var(ddof=1) / len(y)
+    se = float(np.sqrt(va + vb))
+    if se == 0.0:  # no spread on either side: the difference is what it is
+        verdict = "agrees" if abs(d) < margin else "differs"
+        return Equivalence(verdict, len(x), len(y), d, d, d, float(abs(d) >= margin), float(d == 0), 1.0)
+    df = float((va + vb) ** 2 / (va**2 / (len(x) - 1) + vb**2 / (len(y) - 1)))
+    p_equivalent = float(max(1 - stdtr(df, (d + margin) / se), stdtr(df, (d - margin) / se)))
+    p_different = float(2 * stdtr(df, -abs(d) / se))
+    half = float(stdtrit(df, 1 - alpha)) * se
+    power = max(0.0, float(2 * stdtr(df, margin / se - stdtrit(df, 1 - alpha)) - 1))
+    verdict = "agrees" if p_equivalent < alpha else "differs" if p_different < alpha else "too few seeds"
+    return Equivalence(verdict, len(x), len(y), d, d - half, d + half, p_equivalent, p_different, power)
 
 
 # ---- aggregates across tasks -------------------------------------------------------------

@@ -22,7 +22,9 @@ A collector also owns its simulator's checkpoint state, the greedy evaluation on
 episodes (`evaluate.py`; the macro one plays the same episodes through a MacroBatch) and the
 policy the final recording flies (the hierarchy's labels each red UAV with its running macro,
 `pipeline.hierarchy.MacroTeam`). The learner class picks its collector by name
-(`DDPGLearner.collector`, mapped by `COLLECTORS`).
+(`collector`, mapped by `COLLECTORS`). Either collector feeds either memory: a replay ring
+(the DDPG family) or a rollout (the PPO family, which also keeps what its policy sampled and
+its log-probability, `learner.sampled()`).
 """
 
 from __future__ import annotations
@@ -32,9 +34,9 @@ from typing import Callable
 
 import numpy as np
 
-from pipeline.agents import LEARNERS
-from pipeline.agents.base import DDPGLearner
+from pipeline.agents import LEARNERS, Learner
 from pipeline.agents.buffer import ReplayBuffer
+from pipeline.agents.rollout import RolloutBuffer
 from pipeline.agents.hmaddpg import HierarchyConfig, high_view, interval_reward
 from pipeline.core.checkpoint import dump_dataclass, restore_dataclass
 from pipeline.env import RedView, SwarmBatch, SwarmConfig
@@ -60,7 +62,7 @@ class GreedyTeam:
     """A primitive learner's greedy policy as a red team `fn(cfg, state, side=0)`, with the
     (empty) memory interface of `MacroTeam`."""
 
-    def __init__(self, learner: DDPGLearner):
+    def __init__(self, learner: Learner):
         self.learner = learner
 
     def __call__(self, cfg: SwarmConfig, state: SwarmState, side: int = 0) -> np.ndarray:
@@ -71,6 +73,33 @@ class GreedyTeam:
 
     def load_state_dict(self, d: dict) -> None:
         pass
+
+
+class ScenarioTeams:
+    """A red team `fn(env, state) -> actions [E, n]` holding one `MacroTeam` per scenario it
+    is called with (`make(env)`), whose memories checkpoint in the order the scenarios came:
+    a run that flies a published policy in its league resumes it as it was."""
+
+    def __init__(self, make: Callable[[SwarmConfig], MacroTeam], name: str):
+        self.make, self.__name__ = make, name
+        self.teams: dict[SwarmConfig, MacroTeam] = {}
+        self.pending: list[dict] = []  # loaded memories of scenarios not called yet
+
+    def __call__(self, env: SwarmConfig, state: SwarmState) -> np.ndarray:
+        if env not in self.teams:
+            self.teams[env] = self.make(env)
+            if self.pending:
+                self.teams[env].load_state_dict(self.pending.pop(0))
+        return self.teams[env](env, state, 0)
+
+    def state_dict(self) -> dict:
+        return {"teams": [t.state_dict() for t in self.teams.values()] + self.pending}
+
+    def load_state_dict(self, d: dict) -> None:
+        states = list(d["teams"])
+        for team, memory in zip(self.teams.values(), states):
+            team.load_state_dict(memory)
+        self.pending = states[len(self.teams) :]
 
 
 class PrimitiveCollector:
@@ -95,17 +124,21 @@ class PrimitiveCollector:
         """Keyword arguments of the learner's constructor that this kind of run sets."""
         return {}
 
-    def collect(self, learner: DDPGLearner, buffer: ReplayBuffer) -> Collected:
+    def collect(self, learner: Learner, buffer: ReplayBuffer | RolloutBuffer) -> Collected:
         """One primitive step of every arena, its transitions stored."""
         actions = learner.act(self.view, explore=True)
         out = self.sim.step(actions)
-        buffer.add(self.view, actions, out.reward, out.done)
+        buffer.add(self.view, actions, out.reward, out.done, **learner.sampled())
         assert out.view is not None  # the step observed (its default)
         self.view = out.view
         return Collected(self.cfg.num_envs, out.done, out.outcome)
 
+    def learner_view(self) -> RedView:
+        """The view the learner acts on next (an on-policy update bootstraps from it)."""
+        return self.view
+
     @staticmethod
-    def greedy(learner: DDPGLearner) -> Callable[[RedView], np.ndarray]:
+    def greedy(learner: Learner) -> Callable[[RedView], np.ndarray]:
         """The learner's greedy policy on this collector's views (its final-weights replay)."""
         return lambda view: learner.act(view, explore=False)
 
@@ -116,14 +149,12 @@ class PrimitiveCollector:
         """`policy` on the run's evaluation episodes: the rollout's statistics (`rollout.play`)."""
         return play(evaluation_batch(cfg.env, cfg.eval_episodes), policy, on_step, on_decision=on_decision)
 
-    def greedy_evaluation(self, learner: DDPGLearner) -> dict:
+    def greedy_evaluation(self, learner: Learner) -> dict:
         """The greedy policy on the fixed evaluation episodes (`evaluate.py`)."""
         return evaluate(self.cfg.env, lambda v: learner.act(v, explore=False), self.cfg.eval_episodes)
 
     @staticmethod
-    def red_team(
-        cfg: TrainConfig, learner: DDPGLearner, low_level=None
-    ) -> Callable[[SwarmConfig, SwarmState], np.ndarray]:
+    def red_team(cfg: TrainConfig, learner: Learner, low_level=None) -> Callable[[SwarmConfig, SwarmState], np.ndarray]:
         """The greedy policy as a red team `fn(env, state) -> actions [E, n]` (`low_level` is
         the hierarchy's; unused here), for code that steps a SwarmBatch itself (`pipeline.zoo`)."""
 
@@ -134,11 +165,11 @@ class PrimitiveCollector:
         return team
 
     @staticmethod
-    def snapshot_team(cfg: TrainConfig, learner: DDPGLearner, low_level=None) -> GreedyTeam:
+    def snapshot_team(cfg: TrainConfig, learner: Learner, low_level=None) -> GreedyTeam:
         """The greedy policy as a red team with a (here empty) checkpointable memory."""
         return GreedyTeam(learner)
 
-    def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable | None]:
+    def episode_policy(self, learner: Learner) -> tuple[Callable, Callable | None]:
         """(policy, labels_fn) for `pipeline.record.play_episode`: the greedy policy, and
         None (the recorder labels primitive actions)."""
 
@@ -171,7 +202,7 @@ class MacroCollector:
             num_envs=cfg.num_envs,
             seed=sim_seed,
             interval=h.interval,
-            gamma=cfg.learner.gamma,
+            gamma=cfg.learner_config.gamma,
             fire_interrupt=h.fire_interrupt,
         )
         self.view = self.sim.reset()
@@ -184,17 +215,21 @@ class MacroCollector:
     def learner_options(cfg: TrainConfig) -> dict:
         return {"smdp_discount": _hierarchy(cfg).smdp_discount}
 
-    def collect(self, learner: DDPGLearner, buffer: ReplayBuffer) -> Collected:
+    def collect(self, learner: Learner, buffer: ReplayBuffer | RolloutBuffer) -> Collected:
         """One macro interval of every arena (Algorithm 1 lines 6-14), one transition per arena."""
         hv = high_view(self.view)
         macros = learner.act(hv, explore=True)
         out = self.sim.step(macros, self.low_level)
-        buffer.add(hv, out.macro, interval_reward(out, self.hcfg), out.done, steps=out.steps)
+        buffer.add(hv, out.macro, interval_reward(out, self.hcfg), out.done, steps=out.steps, **learner.sampled())
         self.view = out.view
         return Collected(int(out.steps.sum()), out.done, out.outcome)
 
+    def learner_view(self) -> RedView:
+        """The next decision's view as the high level sees it."""
+        return high_view(self.view)
+
     @staticmethod
-    def greedy(learner: DDPGLearner) -> Callable:
+    def greedy(learner: Learner) -> Callable:
         """The high level's greedy macros for a MacroView."""
         return lambda view: learner.act(high_view(view), explore=False)
 
@@ -208,7 +243,7 @@ class MacroCollector:
         sim = macro_evaluation_batch(cfg.env, cfg.eval_episodes, interval=h.interval, fire_interrupt=h.fire_interrupt)
         return play(sim, policy, on_step, on_decision=on_decision, low_level=low_level_of(h.skills, h.obstacle_guard))
 
-    def greedy_evaluation(self, learner: DDPGLearner) -> dict:
+    def greedy_evaluation(self, learner: Learner) -> dict:
         h = self.hcfg
         return evaluate_macro(
             self.cfg.env,
@@ -219,13 +254,13 @@ class MacroCollector:
             fire_interrupt=h.fire_interrupt,
         )
 
-    def episode_policy(self, learner: DDPGLearner) -> tuple[Callable, Callable]:
+    def episode_policy(self, learner: Learner) -> tuple[Callable, Callable]:
         """The greedy hierarchy as a primitive policy, labelled with each UAV's running macro."""
         team = self.macro_team(self.cfg, learner, self.low_level)
         return team.red_policy(), team.labels
 
     @staticmethod
-    def macro_team(cfg: TrainConfig, learner: DDPGLearner, low_level, env: SwarmConfig | None = None) -> MacroTeam:
+    def macro_team(cfg: TrainConfig, learner: Learner, low_level, env: SwarmConfig | None = None) -> MacroTeam:
         """The greedy high level over `low_level` as a `MacroTeam` flying red in scenario `env`
         (default the run's): each arena keeps its macros between decisions."""
         h = _hierarchy(cfg)
@@ -238,23 +273,13 @@ class MacroCollector:
         return MacroTeam(env or cfg.env, macro_policy, low_level, interval=h.interval, fire_interrupt=h.fire_interrupt)
 
     @classmethod
-    def red_team(
-        cls, cfg: TrainConfig, learner: DDPGLearner, low_level
-    ) -> Callable[[SwarmConfig, SwarmState], np.ndarray]:
+    def red_team(cls, cfg: TrainConfig, learner: Learner, low_level) -> ScenarioTeams:
         """The greedy hierarchy as a red team `fn(env, state) -> actions [E, n]`; a fresh
         `MacroTeam` per scenario it is called with."""
-        teams: dict[SwarmConfig, MacroTeam] = {}
-
-        def team(env: SwarmConfig, state: SwarmState) -> np.ndarray:
-            if env not in teams:
-                teams[env] = cls.macro_team(cfg, learner, low_level, env)
-            return teams[env](env, state, 0)
-
-        team.__name__ = cfg.algo
-        return team
+        return ScenarioTeams(lambda env: cls.macro_team(cfg, learner, low_level, env), cfg.algo)
 
     @classmethod
-    def snapshot_team(cls, cfg: TrainConfig, learner: DDPGLearner, low_level) -> MacroTeam:
+    def snapshot_team(cls, cfg: TrainConfig, learner: Learner, low_level) -> MacroTeam:
         """The greedy hierarchy as one `MacroTeam` (its macros and clocks checkpointable)."""
         return cls.macro_team(cfg, learner, low_level)
 
@@ -269,7 +294,7 @@ class MacroCollector:
 Collector = PrimitiveCollector | MacroCollector
 
 COLLECTORS: dict[str, type[Collector]] = {"primitive": PrimitiveCollector, "macro": MacroCollector}
-"""`DDPGLearner.collector` -> the class that gathers that learner's experience."""
+"""`Learner.collector` -> the class that gathers that learner's experience."""
 
 
 def collector_for(algo: str) -> type[Collector]:

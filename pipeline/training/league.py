@@ -6,17 +6,27 @@ either the scripted mix of `env.enemy` or a frozen snapshot of the learner itsel
 - Every `snapshot_every` environment steps the learner's actor is frozen and joins the pool
   (at most `max_snapshots`, the oldest leaves; an episode it is flying ends first).
 - When an arena starts an episode it draws from its own stream (`rng.LEAGUE`, keyed by seed,
-  arena and episode): the scripted mix with probability `scripted_share` (always while the
-  pool is empty), else a snapshot with weight (1 - p)^pfsp_power, p the learner's recent win
-  rate against it (prioritised fictitious self-play: the snapshots it still loses to come
-  back most). The draw depends on the run's own history only, so a run is deterministic.
-- The snapshots fly blue through the mirror (`env.mirror.either_side`) with the run's own
-  greedy code path (`Collector.snapshot_team`), over the same low level, as one team: the
-  mirror, the macro clock and the low level run once over all their arenas, and each arena's
-  decision comes from the actor of the snapshot it drew (`Router`), so the hot path stays
-  batched however large the pool; its memory (held macros, clocks) is kept per arena.
-- The pool (weights, win counts, memories) and each arena's draw are part of the run's
-  checkpoint, so a league run resumes bit for bit like every run.
+  arena and episode), one share per kind of member: the scripted mix with probability
+  `scripted_share`, the learner's latest self (its current weights, greedy: self-play, issue
+  34) with probability `latest_share`, a published policy (`published`, issue 34) with
+  probability `published_share`, else a snapshot. Within the published members and within the
+  snapshots a member has weight (1 - p)^pfsp_power, p the learner's recent win rate against it
+  (prioritised fictitious self-play: the members it still loses to come back most); while
+  the pool is empty the snapshots' share goes to the scripted mix. The draw depends on the
+  run's own history only, so a run is deterministic.
+- The snapshots and the latest self fly blue through the mirror (`env.mirror.either_side`)
+  with the run's own greedy code path (`Collector.snapshot_team`), over the same low level, as
+  one team: the mirror, the macro clock and the low level run once over all their arenas, and
+  each arena's decision comes from the actor of the member it drew (`Router`; the latest self
+  is the learner itself), so the hot path stays batched however large the pool; its memory
+  (held macros, clocks) is kept per arena. Snapshots live on the learner's device.
+- A published member flies blue as cross-play flies it (`policy:<sha256>` through
+  `pipeline.env.get_enemy`, which needs `pipeline.zoo` loaded: the train command and the
+  stages load it), over its own low level, one batched call per member over the arenas that
+  drew it (a loop over the few members, never over arenas).
+- The pool (weights, win counts, memories), the published members' win counts and memories
+  and each arena's draw are part of the run's checkpoint, so a league run resumes bit for bit
+  like every run.
 
 Before the first snapshot joins, a league run is the run against `env.enemy` alone (the same
 scripted draws); the greedy evaluations stay against `env.enemy`, the fixed scripted mix.
@@ -30,9 +40,8 @@ from typing import Any, Callable
 import numpy as np
 import torch
 
-from pipeline.agents import make_learner
-from pipeline.agents.base import DDPGLearner
-from pipeline.env import SwarmConfig, rng
+from pipeline.agents import Learner, make_learner
+from pipeline.env import SwarmConfig, get_enemy, rng
 from pipeline.env.mirror import either_side
 from pipeline.env.observe import RedView
 from pipeline.env.state import SwarmState, select_arenas
@@ -41,22 +50,41 @@ from pipeline.training.config import TrainConfig
 
 SCRIPTED = -1
 """`League.member` of an arena whose episode the scripted mix flies."""
+LATEST = -2
+"""`League.member` of an arena whose episode the learner's latest self flies."""
+PUBLISHED = -3
+"""`League.member` of an arena whose episode published member k flies is PUBLISHED - k."""
+
+
+class WinRecord:
+    """The learner's decayed wins and games against one member (`wins`, `games`: a prior of
+    half of one game), what PFSP weighs it by."""
+
+    wins: float
+    games: float
+
+    @property
+    def win_rate(self) -> float:
+        return self.wins / self.games
+
+    def count(self, mine: np.ndarray, outcome: np.ndarray, decay: float) -> None:
+        """Count the finished episodes `mine` (red's outcome, +1 a win) it flew."""
+        c = int(mine.sum())
+        if c:
+            self.wins = decay**c * self.wins + int((mine & (outcome > 0)).sum())
+            self.games = decay**c * self.games + c
 
 
 @dataclass
-class Snapshot:
+class Snapshot(WinRecord):
     """One frozen learner in the pool."""
 
     id: int
     env_steps: int  # when it joined
     actor: dict[str, torch.Tensor]
-    learner: DDPGLearner = field(repr=False)  # holding `actor`, for its greedy `act`
-    wins: float = 0.5  # the learner's decayed wins against it, a prior of half of one game
+    learner: Learner = field(repr=False)  # holding `actor`, for its greedy `act`
+    wins: float = 0.5
     games: float = 1.0
-
-    @property
-    def win_rate(self) -> float:
-        return self.wins / self.games
 
 
 class Router:
@@ -65,7 +93,7 @@ class Router:
     so the low level, the mirror and the macro clock run once for the whole pool."""
 
     def __init__(self) -> None:
-        self.learners: dict[int, DDPGLearner] = {}
+        self.learners: dict[int, Learner] = {}
         self.who = np.zeros(0, np.int64)  # [rows] the snapshot id of each row of the next call
 
     def act(self, view: RedView, explore: bool = False) -> np.ndarray:
@@ -77,13 +105,41 @@ class Router:
         return out
 
 
+@dataclass
+class Published(WinRecord):
+    """One published policy in the league, flying blue with its own memory."""
+
+    ref: str  # policy:<sha256>
+    team: Callable = field(repr=False)  # fn(cfg, state, side), with state_dict where it holds macros
+    wins: float = 0.5
+    games: float = 1.0
+
+
+def pfsp_weights(rates: list[float], power: float) -> np.ndarray:
+    """(1 - p)^power per member (uniform where every weight is zero)."""
+    w = (1.0 - np.array(rates)) ** power
+    return w if w.sum() > 0 else np.ones(len(rates))
+
+
+def pick(u: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The member index of each uniform `u` in [0, 1) under `weights`."""
+    edges = np.cumsum(weights)[:-1] / weights.sum()
+    return np.minimum(np.searchsorted(edges, u, side="right"), len(weights) - 1)
+
+
 class League:
     """The training arenas' blue team `fn(cfg, state, side)` (module docstring). It is called
     with every arena of one simulator, whose `enemy` it replaces (`install`)."""
 
-    def __init__(self, cfg: TrainConfig, scripted: Callable, low_level: Any = None):
+    def __init__(self, cfg: TrainConfig, scripted: Callable, low_level: Any = None, learner: Learner | None = None):
+        """`learner`: the run's own, the latest self (needed where `latest_share` > 0)."""
         assert cfg.league is not None
         self.cfg, self.lcfg, self.scripted, self.low_level = cfg, cfg.league, scripted, low_level
+        if self.lcfg.latest_share > 0 and learner is None:
+            raise ValueError("a league with a latest_share flies the run's learner: pass it")
+        self.learner = learner
+        self.latest = [0.5, 1.0]  # the learner's decayed wins and games against its latest self
+        self.published = [Published(ref, get_enemy(ref, cfg.env)) for ref in self.lcfg.members()]
         self.kind: type[Collector] = collector_for(cfg.algo)
         self.pool: list[Snapshot] = []  # oldest first
         self.retired: dict[int, Snapshot] = {}  # left the pool, still flying an episode
@@ -91,14 +147,15 @@ class League:
         self.member: np.ndarray | None = None  # [E] SCRIPTED or a snapshot id
         self.drawn_for: np.ndarray | None = None  # [E] the episode `member` was drawn for
         self.router = Router()
+        self._route()
         self.team = self.kind.snapshot_team(cfg, self.router, low_level)  # type: ignore[arg-type]  # acts like a learner
         self.fly = either_side(lambda env, st: self.team(env, st, 0), "snapshots")
         self.__name__ = "league"
 
     @classmethod
-    def install(cls, cfg: TrainConfig, collector: Collector) -> League:
+    def install(cls, cfg: TrainConfig, collector: Collector, learner: Learner) -> League:
         """A league over the collector's scripted enemy, flying blue in its simulator."""
-        league = cls(cfg, collector.swarm.enemy, collector.low_level)
+        league = cls(cfg, collector.swarm.enemy, collector.low_level, learner)
         collector.swarm.enemy = league
         return league
 
@@ -116,22 +173,21 @@ class League:
     def _snapshot(self, sid: int, env_steps: int, actor: dict[str, torch.Tensor]) -> Snapshot:
         cfg = self.cfg
         options = self.kind.learner_options(cfg)
-        learner = make_learner(
-            cfg.algo, cfg.learner, cfg.env, cfg.seed, device="cpu", **options
-        )  # flies beside the simulator
+        learner = make_learner(cfg.algo, cfg.learner_config, cfg.env, cfg.seed, **options)  # the learner's device
         learner.actor.load_state_dict(actor)
         learner.actor.requires_grad_(False)
         self.router.learners[sid] = learner
         return Snapshot(sid, env_steps, actor, learner)
 
     def _route(self) -> None:
-        """The router knows the snapshots that fly (the pool and the retired still flying)."""
+        """The router knows the members that fly (the pool, the retired still flying, the latest self)."""
         self.router.learners = {s.id: s.learner for s in [*self.pool, *self.retired.values()]}
+        if self.learner is not None:
+            self.router.learners[LATEST] = self.learner
 
     def weights(self) -> np.ndarray:
         """[len(pool)] the snapshots' draw weights (uniform where every weight is zero)."""
-        w = (1.0 - np.array([s.win_rate for s in self.pool])) ** self.lcfg.pfsp_power
-        return w if w.sum() > 0 else np.ones(len(self.pool))
+        return pfsp_weights([s.win_rate for s in self.pool], self.lcfg.pfsp_power)
 
     # ---- the draws -----------------------------------------------------------------------
     def draw(self, state: SwarmState) -> np.ndarray:
@@ -149,29 +205,43 @@ class League:
         return self.member
 
     def _choose(self, seed: int, arena: np.ndarray, episode: np.ndarray) -> np.ndarray:
-        share = self.lcfg.scripted_share if self.pool else 1.0
+        """[0, share) the scripted mix, then `latest_share` the latest self, then
+        `published_share` the published members by PFSP weight, the rest the snapshots by PFSP
+        weight (with latest and published shares 0: the draws of the published league runs)."""
+        latest, published = self.lcfg.latest_share, self.lcfg.published_share
+        share = self.lcfg.scripted_share if self.pool else 1.0 - latest - published
         u = rng.uniform(seed, arena, episode, 0, 0, rng.LEAGUE)
         if share >= 1.0:
             return np.full(len(u), SCRIPTED, np.int64)
-        w = self.weights()
-        edges = np.cumsum(w)[:-1] / w.sum()
-        k = np.searchsorted(edges, (u - share) / (1.0 - share), side="right")
-        ids = np.array([s.id for s in self.pool], np.int64)
-        return np.where(u < share, SCRIPTED, ids[np.minimum(k, len(ids) - 1)])
+        out = np.where(u < share + latest, LATEST, SCRIPTED)
+        low = share + latest
+        if published > 0:
+            w = pfsp_weights([p.win_rate for p in self.published], self.lcfg.pfsp_power)
+            k = pick(np.clip((u - low) / published, 0.0, 1.0), w)
+            out = np.where((u >= low) & (u < low + published), PUBLISHED - k, out)
+            low = low + published
+        if self.pool and low < 1.0:
+            k = pick((u - low) / (1.0 - low), self.weights())
+            ids = np.array([s.id for s in self.pool], np.int64)
+            out = np.where(u < low, out, ids[k])
+        return np.where(u < share, SCRIPTED, out)
 
     def __call__(self, cfg: SwarmConfig, state: SwarmState, side: int) -> np.ndarray:
+        """Each team flies the arenas that drew it: the scripted mix, each published member,
+        and the learner's own (snapshots and latest self) through the router at once."""
         member = self.draw(state)
-        scripted = member == SCRIPTED
-        if scripted.all():
-            return np.asarray(self.scripted(cfg, state, side), np.int64)
-        idx = np.flatnonzero(~scripted)
-        self.router.who = member[idx]
-        if idx.size == len(member):
-            return np.asarray(self.fly(cfg, state, side), np.int64)
+        teams: list[tuple[np.ndarray, Callable]] = [(member == SCRIPTED, self.scripted)]
+        teams += [(member == PUBLISHED - k, p.team) for k, p in enumerate(self.published)]
+        own = (member >= 0) | (member == LATEST)
+        self.router.who = member[own]
+        teams.append((own, self.fly))
         out = np.zeros((len(member), cfg.n_per_team), np.int64)
-        out[idx] = self.fly(cfg, select_arenas(state, idx), side)
-        rest = np.flatnonzero(scripted)
-        out[rest] = self.scripted(cfg, select_arenas(state, rest), side)
+        for mask, team in teams:
+            if mask.all():
+                return np.asarray(team(cfg, state, side), np.int64)
+            if mask.any():
+                idx = np.flatnonzero(mask)
+                out[idx] = team(cfg, select_arenas(state, idx), side)
         return out
 
     # ---- outcomes --------------------------------------------------------------------------
@@ -180,19 +250,29 @@ class League:
         if self.member is None or not done.any():
             return
         decay = self.lcfg.win_memory
-        for s in [*self.pool, *self.retired.values()]:
-            mine = done & (self.member == s.id)
+        mine = done & (self.member == LATEST)
+        if mine.any():
             c = int(mine.sum())
-            if c:
-                s.wins = decay**c * s.wins + int((mine & (outcome > 0)).sum())
-                s.games = decay**c * s.games + c
+            self.latest = [decay**c * self.latest[0] + int((mine & (outcome > 0)).sum()), decay**c * self.latest[1] + c]
+        for s in [*self.pool, *self.retired.values()]:
+            s.count(done & (self.member == s.id), outcome, decay)
+        for k, p in enumerate(self.published):
+            p.count(done & (self.member == PUBLISHED - k), outcome, decay)
 
     def metrics(self) -> dict[str, float]:
         """For the evaluation table: the pool's size and the learner's recent win rate against it."""
         rates = [s.win_rate for s in self.pool]
+        latest = {"league_latest_win_rate": self.latest[0] / self.latest[1]} if self.lcfg.latest_share > 0 else {}
+        published = (
+            {"league_published_win_rate": float(np.mean([p.win_rate for p in self.published]))}
+            if self.lcfg.published_share > 0
+            else {}
+        )
         return {
             "league_snapshots": float(len(self.pool)),
             "league_win_rate": float(np.mean(rates)) if rates else np.nan,
+            **latest,
+            **published,
         }
 
     # ---- checkpoint ------------------------------------------------------------------------
@@ -210,7 +290,14 @@ class League:
             "memory": {k: tensor(v) for k, v in self.team.state_dict().items()},
             "member": tensor(self.member),
             "drawn_for": tensor(self.drawn_for),
+            "latest": list(self.latest),
+            **({"published": [self._dump_published(p) for p in self.published]} if self.published else {}),
         }
+
+    @staticmethod
+    def _dump_published(p: Published) -> dict:
+        memory = p.team.state_dict() if hasattr(p.team, "state_dict") else {}
+        return {"ref": p.ref, "wins": p.wins, "games": p.games, "memory": _convert(memory, to_tensor=True)}
 
     def load_state_dict(self, d: dict) -> None:
         def load(e: dict) -> Snapshot:
@@ -227,3 +314,24 @@ class League:
         self.next_id = int(d["next_id"])
         self.team.load_state_dict({k: array(v) for k, v in d["memory"].items()})
         self.member, self.drawn_for = array(d["member"]), array(d["drawn_for"])
+        self.latest = list(d.get("latest", [0.5, 1.0]))  # checkpoints before self-play have none
+        for p, e in zip(self.published, d.get("published", [])):
+            if e["ref"] != p.ref:
+                raise ValueError(f"checkpoint's published member {e['ref']} is not the config's {p.ref}")
+            p.wins, p.games = float(e["wins"]), float(e["games"])
+            if hasattr(p.team, "load_state_dict"):
+                p.team.load_state_dict(_convert(e["memory"], to_tensor=False))
+
+
+def _convert(memory: Any, to_tensor: bool) -> Any:
+    """A team's memory (nested dicts and lists of arrays) with its arrays as tensors, for the
+    checkpoint (loaded weights_only), or back."""
+    if isinstance(memory, dict):
+        return {k: _convert(v, to_tensor) for k, v in memory.items()}
+    if isinstance(memory, list):
+        return [_convert(v, to_tensor) for v in memory]
+    if to_tensor and isinstance(memory, np.ndarray):
+        return torch.from_numpy(memory.copy())
+    if not to_tensor and isinstance(memory, torch.Tensor):
+        return memory.numpy().copy()
+    return memory

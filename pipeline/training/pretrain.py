@@ -45,7 +45,6 @@ from tqdm import tqdm
 
 from pipeline.agents.base import polyak
 from pipeline.core import runfolder
-from pipeline.core.fields import Config, bounded, strict_init
 from pipeline.core.finite import check_finite_metrics, check_finite_weights
 from pipeline.env import NUM_ACTIONS, SwarmConfig
 from pipeline.env.config import FIRE as FIRE_ACTION
@@ -65,72 +64,8 @@ from pipeline.hierarchy import (
 )
 from pipeline.hierarchy.skill_quality import skill_quality, target_in_sector
 from pipeline.hierarchy.skills import SkillNet, Skills, load_skills, random_low_level, save_skills
+from pipeline.training.config import PretrainConfig  # re-exported: torch-free there, for the command line
 from pipeline.training.credit import updates_due
-
-
-@strict_init
-@dataclass(frozen=True)
-class PretrainConfig(Config):
-    """One pretraining run of the five skills."""
-
-    seed: int = bounded(0, ge=0)
-    """Seeds the networks, exploration and replay sampling; the simulator gets `rng.pretrain_sim_seed(seed)`."""
-    steps: int = bounded(300_000, ge=1)
-    """Primitive environment steps (arena-steps) of data collection [ours]."""
-    env: SwarmConfig = field(default_factory=lambda: SwarmConfig(n_per_team=3, obstacles=True))
-    """The scenario the skills fly in [ours: 3v3 with obstacles, so the obstacle features vary]."""
-    num_envs: int = bounded(64, ge=1, le=1_000_000)
-    """Arenas stepped at once."""
-    interval: int = bounded(5, ge=1, le=10_000)
-    """Primitive steps a random macro is held (the hierarchy's interval)."""
-    fire_interrupt: bool = True
-    """Fire preempts the held macro where available, as in the hierarchy [ours]."""
-    reward_form: str = bounded("delta", choices=("delta", "distance"))
-    """Intrinsic reward form [ours]: "delta" trains Escape, "distance" makes an early death attractive."""
-    death_penalty: float = bounded(0.0, ge=-1e6, le=1e6)
-    """Added to the intrinsic reward of the step in which a UAV dies (paper: none)."""
-    hidden: tuple[int, ...] = bounded((128, 128), ge=1, le=65_536)
-    """Hidden widths of each macro's network (DESIGN.md: 2 x 128)."""
-    lr: float = bounded(1e-3, gt=0, le=1.0)
-    """Adam learning rate."""
-    gamma: float = bounded(0.9, ge=0, le=1.0)
-    """Discount of the intrinsic return [ours]: about ten steps, enough to turn around."""
-    gamma_fire: float = bounded(0.5, ge=0, le=1.0)
-    """Discount of the Fire skill [ours]: with 0.9, a shot now is worth hardly more than the
-    same shot a step later (the target stays in the sector), and the learned Fire skill fired
-    at only 58% of its chances."""
-    chase_bonus: float = bounded(5.0, ge=-1e6, le=1e6)
-    """Chase's reward when its target enters my attack sector, which ends the skill's return
-    [ours; in units of one step of top-speed approach]: the paper's Chase lasts "until the
-    enemy target enters the attack range, and then execute the Fire action". On distance alone
-    the learned Chase closed in as fast as the scripted one but along intercept courses that
-    kept the target outside the 60 deg sector."""
-    chase_bearing: float = bounded(3.0, ge=-1e6, le=1e6)
-    """Chase's reward also counts the decrease of |bearing of the target off my nose| / pi,
-    times this [ours; a potential-based term, so it favours pointing at the target without
-    changing what is worth reaching]."""
-    fire_expected: bool = True
-    """Fire's reward is p_kill per shot at a target in the sector, the expected hit, rather than
-    the sampled hit [ours: the same optimum, without the coin's variance]."""
-    batch_per_macro: int = bounded(128, ge=1, le=1_000_000)
-    """Transitions of each macro per update."""
-    buffer_per_macro: int = bounded(200_000, ge=1, le=1_000_000_000)
-    """Replay capacity of each macro, in UAV transitions."""
-    update_every: int = bounded(16, ge=1, le=1_000_000)
-    """Arena-steps per gradient update [ours]."""
-    learning_starts: int = bounded(5_000, ge=0)
-    """Arena-steps collected before the first update."""
-    tau: float = bounded(0.01, gt=0, le=1.0)
-    """Soft target-network update rate."""
-    eps_start: float = bounded(1.0, ge=0, le=1.0)
-    eps_end: float = bounded(0.05, ge=0, le=1.0)
-    eps_decay: float = bounded(0.5, ge=0, le=1.0)
-    """Fraction of `steps` over which epsilon decays linearly from eps_start to eps_end."""
-    grad_clip: float = bounded(10.0, gt=0, le=1e9)
-    quality_episodes: int = bounded(100, ge=1, le=1_000_000)
-    """Evaluation episodes of the quality report (stream 30_000 + n)."""
-    threads: int = bounded(1, ge=1, le=1024)
-    """torch intra-op threads."""
 
 
 def reward_scale(cfg: SwarmConfig) -> np.ndarray:

@@ -41,12 +41,13 @@ import pandas as pd
 import torch
 from tqdm import tqdm
 
-from pipeline.agents import make_learner
-from pipeline.agents.base import DDPGLearner
+from pipeline.agents import Learner, make_learner
 from pipeline.agents.buffer import ReplayBuffer
+from pipeline.agents.rollout import RolloutBuffer
 from pipeline.core import checkpoint as ckpt
 from pipeline.core import runfolder
 from pipeline.core.device import replay_device
+from pipeline.core.errors import UserError
 from pipeline.core.finite import check_finite_metrics, check_finite_weights
 from pipeline.core.io import sha256_file
 from pipeline.env.rng import train_sim_seed  # the seed table (pipeline.env.rng)
@@ -84,32 +85,19 @@ def _same_run(saved: dict, cfg: TrainConfig) -> bool:
 
 
 class Run:
-    """The live objects of a run and their checkpointing: the learner, its replay buffer and
-    the collector that feeds it (chosen by the learner, `collectors.collector_for`)."""
+    """The live objects of a run and their checkpointing: the learner, its memory (a replay
+    ring, or the current rollout of an on-policy learner) and the collector that feeds it
+    (chosen by the learner, `collectors.collector_for`)."""
 
     def __init__(self, cfg: TrainConfig, out: Path):
         self.cfg, self.out, self.ckpt_dir = cfg, out, out / "ckpt"
         kind = collector_for(cfg.algo)
         self.collector: Collector = kind(cfg, train_sim_seed(cfg.seed))
-        self.learner: DDPGLearner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, **kind.learner_options(cfg))
-        state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if self.learner.uses_state else "none"
-        ring = (
-            cfg.learner.buffer_size,
-            cfg.num_envs,
-            self.learner.n,
-            self.learner.obs_dim,
-            self.learner.state_dim,
-            self.learner.n_actions,
-            state,
-            "float16",
-            kind.keeps_steps,
+        self.learner: Learner = make_learner(
+            cfg.algo, cfg.learner_config, cfg.env, cfg.seed, **kind.learner_options(cfg)
         )
-        self.buffer = ReplayBuffer(
-            *ring,
-            zero_dead_state=cfg.learner.death_mask,
-            device=replay_device(self.learner.device, ReplayBuffer.footprint(*ring)),
-        )
-        self.league = League.install(cfg, self.collector) if cfg.league is not None else None
+        self.buffer = memory(cfg, self.learner, kind.keeps_steps)
+        self.league = League.install(cfg, self.collector, self.learner) if cfg.league is not None else None
         self.sample_rng = np.random.default_rng([cfg.seed, 2])
         self.env_steps = self.credit = self.updates = 0
         self.update_time = 0.0
@@ -119,15 +107,9 @@ class Run:
 
     # ---- checkpoints -----------------------------------------------------------------
     def save(self) -> None:
-        b = self.buffer
-        oldest = max(0, b.written - b.rows)
-        start = max(self.chunks[-1]["stop"] if self.chunks else 0, oldest)
-        if b.written > start:
-            entry = ckpt.save_arrays(
-                b.export_rows(start, b.written), self.ckpt_dir / f"buffer_{start:010d}_{b.written:010d}.npz"
-            )
-            self.chunks.append({**entry, "start": start, "stop": b.written})
-        self.chunks = [c for c in self.chunks if c["stop"] > oldest]
+        memory = (
+            {"rollout": self.buffer.state_dict()} if isinstance(self.buffer, RolloutBuffer) else self._save_replay()
+        )
         ckpt.save(
             {
                 "config": self.cfg.to_dict(),
@@ -142,14 +124,29 @@ class Run:
                 "sample_rng": self.sample_rng.bit_generator.state,
                 **self.collector.state_dict(),
                 **({"league": self.league.state_dict()} if self.league is not None else {}),
-                "buffer": {"written": b.written, "chunks": self.chunks},
+                **memory,
             },
             self.ckpt_dir / "checkpoint.pt",
         )
-        keep = {c["file"] for c in self.chunks}
-        for stale in self.ckpt_dir.glob("buffer_*.npz"):
-            if stale.name not in keep:
-                stale.unlink()
+        if not isinstance(self.buffer, RolloutBuffer):
+            keep = {c["file"] for c in self.chunks}
+            for stale in self.ckpt_dir.glob("buffer_*.npz"):
+                if stale.name not in keep:
+                    stale.unlink()
+
+    def _save_replay(self) -> dict:
+        """The replay rows added since the previous checkpoint, as a new chunk file beside it."""
+        b = self.buffer
+        assert isinstance(b, ReplayBuffer)
+        oldest = max(0, b.written - b.rows)
+        start = max(self.chunks[-1]["stop"] if self.chunks else 0, oldest)
+        if b.written > start:
+            entry = ckpt.save_arrays(
+                b.export_rows(start, b.written), self.ckpt_dir / f"buffer_{start:010d}_{b.written:010d}.npz"
+            )
+            self.chunks.append({**entry, "start": start, "stop": b.written})
+        self.chunks = [c for c in self.chunks if c["stop"] > oldest]
+        return {"buffer": {"written": b.written, "chunks": self.chunks}}
 
     def load(self) -> bool:
         path = self.ckpt_dir / "checkpoint.pt"
@@ -173,6 +170,14 @@ class Run:
             ) from exc
         if self.league is not None:
             self.league.load_state_dict(d["league"])
+        if isinstance(self.buffer, RolloutBuffer):
+            self.buffer.load_state_dict(d["rollout"])
+        else:
+            self._load_replay(d, path)
+        return True
+
+    def _load_replay(self, d: dict, path: Path) -> None:
+        assert isinstance(self.buffer, ReplayBuffer)
         oldest = max(0, d["buffer"]["written"] - self.buffer.rows)
         for entry in d["buffer"]["chunks"]:
             rows = ckpt.load_arrays(self.ckpt_dir, entry)
@@ -183,7 +188,6 @@ class Run:
                 f"checkpoint {path}: replay chunks end at row {self.buffer.written}, expected {d['buffer']['written']}"
             )
         self.chunks = d["buffer"]["chunks"]
-        return True
 
     # ---- the loop --------------------------------------------------------------------
     def collect_and_learn(self) -> int:
@@ -203,19 +207,25 @@ class Run:
 
     def learn(self, steps: int) -> int:
         """Count `steps` new environment steps and take the gradient steps they pay for
-        (`credit.updates_due`); returns `steps`."""
-        lcfg = self.cfg.learner
+        (`credit.updates_due`), or, on-policy, the update of a full rollout; returns `steps`."""
         self.env_steps += steps
+        if isinstance(self.buffer, RolloutBuffer):
+            if self.buffer.full:
+                self.update(self.buffer.rollout(self.collector.learner_view()))
+                self.buffer.clear()
+            return steps
+        lcfg = self.cfg.learner
         started = self.env_steps > lcfg.learning_starts and len(self.buffer) >= lcfg.batch_size
         due, self.credit = updates_due(self.credit, steps, lcfg.update_every, started)
         for _ in range(due):
-            self.update()
+            self.update(self.buffer.sample(lcfg.batch_size, self.sample_rng))
         return steps
 
-    def update(self) -> None:
-        """One gradient step on a replayed batch, timed and added to the window's metrics."""
+    def update(self, batch) -> None:
+        """One update (a gradient step on a replayed batch, or the epochs over a rollout), timed
+        and added to the window's metrics."""
         t0 = time.perf_counter()
-        metrics = self.learner.update(self.buffer.sample(self.cfg.learner.batch_size, self.sample_rng))
+        metrics = self.learner.update(batch)
         seconds = time.perf_counter() - t0
         self.updates += 1
         self.update_time += seconds
@@ -250,6 +260,39 @@ class Run:
         return row
 
 
+def memory(cfg: TrainConfig, learner: Learner, keeps_steps: bool) -> ReplayBuffer | RolloutBuffer:
+    """The memory `learner` trains from: the rollout of an on-policy learner, else the replay
+    ring (float16 observations; the state only where the critic reads it)."""
+    if cfg.ppo is not None:
+        return RolloutBuffer(
+            cfg.ppo.rollout,
+            cfg.num_envs,
+            learner.n,
+            learner.obs_dim,
+            learner.state_dim,
+            learner.n_actions,
+            learner.uses_state,
+            keeps_steps,
+        )
+    state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if learner.uses_state else "none"
+    ring = (
+        cfg.learner.buffer_size,
+        cfg.num_envs,
+        learner.n,
+        learner.obs_dim,
+        learner.state_dim,
+        learner.n_actions,
+        state,
+        "float16",
+        keeps_steps,
+    )
+    return ReplayBuffer(
+        *ring,
+        zero_dead_state=cfg.learner.death_mask,
+        device=replay_device(learner.device, ReplayBuffer.footprint(*ring)),
+    )
+
+
 def _fresh_window() -> dict:
     return {"episodes": 0, "wins": 0, "updates": 0, "update_time": 0.0, "sums": {}}
 
@@ -279,6 +322,12 @@ def train(
     with runfolder.claim(out, lambda saved: _same_config_dict(saved, cfg), "train_learner"):
         torch.set_num_threads(cfg.threads)
         return _train_claimed(cfg, out, progress, on_checkpoint, on_progress)
+
+
+def check_run_folder(cfg: TrainConfig, out: str | os.PathLike) -> None:
+    """Refuse an --out that cannot hold `cfg`'s run (UserError naming it), as `train` would,
+    before a command says anything else about the run; the folder is created for it."""
+    runfolder.prepare(Path(out), lambda saved: _same_config_dict(saved, cfg), "train_learner")
 
 
 def _train_claimed(cfg: TrainConfig, out: Path, progress: bool, on_checkpoint, on_progress) -> pd.DataFrame:
@@ -380,13 +429,14 @@ def _finished_table(cfg: TrainConfig, out: Path) -> pd.DataFrame | None:
         return None
     final = ckpt.load(path)
     if not _same_run(final, cfg):
-        raise ValueError(f"{path} belongs to a different configuration; use another --out")
+        raise UserError(f"{path} belongs to a different configuration; use another --out")
     if final["env_steps"] >= cfg.steps:
         return pd.DataFrame(final["table"])
     if not (out / "ckpt" / "checkpoint.pt").exists():
-        raise ValueError(
+        raise UserError(
             f"{out} holds a finished run of {final['env_steps']} env steps whose checkpoint "
-            f"was not kept (TrainConfig.keep_checkpoint); it cannot be extended to {cfg.steps}"
+            f"was not kept; it cannot be extended to {cfg.steps} (train again into a new --out "
+            f"with --keep-checkpoint to extend it later)"
         )
     return None
 

@@ -34,6 +34,7 @@ import io
 import os
 import platform
 import re
+import tempfile
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -41,8 +42,7 @@ from typing import Any, Callable
 
 import torch
 
-from pipeline.agents import make_learner
-from pipeline.agents.base import DDPGLearner
+from pipeline.agents import Learner, make_learner
 from pipeline.core import checkpoint as ckpt
 from pipeline.core.errors import UserError
 from pipeline.core.io import atomic_write, sha256_file
@@ -86,17 +86,44 @@ def file_sha256(path: Path) -> str:
 
 
 def published(store: Path | None = None) -> list[Path]:
-    """Every policy file under the stores (or one store), sorted by path."""
+    """Every policy file under the stores (or one store): store by store in their order (the
+    first store holding a file wins, wherever the folders lie), sorted by path within each."""
     roots = [store] if store is not None else stores()
-    return sorted(p for root in roots if root.is_dir() for p in root.rglob(POLICY_FILE))
+    return [p for root in roots if root.is_dir() for p in sorted(root.rglob(POLICY_FILE))]
+
+
+_GIVEN: dict[str, Path] = {}
+"""SHA-256 -> policy file of every policy this process was given by path, so that a policy named
+by its path can fly as the enemy `policy:<sha256>` without being in a store."""
 
 
 def find_policy(sha256: str) -> Path:
-    """The policy file whose bytes hash to `sha256`, from the stores."""
-    for path in published():
-        if file_sha256(path) == sha256:
+    """The policy file whose bytes hash to `sha256`: one given by path in this process, or
+    one from the stores."""
+    for path in [*_GIVEN.values(), *published()]:
+        if path.is_file() and file_sha256(path) == sha256:
             return path
-    raise PolicyError(f"no published policy with SHA-256 {sha256} under {', '.join(map(str, stores()))}")
+    raise PolicyError(
+        f"policy:{sha256}: no published policy has this SHA-256 (searched {', '.join(map(str, stores()))})"
+    )
+
+
+def find_prefix(prefix: str) -> Path:
+    """The one policy file (given by path in this process, or from the stores) whose SHA-256
+    starts with `prefix`."""
+    files = {file_sha256(path): path for path in [*published(), *_GIVEN.values()] if path.is_file()}
+    hits = sorted(sha for sha in files if sha.startswith(prefix))
+    if len(hits) == 1:
+        return files[hits[0]]
+    if not hits:
+        raise PolicyError(
+            f"policy:{prefix}: no published policy's SHA-256 starts with {prefix} "
+            f"(searched {', '.join(map(str, stores()))})"
+        )
+    raise PolicyError(
+        f"policy:{prefix}: {len(hits)} policies' SHA-256 start with it ({', '.join(h[:16] for h in hits[:5])}"
+        f"{', ...' if len(hits) > 5 else ''}); give more of its digits"
+    )
 
 
 def find_skills(sha256: str, near: Path | None = None) -> Path:
@@ -188,15 +215,29 @@ def cpu_model() -> str:
     return platform.processor() or platform.machine()
 
 
+def run_source(run_dir: Path) -> dict[str, Any]:
+    """The source of a run exported by hand: its folder's name as the run's name."""
+    return {"run": Path(run_dir).resolve().name}
+
+
 def export_policy(run_dir: Path, out_dir: Path, source: dict[str, Any] | None = None) -> dict[str, Any]:
     """Write a finished learner run's policy file (and, for h-MADDPG, a copy of its skills
     file under out_dir/skills/) into `out_dir`; returns {"policy": sha256, "skills": sha256|None}."""
-    final = ckpt.load(run_dir / "final.pt")
-    cfg = TrainConfig.from_dict(final["config"])
+    try:
+        final = ckpt.load(run_dir / RUN_FILE)
+        cfg = TrainConfig.from_dict(final["config"])
+    except UserError:
+        raise
+    except (KeyError, TypeError, ValueError) as exc:  # another kind of checkpoint (a pretraining's)
+        raise PolicyError(f"{run_dir}: {RUN_FILE} is not a finished learner run's ({exc})") from None
     skills_sha = None
     config = cfg.to_dict()
     if cfg.hierarchy is not None and cfg.hierarchy.skills:
         skills = Path(cfg.hierarchy.skills)
+        if not skills.is_file():  # a run trained on another machine: its copy beside it, or a store's
+            if not final.get("skills_sha256"):
+                raise PolicyError(f"{run_dir}: its skills file {skills} is missing and {RUN_FILE} names no SHA-256")
+            skills = find_skills(final["skills_sha256"], near=Path(run_dir))
         skills_sha = sha256_file(skills)
         dst = out_dir / SKILLS_DIR / f"{skills_sha}.pt"
         atomic_write(dst, lambda f: f.write(skills.read_bytes()))
@@ -232,7 +273,7 @@ class Policy:
     sha256: str
     config: TrainConfig
     source: dict[str, Any]
-    learner: DDPGLearner
+    learner: Learner
     low_level: Any  # h-MADDPG: the skills (under the obstacle guard where the run had it); else None
 
     @property
@@ -261,26 +302,34 @@ class Policy:
         if not isinstance(cfg, SwarmConfig):
             raise TypeError(f"cfg must be a SwarmConfig, got {type(cfg).__name__}")
         mine = self.config.env
-        if cfg.n_per_team != mine.n_per_team or obs_dim(cfg) != obs_dim(mine):
+        if cfg.n_per_team != mine.n_per_team:
             raise ValueError(
-                f"policy {self.name} flies {mine.n_per_team}v{mine.n_per_team} with {mine.n_obstacles} obstacle "
-                f"slots, not {cfg.n_per_team}v{cfg.n_per_team} with {cfg.n_obstacles}"
+                f"policy {self.name} was trained at scale {mine.n_per_team} ({mine.n_per_team}v{mine.n_per_team}) "
+                f"and cannot fly scale {cfg.n_per_team} ({cfg.n_per_team}v{cfg.n_per_team})"
+            )
+        if obs_dim(cfg) != obs_dim(mine):
+            raise ValueError(
+                f"policy {self.name} sees {mine.n_obstacles} obstacles and cannot fly a scenario "
+                f"with {cfg.n_obstacles} (SwarmConfig.n_obstacles)"
             )
 
     def greedy(self) -> Callable:
         """The greedy choice for a view (actions; macros for h-MADDPG), as the run evaluated it."""
         return collector_for(self.algo).greedy(self.learner)
 
-    def evaluate(self, cfg: SwarmConfig, episodes: int, seed: int) -> dict[str, float]:
+    def evaluate(self, cfg: SwarmConfig, episodes: int, seed: int, on_step: Callable | None = None) -> dict[str, float]:
         """Red flies this policy against `cfg.enemy` on episode 0 of arenas 0..episodes-1 of a
         SwarmBatch seeded with `seed` (the evaluation's episodes): win_rate, draw_rate,
-        loss_rate and the other statistics of `pipeline.training.evaluate`."""
+        loss_rate and the other statistics of `pipeline.training.evaluate`; `on_step(out)`
+        sees every simulator step."""
         self.check_scenario(cfg)
+        if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+            raise UserError(f"episodes must be a positive integer, got {episodes!r}")
         if not self.hierarchical:
-            return evaluate(cfg, self.greedy(), episodes, seed)
+            return evaluate(cfg, self.greedy(), episodes, seed, on_step)
         h = self.config.hierarchy
         assert h is not None  # a hierarchical config always has one
-        return evaluate_macro(cfg, self.greedy(), self.low_level, episodes, seed, h.interval, h.fire_interrupt)
+        return evaluate_macro(cfg, self.greedy(), self.low_level, episodes, seed, h.interval, h.fire_interrupt, on_step)
 
     def evaluate_as_run(self) -> dict[str, float]:
         """The run's own final evaluation, played again (its config's episodes and seed)."""
@@ -295,6 +344,9 @@ class Policy:
             return team(env, state)
 
         fly.__name__ = self.name
+        for memory in ("state_dict", "load_state_dict"):  # h-MADDPG's macros and clocks
+            if hasattr(team, memory):
+                setattr(fly, memory, getattr(team, memory))
         return fly
 
     def team_policy(self) -> Callable:
@@ -326,18 +378,68 @@ def _read(path: Path) -> dict:
     return d
 
 
+RUN_FILE = "final.pt"
+PREFIX = re.compile(r"[0-9a-f]{8,64}")
+FORMS = (
+    "a finished run folder (with final.pt), a policy folder or its policy.pt, policy:<sha256>, "
+    "or a unique prefix of at least 8 of its hex digits"
+)
+"""What `resolve` takes, as its errors list it."""
+
+
 def resolve(ref: str | os.PathLike) -> Path:
-    """A policy file from a path (the file or its folder), `policy:<sha256>` or a bare SHA-256."""
+    """The policy file `ref` names, in any of the `FORMS`: a path (a run folder or its final.pt
+    is exported once a process, to a temporary folder), `policy:<sha256>`, a bare SHA-256, or
+    a unique prefix of one. A file given by path is remembered by its hash (`find_policy`)."""
     text = str(ref)
+    path = Path(text)
+    if path.exists():
+        found = _policy_file(path)
+        _GIVEN[file_sha256(found)] = found
+        return found
     sha = text.removeprefix("policy:")
-    if POLICY_REF.fullmatch(sha) and not Path(text).exists():
+    if POLICY_REF.fullmatch(sha):
         return find_policy(sha)
-    path = Path(ref)
+    if PREFIX.fullmatch(sha):
+        return find_prefix(sha)
+    if text.startswith("policy:"):
+        raise PolicyError(
+            f"{text}: a policy is named by the SHA-256 of its file, policy:<64 hex digits 0-9a-f> "
+            f"or a unique prefix of at least 8 of them (results/tables/policies.csv lists them)"
+        )
+    raise PolicyError(f"{text}: no such file or folder; expected {FORMS}")
+
+
+def _policy_file(path: Path) -> Path:
+    """The policy file of an existing path: a policy file, its folder, or a finished run."""
     if path.is_dir():
-        path = path / POLICY_FILE
-    if not path.is_file():
-        raise PolicyError(f"policy {text}: no such file (a policy.pt, its folder, or policy:<sha256>)")
-    return path
+        if (path / POLICY_FILE).is_file():
+            return path / POLICY_FILE
+        if (path / RUN_FILE).is_file():
+            path = path / RUN_FILE
+        elif (path / "config.json").is_file():
+            raise PolicyError(f"{path}: its run has not finished (no {RUN_FILE} yet)")
+        else:
+            raise PolicyError(f"{path}: a folder without {POLICY_FILE} or {RUN_FILE}; expected {FORMS}")
+    if path.name != RUN_FILE:
+        return path
+    st = path.stat()
+    return _run_policy(str(path.resolve()), st.st_size, st.st_mtime_ns)
+
+
+@lru_cache(maxsize=1)
+def _exports() -> tempfile.TemporaryDirectory:
+    """Where this process exports the runs it is given (removed when it exits)."""
+    return tempfile.TemporaryDirectory(prefix="uav-swarm-policies-")
+
+
+@lru_cache(maxsize=64)
+def _run_policy(final: str, size: int, mtime_ns: int) -> Path:
+    """A finished run's policy file, exported as `python -m pipeline export` does."""
+    run_dir = Path(final).parent
+    out = Path(_exports().name) / sha256_file(final)[:16]
+    export_policy(run_dir, out, run_source(run_dir))
+    return out / POLICY_FILE
 
 
 @lru_cache(maxsize=64)
@@ -356,7 +458,7 @@ def _load(path: str, sha256: str) -> Policy:
         raise PolicyError(f"{path}: its config is not one this version reads ({exc})") from None
     kind = collector_for(cfg.algo)
     # on the CPU whatever device trained it: the simulator and the low level fly there
-    learner = make_learner(cfg.algo, cfg.learner, cfg.env, cfg.seed, device="cpu", **kind.learner_options(cfg))
+    learner = make_learner(cfg.algo, cfg.learner_config, cfg.env, cfg.seed, device="cpu", **kind.learner_options(cfg))
     try:
         learner.actor.load_state_dict(d["actor"])
     except (RuntimeError, TypeError) as exc:

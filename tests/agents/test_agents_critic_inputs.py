@@ -6,9 +6,12 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from pipeline.agents import LEARNERS, make_learner
+from pipeline.agents import LEARNERS, ON_POLICY, make_learner
 from pipeline.agents.base import DDPGConfig
 from pipeline.env import SwarmConfig
+
+DDPG_FAMILY = sorted(a for a in LEARNERS if a not in ON_POLICY)
+"""The learners with a critic over actions (the PPO family has its own tests, test_agents_ppo.py)."""
 
 CFG = SwarmConfig(n_per_team=3)
 A = 6
@@ -66,7 +69,7 @@ def test_actor_loss_joint_action_has_own_sample_and_replayed_others(random_batch
         assert torch.all(b.action_mask[:, i][own.bool()])  # the sample respects the mask
 
 
-@pytest.mark.parametrize("algo", sorted(LEARNERS))
+@pytest.mark.parametrize("algo", DDPG_FAMILY)
 def test_death_mask_zeroes_a_dead_agents_critic_input(algo, random_batch):
     alive = torch.tensor([True, False, True])
     for death_mask in (True, False):
@@ -85,7 +88,7 @@ def test_death_mask_zeroes_a_dead_agents_critic_input(algo, random_batch):
         assert torch.all(x[:, [0, 2]] != 0)
 
 
-@pytest.mark.parametrize("algo", sorted(LEARNERS))
+@pytest.mark.parametrize("algo", DDPG_FAMILY)
 def test_death_mask_removes_a_dead_agents_actor_loss(algo, random_batch):
     alive = torch.tensor([True, False, True])
     for death_mask in (True, False):
@@ -99,7 +102,7 @@ def test_death_mask_removes_a_dead_agents_actor_loss(algo, random_batch):
         assert all(p.grad is None for p in learner.critic.parameters())  # actor loss leaves the critic alone
 
 
-@pytest.mark.parametrize("algo", sorted(LEARNERS))
+@pytest.mark.parametrize("algo", DDPG_FAMILY)
 def test_update_runs_and_moves_targets_softly(algo, random_batch):
     learner = make_learner(algo, DDPGConfig(), CFG, seed=0)
     before = [p.clone() for p in learner.critic_target.parameters()]

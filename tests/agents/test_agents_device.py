@@ -9,7 +9,6 @@ import pytest
 import torch
 
 from pipeline.agents import make_learner
-from pipeline.agents import base as base_module
 from pipeline.agents import buffer as buffer_module
 from pipeline.agents import gumbel as gumbel_module
 from pipeline.agents.base import DDPGConfig
@@ -101,7 +100,7 @@ def counting(monkeypatch, module) -> list:
 @pytest.mark.parametrize("explore", [True, False])
 def test_act_takes_the_stacked_observations_over_in_one_transfer(monkeypatch, explore):
     learner, _, view = filled()
-    calls = counting(monkeypatch, base_module)
+    calls = counting(monkeypatch, gumbel_module)  # where every learner's act takes its logits
     actions = learner.act(view, explore=explore)
     assert calls == [view.obs.shape] and actions.shape == (8, 3)
 

@@ -28,8 +28,7 @@ def test_an_update_step_runs_and_the_device_line_is_one_line():
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="the CPU-only output")
 def test_bench_device_part_on_a_cpu_only_machine_prints_cpu_rows_and_says_there_is_no_gpu(capsys, monkeypatch):
-    monkeypatch.setattr(bench, "DEVICE_SCALES", (3,))
-    monkeypatch.setattr(bench_cli, "DEVICE_SCALES", (3,))
+    monkeypatch.setattr(bench, "DEVICE_SCALES", (3,))  # the command reads it from there when it runs
     bench_cli.run(argparse.Namespace(seconds=0.01, only=["device"]))
     out = capsys.readouterr().out
     assert "no CUDA device" in out.splitlines()[1]

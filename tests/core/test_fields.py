@@ -95,7 +95,7 @@ def test_overrides_parse_text_by_the_field_type_and_name_the_key():
     ]:
         with pytest.raises(ConfigError, match=message):
             apply_overrides(Outer(), changes)
-    with pytest.raises(ConfigError, match="^--steps 0: TrainConfig.steps must be >= 1"):
+    with pytest.raises(ConfigError, match="^--steps 0: must be >= 1$"):  # the flag names the value
         apply_overrides(TrainConfig(), {"steps": 0}, {"steps": "--steps 0"})
 
 

@@ -199,14 +199,17 @@ def test_status_lists_done_partial_and_missing_per_stage(tmp_path, toy_reproduce
     results = tmp_path / "results"
     _, plan, _ = toy_reproduce(results, select=["roots"])
     (run_dir(results, next(iter(plan.runs))) / DONE).unlink()
-    assert (
-        main(["status", "--profile", "smoke", "--stages-module", "pipeline.engine.toy", "--results", str(results)]) == 0
-    )
+    argv = ["status", "--profile", "smoke", "--stages-module", "pipeline.engine.toy", "--results", str(results)]
+    assert main([*argv, "--verbose"]) == 0
     out = capsys.readouterr().out
     assert "11 runs: 3 done, 1 partial, 7 missing" in out
     assert "roots: 4 runs: 3 done, 1 partial, 0 missing" in out
     assert "sweep: 4 runs: 1 done, 1 partial, 2 missing" in out  # the shared runs count in both
     assert "partial  count_x1_s0" in out and "no DONE marker" in out and "missing  sum_x1_s0" in out
+    assert main(argv) == 0  # without --verbose: the counts, no run list, even of the partial run
+    out = capsys.readouterr().out
+    assert "roots: 4 runs: 3 done, 1 partial, 0 missing" in out and "count_x1_s0" not in out
+    assert "1 partial run(s): --verbose lists every run, and why each partial one is" in out
 
 
 def test_one_reproduce_at_a_time(tmp_path, capsys):

@@ -4,6 +4,7 @@ is raised before anything is written."""
 from __future__ import annotations
 
 import io
+from pathlib import Path
 import shutil
 from dataclasses import dataclass, field
 
@@ -140,3 +141,53 @@ def test_missing_registry_is_a_clear_error(tmp_path, capsys):
     )
     assert "no stage registry" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
+
+
+# ---- one profile per results folder ------------------------------------------------------
+
+
+def test_a_folder_records_the_profile_that_owns_it(tmp_path):
+    from pipeline.core.errors import UserError
+    from pipeline.engine.profiles import PROFILE_FILE, claim_folder, folder_profile
+
+    assert folder_profile(tmp_path / "new") is None
+    claim_folder(tmp_path / "new", "smoke")
+    assert folder_profile(tmp_path / "new") == "smoke"
+    claim_folder(tmp_path / "new", "smoke")  # its own folder: nothing changes
+    assert (tmp_path / "new" / PROFILE_FILE).read_text() == '{"profile": "smoke"}\n'
+    with pytest.raises(UserError, match="belongs to profile 'smoke'.*results-quick/"):
+        claim_folder(tmp_path / "new", "quick")
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / PROFILE_FILE).write_text("[1]")
+    with pytest.raises(UserError, match="not a profile record"):
+        folder_profile(tmp_path / "bad")
+
+
+def test_the_committed_folders_are_the_paper_and_quick_profiles():
+    from pipeline.engine.profiles import default_results, folder_profile
+
+    repo = Path(__file__).resolve().parents[2]
+    assert folder_profile(repo / "results") == "paper" and default_results("paper") == Path("results")
+    assert folder_profile(repo / "results" / "quick") == "quick"
+    assert default_results("smoke") == Path("results-smoke")
+
+
+def test_reproduce_refuses_a_folder_of_another_profile_before_writing(tmp_path, capsys, snapshot, cached):
+    results = tmp_path / "results"
+    shutil.copytree(cached, results, symlinks=True)
+    (results / "profile.json").write_text('{"profile": "paper"}\n')
+    before = snapshot(results)
+    assert main(["reproduce", "--profile", "smoke", *TOY, "--results", str(results)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: --results {results} belongs to profile 'paper'"), err
+    assert snapshot(results) == before
+
+
+def test_each_profile_defaults_to_its_own_folder(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "profile.json").write_text('{"profile": "paper"}\n')
+    assert main(["reproduce", "--profile", "smoke", *TOY, "--stages", "roots", "--jobs", "1"]) == 0
+    assert sorted(p.name for p in (tmp_path / "results").iterdir()) == ["profile.json"]
+    assert (tmp_path / "results-smoke" / "profile.json").read_text() == '{"profile": "smoke"}\n'
+    assert len(list((tmp_path / "results-smoke" / "cache").glob("*/DONE"))) == 4

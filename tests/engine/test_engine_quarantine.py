@@ -186,7 +186,7 @@ def test_status_and_reproduce_agree_on_a_stale_consumer(tmp_path, monkeypatch, c
     capsys.readouterr()
 
     quarantine = results / QUARANTINE_DIR
-    assert main(["status", *args]) == 0
+    assert main(["status", *args, "--verbose"]) == 0
     out = capsys.readouterr().out
     assert "5 runs: 4 done, 1 partial, 0 missing" in out
     stale = f"stale: its input 'a' (first/a, {keys['a']}): it was rebuilt with different content"

@@ -197,7 +197,7 @@ def test_cli_records_an_episode(tmp_path, capsys):
         main(["record", "--scale", "3", "--obstacles", "--policy", "heuristic", "--seed", "0", "--out", str(out)]) == 0
     )
     printed = capsys.readouterr().out
-    assert str(out) in printed and f"rerun {out}" in printed
+    assert str(out) in printed and f"python -m pipeline view {out}" in printed
     assert team_path("red", "uavs") in read.entity_paths(out)
     assert (
         main(["record", "--scale", "2", "--policy", "random", "--no-detection", "--out", str(tmp_path / "r.rrd")]) == 0

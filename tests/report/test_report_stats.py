@@ -124,3 +124,41 @@ def test_the_quantiles_and_the_trimmed_mean_are_scipy_stats_own_bit_for_bit():
         a = rng.random(shape)
         assert np.array_equal(stats.trim_mean(a, 0.25, axis=axis), sps.trim_mean(a, 0.25, axis=axis))
     assert stats.trim_mean(np.arange(8), 0.25) == sps.trim_mean(np.arange(8), 0.25) == 3.5  # integers too
+
+
+# ---- equivalence of two sets of seeds ----------------------------------------------------
+
+
+def test_equivalence_is_welch_and_two_one_sided_tests():
+    a, b = np.array([0.80, 0.85, 0.78, 0.83, 0.81]), np.array([0.79, 0.84, 0.82, 0.80, 0.86])
+    e = stats.equivalence(a, b)
+    welch = sps.ttest_ind(a, b, equal_var=False)
+    assert e.verdict == "agrees" and (e.n_a, e.n_b) == (5, 5)
+    assert e.difference == pytest.approx(a.mean() - b.mean())
+    assert e.p_different == pytest.approx(welch.pvalue)
+    # the TOST's p: the larger of the one-sided Welch tests against -0.10 and +0.10
+    lower = sps.ttest_ind(a + 0.10, b, equal_var=False, alternative="greater").pvalue
+    upper = sps.ttest_ind(a - 0.10, b, equal_var=False, alternative="less").pvalue
+    assert e.p_equivalent == pytest.approx(max(lower, upper))
+    # the 90% interval of the difference is inside the margin exactly when the TOST agrees
+    half = sps.t.ppf(0.95, welch.df) * np.sqrt(a.var(ddof=1) / 5 + b.var(ddof=1) / 5)
+    assert (e.low, e.high) == pytest.approx((e.difference - half, e.difference + half))
+    assert -0.10 < e.low < e.high < 0.10 and 0.5 < e.power <= 1
+
+
+def test_equivalence_differs_is_too_few_seeds_or_has_no_spread():
+    a = np.array([0.80, 0.85, 0.78, 0.83, 0.81])
+    assert stats.equivalence(a, a - 0.3).verdict == "differs"
+    assert stats.equivalence(a[:1], a).verdict == "too few seeds"
+    assert stats.equivalence(a[:1], a).power == 0.0
+    # two seeds a side, spread wide: neither equivalence nor a difference is shown
+    wide = stats.equivalence([0.2, 0.9], [0.3, 0.8])
+    assert wide.verdict == "too few seeds" and wide.power < 0.5
+    # no spread on either side: the difference is certain
+    flat = stats.equivalence([1.0, 1.0], [0.95, 0.95])
+    assert flat.verdict == "agrees" and (flat.p_equivalent, flat.p_different) == (0.0, 0.0)
+    flat = stats.equivalence([1.0, 1.0], [0.5, 0.5])
+    assert flat.verdict == "differs" and (flat.p_equivalent, flat.p_different) == (1.0, 0.0)
+    assert stats.equivalence([0.0, 0.0], [0.0, 0.0]).p_different == 1.0
+    # more seeds, more power at the same spread
+    assert stats.equivalence(a[:3], a[:3]).power < stats.equivalence(a, a).power

@@ -10,6 +10,9 @@ import pandas as pd
 import pytest
 
 from pipeline.analysis.finals import profile_keys
+from pipeline.engine.graph import build_plan
+from pipeline.engine.profiles import get_profile
+from pipeline.engine.spec import load_stages
 
 RESULTS = Path(__file__).resolve().parents[2] / "results"
 
@@ -34,3 +37,22 @@ def test_the_key_guard_can_fail(paper_keys):
     published = set(pd.read_parquet(RESULTS / "runs.parquet", columns=["run_key"])["run_key"])
     assert published <= paper_keys and not (published & changed - paper_keys)
     assert len(published - changed) > 0
+
+
+EXTENSIONS = ("stages", "stages.robust", "stages.scale_up", "stages.modern", "stages.champion")
+"""The registries whose learner runs the published policies come from."""
+
+
+def test_every_published_policy_names_a_run_key_its_stage_computes():
+    """results/tables/policies.csv: each policy's source run is a run of the graph that made it
+    (the paper registry or an extension's), under the key it was exported with."""
+    keys: dict[str, str] = {}
+    for module in EXTENSIONS:
+        plan = build_plan(load_stages(module), get_profile("paper"))
+        keys.update({key: f"{spec.stage}/{spec.name}" for key, spec in plan.runs.items()})
+    policies = pd.read_csv(RESULTS / "tables" / "policies.csv", dtype={"run_key": str})
+    assert len(policies) >= 75
+    named = policies.apply(lambda r: keys.get(r.run_key), axis=1)
+    missing = policies[named.isna()]
+    assert missing.empty, f"{len(missing)} published policies no longer have their run's key:\n{missing.head(10)}"
+    assert (named == policies.stage + "/" + policies.run).all()

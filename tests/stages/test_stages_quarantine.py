@@ -67,8 +67,8 @@ LEARNERS = ["baselines/maddpg_3v3_s0", "train_high/hmaddpg_3v3_s0", "obstacles/e
 
 
 def status(results: Path) -> str:
-    """`python -m pipeline status` of the graph's four training runs (the registry has no mini stage)."""
-    out = cli("status", "--profile", "smoke", "--results", str(results), "--runs", *LEARNERS)
+    """`python -m pipeline status --verbose` of the graph's four training runs (the registry has no mini stage)."""
+    out = cli("status", "--profile", "smoke", "--results", str(results), "--runs", *LEARNERS, "--verbose")
     assert out.returncode == 0, out.stderr[-2000:]
     return out.stdout
 

@@ -9,10 +9,14 @@ commands after it run in this process (tests/cli_helpers.py) but `figures` once 
 from __future__ import annotations
 
 import hashlib
+import json
+import os
 from pathlib import Path
 
 import pandas as pd
 from cli_helpers import cli, pipeline
+
+from pipeline.engine.walltime import host
 
 FIGURES = [f"fig{k}" for k in range(3, 10)]
 TRAINING_STAGES = ["pretrain_skills", "train_high", "baselines", "obstacles", "ablations", "interval_sweep"]
@@ -24,7 +28,8 @@ def digest(path: Path) -> str:
 
 def test_smoke_runs_every_stage(smoke):
     results, first = smoke
-    assert "reproduce (smoke): 153 runs, 0 already done, 153 run now, 0 failed" in first
+    # one pass: cross-play is planned once the policies stage has exported the smoke policies
+    assert "reproduce (smoke): 225 runs, 0 already done, 225 run now, 0 failed" in first
     runs = pd.read_parquet(results / "runs.parquet")
     seen = set(map(tuple, runs[["stage", "algorithm", "obstacles", "variant"]].drop_duplicates().to_numpy()))
     assert {
@@ -41,10 +46,16 @@ def test_smoke_runs_every_stage(smoke):
     assert sorted(runs["env_steps"].unique()) == [0, 1000, 2000]
     refs = pd.read_parquet(results / "references.parquet")
     assert len(refs) == 2 * 3 * 2 * 2  # policies x scales x obstacles x seeds
-    # every learner run exported (policies), and cross-play without published smoke policies:
-    # 4 red teams x 3 scales against the 8 scripted panel members
+    # every learner run exported (policies), and cross-play of those (the store follows
+    # --results): per scale and obstacle setting, 14 red teams (6 policies, 4 macro references
+    # over the 2 seeds' skills, 2 over the scripted low level, 2 scripted) in 9 rows of seeds
+    # against the 8 scripted panel members and the 6 policies flying blue
     assert len(list((results / "policies").rglob("policy.pt"))) == 36
-    assert len(pd.read_csv(results / "tables" / "crossplay.csv")) == 4 * 3 * 8
+    assert sum("start crossplay/" in line for line in first.splitlines()) == 3 * 2 * 14
+    assert len(pd.read_csv(results / "tables" / "crossplay.csv")) == 3 * 2 * 9 * (8 + 6)
+    assert (results / "profile.json").read_text() == '{"profile": "smoke"}\n'
+    hosts = {json.loads(p.read_text())["host"] for p in (results / "cache").glob("*/spec.json")}
+    assert hosts == {host()}  # each run names the host it ran on, outside its key
 
 
 def test_smoke_writes_every_figure_table_and_recording(smoke):
@@ -84,18 +95,30 @@ def test_the_recordings_carry_the_macro_labels(smoke):
         assert all(text[0] in MACRO_NAMES for _, text in labels), labels[:5]
 
 
+def contents(results: Path) -> dict[str, str]:
+    """sha256 of every file under `results` (a link: its target), whatever its mtime."""
+    return {
+        p.relative_to(results).as_posix(): f"link:{os.readlink(p)}" if p.is_symlink() else digest(p)
+        for p in sorted(results.rglob("*"))
+        if p.is_symlink() or p.is_file()
+    }
+
+
 def test_second_reproduce_is_all_cache_hits_and_figures_regenerate_identically(smoke):
     results, _ = smoke
     before = {p.name: digest(p) for p in sorted((results / "figures").glob("*"))}
+    everything = contents(results)
     second = cli("reproduce", "--profile", "smoke", "--results", str(results), "--jobs", "2")
     assert second.returncode == 0, second.stderr[-2000:]
-    assert "153 runs, 153 already done, 0 run now, 0 failed" in second.stderr
+    assert "225 runs, 225 already done, 0 run now, 0 failed" in second.stderr
+    assert contents(results) == everything  # the state one pass reached: no file changes
     # the Makefile's `figures` target, as the user runs it
     again = pipeline("figures", "--results", str(results))
     assert again.returncode == 0, again.stderr[-2000:]
-    assert {p.name: digest(p) for p in sorted((results / "figures").glob("*"))} == before
+    # every figure reproduce drew, byte for byte (figures also draws those only it writes)
+    assert {name: digest(results / "figures" / name) for name in before} == before
     status = cli("status", "--profile", "smoke", "--results", str(results))
-    assert "153 runs: 153 done, 0 partial, 0 missing" in status.stdout + status.stderr
+    assert "225 runs: 225 done, 0 partial, 0 missing" in status.stdout + status.stderr
 
 
 def test_a_reproduce_cut_by_runs_publishes_the_whole_crossplay_table_or_none(smoke, tmp_path):
@@ -114,7 +137,7 @@ def test_a_reproduce_cut_by_runs_publishes_the_whole_crossplay_table_or_none(smo
     finally:
         (tmp_path / lost.name).rename(lost)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "crossplay: tables not written: 1 of the stage's 12 runs are not done (pursuit_5v5)" in out.stdout
+    assert "crossplay: tables not written: 1 of the stage's 84 runs are not done (pursuit_5v5)" in out.stderr
     assert {p.name: digest(p) for p in tables} == before
 
 
@@ -125,7 +148,7 @@ def test_figures_regenerate_from_the_published_results_alone(smoke, tmp_path):
     results, _ = smoke
     clone = tmp_path / "results"
     clone.mkdir()
-    for name in ("runs.parquet", "references.parquet", "tables/crossplay.csv"):
+    for name in ("runs.parquet", "references.parquet", "tables/crossplay.csv", "tables/crossplay_seeds.csv"):
         (clone / name).parent.mkdir(exist_ok=True)
         shutil.copy(results / name, clone / name)
     shutil.copytree(results / "recordings" / "figures", clone / "recordings" / "figures")

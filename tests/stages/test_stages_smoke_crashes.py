@@ -9,7 +9,6 @@ import pytest
 from cli_helpers import cli
 
 from pipeline.analysis import crashes
-from pipeline.cli import crashes as cli_crashes
 from pipeline.cli import main
 from pipeline.training import collectors
 
@@ -45,7 +44,7 @@ def test_crashes_replays_every_obstacle_run_to_its_last_evaluation(smoke, monkey
     # replays are checked above, the merge is what is checked here (half a minute saved).
     published = table.iloc[:1].assign(run_key="0123456789abcdef", seed=7, win_rate=0.5)
     pd.concat([published, table.assign(win_rate=0.25)]).to_csv(results / "tables" / "crashes.csv", index=False)
-    monkeypatch.setattr(cli_crashes, "crash_table", lambda *_: table)
+    monkeypatch.setattr(crashes, "crash_table", lambda *_: table)  # `crashes` imports it as it runs
     assert main(["crashes", "--results", str(results), "--profile", "smoke", "--merge"]) == 0
     merged = pd.read_csv(results / "tables" / "crashes.csv")
     assert len(merged) == len(table) + 1

@@ -7,6 +7,8 @@ from __future__ import annotations
 import pandas as pd
 from cli_helpers import cli
 
+from pipeline.engine.walltime import host
+
 
 def test_finals_lists_every_finished_configuration(smoke):
     results, _ = smoke
@@ -48,6 +50,15 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     assert other.returncode == 1, other.stderr[-2000:]
     assert "1 differ, 1 not published" in other.stdout
     assert f"({runs.loc[changed, 'run_key']}): kills at 1,000 env steps" in other.stdout
+    # bit for bit fails in one cell: its verdict over seeds, with the test's margin and level,
+    # and the host every rerun ran on (its spec.json)
+    assert f"rerun on: {host()} ({3 * 2 * 17} runs)" in other.stdout
+    assert "TOST: margin 0.10, alpha 0.05" in other.stdout
+    r = runs.loc[changed]
+    cell = [line for line in other.stdout.splitlines() if line.startswith(f"  maddpg {r.scale}v{r.scale} ")]
+    assert len(cell) == 1 and "rerun 2 seeds" in cell[0] and "published 2 seeds" in cell[0], other.stdout
+    assert cell[0].endswith(("agrees within 0.10", "too few seeds to tell")), cell  # equal win rates
+    assert "difference +0.000" in cell[0]
     assert not (tmp_path / "tables").exists()  # --check writes nothing
     missing = cli(
         "finals", "--results", str(results), "--profile", "smoke", "--check", "--against", str(tmp_path / "nowhere")

@@ -6,14 +6,13 @@ import dataclasses
 import numpy as np
 import pytest
 import torch
-from run_helpers import Stop, assert_same_learner, weights
+from run_helpers import assert_same_learner, crash_and_resume, weights
 
-from pipeline.core import checkpoint as ckpt
 from pipeline.env import SwarmBatch
 from pipeline.env.mirror import either_side
 from pipeline.env.state import select_arenas
 from pipeline.training.config import LeagueConfig, TrainConfig
-from pipeline.training.league import SCRIPTED, League
+from pipeline.training.league import LATEST, SCRIPTED, League
 from pipeline.training.train import Run, train
 
 MIX = "mix:heuristic+pursuit+flank"
@@ -58,18 +57,8 @@ def test_snapshots_join_every_snapshot_every_steps_and_the_oldest_leaves(tmp_pat
 
 def test_an_interrupted_league_run_resumes_to_the_same_weights(tmp_path, league_run):
     cfg = league_run(max_snapshots=2)
-    full = train(cfg, tmp_path / "full", progress=False)
-
-    def crash(env_steps):
-        if env_steps >= 1800:
-            raise Stop
-
-    with pytest.raises(Stop):
-        train(cfg, tmp_path / "cut", progress=False, on_checkpoint=crash)
-    saved = ckpt.load(tmp_path / "cut" / "ckpt" / "checkpoint.pt")["league"]
-    assert len(saved["pool"]) == 2 and saved["member"] is not None
-    resumed = train(cfg, tmp_path / "cut", progress=False)
-    assert_same_learner(weights(tmp_path / "full"), weights(tmp_path / "cut"))
+    full, resumed, saved = crash_and_resume(cfg, tmp_path, at=1800)
+    assert len(saved["league"]["pool"]) == 2 and saved["league"]["member"] is not None
     cols = ["env_steps", "win_rate", "train_win_rate", "loss/critic", "league_snapshots", "league_win_rate"]
     assert resumed[cols].equals(full[cols])
 
@@ -115,3 +104,41 @@ def test_each_arena_flies_blue_as_its_snapshot_would_alone(league_run, tmp_path)
         for rows, fly in alone.values():
             assert np.array_equal(got[rows], fly(sim.cfg, select_arenas(sim.state, rows), 1))
         sim.step(np.zeros_like(got))
+
+
+def test_the_latest_share_is_left_out_of_the_config_dict_and_keeps_the_published_draws(league_run, tmp_path):
+    assert "latest_share" not in LeagueConfig().to_dict()
+    with pytest.raises(Exception, match="exceed 1"):
+        LeagueConfig(scripted_share=0.7, latest_share=0.5)
+    plain, sim = _league_with_pool(league_run(scripted_share=0.25), 2, tmp_path / "a")
+    latest, _ = _league_with_pool(league_run(scripted_share=0.25, latest_share=0.0), 2, tmp_path / "b")
+    assert np.array_equal(plain.draw(sim.state), latest.draw(sim.state))
+
+
+def test_the_latest_self_takes_its_share_and_flies_blue_as_the_learner_itself(league_run, tmp_path):
+    cfg = league_run(scripted_share=0.25, latest_share=0.5)
+    sim = SwarmBatch(cfg.env, num_envs=256, seed=5)
+    sim.reset()
+    run = Run(cfg, tmp_path)
+    league = League(cfg, sim.enemy, run.collector.low_level, run.learner)
+    member = league.draw(sim.state)
+    assert 0.4 < (member == LATEST).mean() < 0.6 and 0.4 < (member == SCRIPTED).mean() < 0.6  # no snapshot yet
+    league.add(400, run.learner.actor.state_dict())
+    league.member = None  # draw again with a snapshot in the pool
+    member = league.draw(sim.state)
+    assert 0.4 < (member == LATEST).mean() < 0.6 and 0.15 < (member == league.pool[0].id).mean() < 0.35
+    rows = np.flatnonzero(member == LATEST)
+    team = league.kind.snapshot_team(cfg, run.learner, league.low_level)
+    fly = either_side(lambda env, st: team(env, st, 0))
+    for _ in range(12):  # past two macro decisions
+        got = league(sim.cfg, sim.state, 1)
+        assert np.array_equal(got[rows], fly(sim.cfg, select_arenas(sim.state, rows), 1))
+        sim.step(np.zeros_like(got))
+
+
+def test_a_self_play_run_resumes_to_the_same_weights(tmp_path, league_run):
+    cfg = league_run(max_snapshots=2, latest_share=0.3)
+    full, resumed, saved = crash_and_resume(cfg, tmp_path, at=1800)
+    assert saved["league"]["latest"][1] > 1.0  # the learner met its latest self
+    cols = ["env_steps", "win_rate", "train_win_rate", "loss/critic", "league_win_rate", "league_latest_win_rate"]
+    assert resumed[cols].equals(full[cols])

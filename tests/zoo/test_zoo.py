@@ -4,6 +4,7 @@ fly blue, name as an enemy, and the `play`/`record` commands. Fixtures: conftest
 from __future__ import annotations
 
 import dataclasses
+import shutil
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ import torch
 
 from pipeline import zoo
 from pipeline.cli import main
+from pipeline.core import checkpoint as ckpt
 from pipeline.core.errors import ConfigError
 from pipeline.env import SwarmBatch, SwarmConfig
 from pipeline.env.mirror import mirror_state
@@ -72,7 +74,7 @@ def test_bad_references(published, tmp_path):
         SwarmConfig(enemy="policy:abc")
     with pytest.raises(zoo.PolicyError, match="no published policy"):
         SwarmBatch(SwarmConfig(enemy="policy:" + "0" * 64), 1)
-    with pytest.raises(ValueError, match="flies 2v2"):
+    with pytest.raises(ValueError, match="trained at scale 2 .2v2. and cannot fly scale 3"):
         policies["maddpg"].evaluate(SwarmConfig(n_per_team=3), 2, 0)
     bad = tmp_path / "policy.pt"
     bad.write_bytes(policies["maddpg"].path.read_bytes()[:500])
@@ -92,7 +94,7 @@ def test_play_prints_the_rates_of_evaluate(published, capsys):
         f"win_rate {want['win_rate']:.4f}  draw_rate {want['draw_rate']:.4f}  loss_rate {want['loss_rate']:.4f}"
     )
     assert main(["play", "--policy", str(p.path.parent / "nothing")]) == 2
-    assert capsys.readouterr().err.startswith("error: policy ")
+    assert capsys.readouterr().err.startswith(f"error: --policy {p.path.parent / 'nothing'}: no such file or folder")
 
 
 def test_record_flies_a_published_policy(published, tmp_path, capsys):
@@ -100,10 +102,13 @@ def test_record_flies_a_published_policy(published, tmp_path, capsys):
     out = tmp_path / "ep.rrd"
     assert main(["record", "--policy", str(policies["hmaddpg"].path), "--enemy", "idle", "--out", str(out)]) == 0
     assert out.stat().st_size > 1000 and "wrote" in capsys.readouterr().out
-    assert main(["record", "--policy", str(policies["hmaddpg"].path), "--scale", "5", "--out", str(out)]) == 2
+    assert (
+        main(["record", "--policy", str(policies["hmaddpg"].path), "--scale", "5", "--out", str(out), "--force"]) == 2
+    )
+    assert "--scale 5: policy hmaddpg_2v2_s3 was trained at scale 2" in capsys.readouterr().err
 
 
-COMMITTED = [e for e in zoo.policy.catalog_of(zoo.policy.REPO_STORE) if e.algo == "hmaddpg"]
+COMMITTED = zoo.policy.catalog_of(zoo.policy.REPO_STORE)
 # one policy per stage folder and scale plays: evaluating each of the ~80 would cost a minute
 PLAYED = list({(e.path.parent.parent.name, e.scale, e.obstacles): e for e in COMMITTED}.values())
 
@@ -116,7 +121,7 @@ def test_every_committed_policy_loads_as_its_catalog_says():
 
 @pytest.mark.parametrize("entry", PLAYED, ids=[e.name for e in PLAYED])
 def test_committed_policies_play_as_they_evaluate(entry, capsys):
-    """A published h-MADDPG policy of every stage and scale loads from the repository and `play`
+    """A published policy of every stage folder and scale loads from the repository and `play`
     prints the rates of `evaluate` (the must-show runs 500 episodes on seed 77000; 20 here)."""
     p = zoo.load_policy(entry.path)
     want = p.evaluate(dataclasses.replace(p.config.env, enemy="pursuit"), 20, 77000)
@@ -129,3 +134,23 @@ def test_committed_policies_play_as_they_evaluate(entry, capsys):
             f"win_rate {want['win_rate']:.4f}  draw_rate {want['draw_rate']:.4f}  loss_rate {want['loss_rate']:.4f}"
         )
     )
+
+
+def test_a_run_trained_elsewhere_exports_from_the_skills_copy_beside_it(store, tmp_path):
+    """final.pt names the skills by the trainer's path; a run pulled to another machine
+    (stages.runs keeps skills/<sha256>.pt beside it) exports the same bytes from its copy."""
+    root, _ = store
+    source = {"profile": "smoke", "stage": "train", "run": "hmaddpg_2v2_s3"}
+    zoo.export_policy(root / "runs" / "hmaddpg", tmp_path / "here", source)
+    pulled = tmp_path / "pulled"
+    shutil.copytree(root / "runs" / "hmaddpg", pulled)
+    final = ckpt.load(pulled / "final.pt")
+    final["config"]["hierarchy"]["skills"] = str(tmp_path / "elsewhere" / "skills.pt")  # not on this machine
+    ckpt.save(final, pulled / "final.pt")
+    with pytest.raises(zoo.PolicyError, match="no skills file"):
+        zoo.export_policy(pulled, tmp_path / "without", source)
+    sha = final["skills_sha256"]
+    shutil.copytree(root / "store" / "skills", pulled / zoo.SKILLS_DIR)
+    assert (pulled / zoo.SKILLS_DIR / f"{sha}.pt").is_file()
+    zoo.export_policy(pulled, tmp_path / "there", source)
+    assert (tmp_path / "there" / zoo.POLICY_FILE).read_bytes() == (tmp_path / "here" / zoo.POLICY_FILE).read_bytes()

@@ -4,6 +4,7 @@ graph comes from the committed files, named by SHA-256, and its run writes one r
 from __future__ import annotations
 
 import dataclasses
+import os
 
 import pandas as pd
 import pytest
@@ -11,9 +12,10 @@ import pytest
 import stages.crossplay as crossplay_stage
 import stages.policies as policies_stage
 from pipeline import zoo
+from pipeline.cli.reproduce import planned_in, policy_store
 from pipeline.engine.cache import RunContext
-from pipeline.engine.profiles import get_profile
-from pipeline.env import ENEMY_POLICIES
+from pipeline.engine.profiles import PROFILES, get_profile
+from pipeline.env import ENEMY_POLICIES, SwarmConfig
 from pipeline.report.crossplay import SEEDS_TABLE, TABLE, WORST_TABLE
 from stages.runs import CROSSPLAY_FILE, crossplay
 
@@ -86,3 +88,27 @@ def test_the_references_fly_the_paper_policies_skills_and_every_run_name_is_uniq
     assert len(names) == len(set(names)) and "hmaddpg_2v2_league_panel_s3" in names
     assert [s.config["red"]["skills"] for s in specs if s.name == "expert_macro_2v2_s3"] == [paper.skills_sha256]
     assert "hmaddpg_2v2_league_panel_s3" in [o["label"] for o in specs[0].config["opponents"]]
+
+
+def test_only_smoke_shortens_the_crossplay_episodes(graph):
+    assert {spec.config["env"]["max_steps"] for spec in graph.values()} == {40}
+    # elsewhere the scenario's own: the paper's cross-play configs, and keys, are as published
+    assert (
+        PROFILES["paper"]["crossplay_max_steps"] == PROFILES["quick"]["crossplay_max_steps"] == SwarmConfig().max_steps
+    )
+
+
+def test_the_store_follows_the_results_folder_while_its_stages_are_planned(store, tmp_path, monkeypatch):
+    root, _ = store
+    monkeypatch.delenv("PIPELINE_POLICIES", raising=False)
+    monkeypatch.setattr(crossplay_stage, "SCALES", (2,))
+    results = tmp_path / "results"
+    results.mkdir()
+    (results / "policies").symlink_to(root / "store")
+    assert not any("2v2_s3" in s.name for s in crossplay_stage.runs(get_profile("smoke")))
+    stage = planned_in(crossplay_stage.STAGE, results)
+    assert {"maddpg_2v2_s3", "hmaddpg_2v2_s3"} <= {s.name for s in stage.runs(get_profile("smoke"))}
+    assert "PIPELINE_POLICIES" not in os.environ  # restored after planning
+    with policy_store(results):  # reproduce's workers take it from the environment
+        assert os.environ["PIPELINE_POLICIES"] == str((results / "policies").resolve())
+    assert planned_in(policies_stage.STAGE, results) is policies_stage.STAGE
