@@ -283,7 +283,8 @@ def _compare(mine: pd.DataFrame, theirs: pd.DataFrame, grid: list[str]) -> tuple
         if len(unequal):
             i = unequal[0]
             at = f" at {a['env_steps'][i]:,} env steps" if grid else ""
-            return "differs", f"{column}{at}: {a[column][i]!r}, published {b[column][i]!r}"
+            # .item(): the Python number, whose repr is its shortest exact form (0.41, not np.float64(0.41))
+            return "differs", f"{column}{at}: {a[column][i].item()!r}, published {b[column][i].item()!r}"
     return "identical", ""
 
 

@@ -51,6 +51,9 @@ def test_each_cell_that_differs_gets_a_verdict_with_margin_level_and_power(tmp_p
     refs = empty_references()
     report = compare_tables(rerun, refs, tmp_path)
     assert set(report["status"]) == {"differs"} and len(report) == 11
+    # each run's first difference in plain numbers, as the user reads them
+    detail = report.set_index("run_key").loc["hmaddp0000000000", "detail"]
+    assert detail.startswith("win_rate at 0 env steps: 0.") and "np." not in detail
     table = verdicts(rerun, refs, tmp_path, report).set_index("algorithm")
     assert table.loc["hmaddpg", "verdict"] == "agrees within 0.10"
     assert table.loc["maddpg", "verdict"] == "differs"
