@@ -1,7 +1,8 @@
 """The champion swarm (issue 34): how far self-play took h-MAPPO, and what its exploiters found.
 
 Tables, written by the champion stage's after hook (`stages/champion.py`) from every done run
-of the module, so a part published alone keeps the others' rows:
+of the module; the published rows of the runs the cache does not hold stay, so a part published
+alone (a scale, in a session whose cache holds only its own runs) keeps the others' rows:
 
     tables/exploit.csv         per target policy, scale and exploiter: seeds, net_mean,
                                ci95_low, ci95_high (net score, win rate minus loss rate, of the
@@ -36,7 +37,7 @@ import pandas as pd
 from pipeline.env import ENEMY_POLICIES
 from pipeline.report.blocks import Block, Tables, _vs, markdown_table
 from pipeline.report.figures import _figure, _no_data
-from pipeline.report.io import save_png, write_csv
+from pipeline.report.io import save_png, with_published, write_csv
 from pipeline.report.stats import LAST_K, final_rates, t_interval
 
 EXPLOIT_TABLE = "tables/exploit.csv"
@@ -129,13 +130,23 @@ def champion_table(seeds: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=CHAMPION_COLUMNS)
 
 
+EXPLOIT_KEYS = ["policy", "scale", "exploiter"]
+SEED_KEYS = ["policy", "scale", "obstacles", "seed"]
+"""A champion cross-play run's rows in champion_seeds.csv: the red team's label, scale and seed."""
+
+
 def write_tables(exploiters: list[tuple[str, Path]], champions: list[Path], results: Path) -> list[Path]:
     """exploit.csv from (run name, folder) of the done exploiter runs; champion_seeds.csv and
-    champion.csv from the folders of the champion's done cross-play runs."""
+    champion.csv from the folders of the champion's done cross-play runs. The published rows
+    of what these runs do not cover stay (`with_published`): a scale published in one session
+    keeps the scales of the others."""
     written = [results / EXPLOIT_TABLE]
-    write_csv(written[0], exploit_table(exploit_rows(exploiters)))
+    table = with_published(written[0], exploit_table(exploit_rows(exploiters)), EXPLOIT_KEYS)
+    write_csv(written[0], table.sort_values(["scale", "policy", "exploiter"], kind="stable"))
     if champions:
         seeds = pd.concat([pd.read_parquet(d / "crossplay.parquet") for d in champions], ignore_index=True)
+        seeds = with_published(results / CHAMPION_SEEDS, seeds, SEED_KEYS)
+        seeds = seeds.sort_values(["scale", "obstacles", "seed"], kind="stable").reset_index(drop=True)
         written += [results / CHAMPION_SEEDS, results / CHAMPION_TABLE]
         write_csv(written[1], seeds)
         write_csv(written[2], champion_table(seeds))

@@ -35,6 +35,28 @@ def write_csv(path: str | os.PathLike, df: pd.DataFrame) -> Path:
     return write_text(path, df.to_csv(index=False, float_format=CSV_FLOAT, na_rep="", lineterminator="\n"))
 
 
+def with_published(path: str | os.PathLike, fresh: pd.DataFrame, keys: list[str]) -> pd.DataFrame:
+    """`fresh` and the rows of the published CSV at `path` whose `keys` no fresh row holds.
+
+    A stage whose tables are written from every done run in the cache publishes in parts (a
+    new session's cache holds only the runs it ran): a part replaces the rows of its own runs
+    and keeps the others', where rebuilding from the cache alone would drop them."""
+    path = Path(path)
+    if not path.is_file():
+        return fresh
+    old = pd.read_csv(path)
+    if old.empty or not set(keys) <= set(old.columns):
+        return fresh
+    held = set(fresh[keys].itertuples(index=False, name=None))
+    kept = old[[row not in held for row in old[keys].itertuples(index=False, name=None)]]
+    if kept.empty:
+        return fresh
+    if fresh.empty:
+        return kept.reset_index(drop=True)
+    dtypes = {c: t for c, t in fresh.dtypes.items() if c in kept.columns}
+    return pd.concat([kept.astype(dtypes), fresh], ignore_index=True)
+
+
 def write_parquet(path: str | os.PathLike, df: pd.DataFrame) -> Path:
     buf = io.BytesIO()
     df.to_parquet(buf, index=False)

@@ -31,7 +31,7 @@ from matplotlib.lines import Line2D
 from pipeline.env import SCALES
 from pipeline.report.blocks import Block, Tables, _pct, _rate, _steps, _vs, markdown_table
 from pipeline.report.figures import _figure, _no_data, _steps_label
-from pipeline.report.io import save_png, write_csv
+from pipeline.report.io import save_png, with_published, write_csv
 from pipeline.report.table import grid_steps
 from pipeline.report.stats import LAST_K, curves, final_rates, final_scores
 
@@ -100,9 +100,11 @@ def modern_table(curve_rows: pd.DataFrame, paper_runs: pd.DataFrame | None) -> p
 
 
 def write_tables(runs: Iterable[tuple[Mapping[str, Any], int, Path]], results: Path) -> list[Path]:
-    """modern_curves.csv and modern.csv from (config, seed, run folder) of every finished run."""
+    """modern_curves.csv and modern.csv from (config, seed, run folder) of every finished run,
+    beside the published curves of the runs they do not cover (`with_published`)."""
     parts = [run_curve(config, seed, d) for config, seed, d in runs]
     curve_rows = pd.concat(parts, ignore_index=True) if parts else pd.DataFrame(columns=CURVE_COLUMNS)
+    curve_rows = with_published(results / CURVES, curve_rows, KEYS + ["seed"])  # the runs this cache lacks
     curve_rows = curve_rows.sort_values(KEYS + ["seed", "env_steps"], kind="stable")
     paper = results / "runs.parquet"
     table = modern_table(curve_rows, pd.read_parquet(paper) if paper.is_file() else None)

@@ -23,15 +23,15 @@ def _exploiter(tmp_path, name: str, wins: list[float], losses: list[float]):
     return name, d
 
 
-def _crossplay(tmp_path, seed: int, rates: dict[str, tuple[float, float]]):
-    d = tmp_path / f"champion_s{seed}"
+def _crossplay(tmp_path, seed: int, rates: dict[str, tuple[float, float]], scale: int = 3):
+    d = tmp_path / f"champion_{scale}v{scale}_s{seed}"
     d.mkdir()
     rows = [
         {
             "policy": champion.CHAMPION_LABEL,
             "seed": seed,
             "opponent": opponent,
-            "scale": 3,
+            "scale": scale,
             "obstacles": False,
             "win_rate": w,
             "draw_rate": 1 - w - v,
@@ -64,6 +64,40 @@ def test_exploit_table_is_the_net_score_of_the_last_three_evaluations_over_seeds
     assert control.exploiter == "mappo_nodeath" and control.net_mean == pytest.approx(0.7)
     with pytest.raises(ValueError, match="not an exploiter run"):
         champion.exploit_rows([("hmappo_3v3_s0", tmp_path)])
+
+
+def test_a_scale_published_in_a_later_session_keeps_the_earlier_scales_rows(tmp_path):
+    results = tmp_path / "results"
+    first, later, rerun = (tmp_path / k for k in ("first", "later", "rerun"))
+    for d in (first, later, rerun):
+        d.mkdir()
+    # the first session's cache: the 3v3 exploiter and two 3v3 champion seeds
+    champion.write_tables(
+        [_exploiter(first, "hmappo_3v3_exploit_champion_s0", [0.5] * 3, [0.3] * 3)],
+        [_crossplay(first, s, {"heuristic": (0.6, 0.3), "pursuit": (0.4, 0.5)}) for s in (0, 1)],
+        results,
+    )
+    published = {t: (results / t).read_text() for t in (champion.EXPLOIT_TABLE, champion.CHAMPION_SEEDS)}
+    # a later session's cache holds only its 5v5 runs
+    champion.write_tables(
+        [_exploiter(later, "hmappo_5v5_exploit_champion_s0", [0.4] * 3, [0.4] * 3)],
+        [_crossplay(later, 0, {"heuristic": (0.8, 0.1)}, scale=5)],
+        results,
+    )
+    exploit = pd.read_csv(results / champion.EXPLOIT_TABLE)
+    assert list(exploit.scale) == [3, 5] and exploit.net_mean.tolist() == pytest.approx([0.2, 0.0])
+    seeds = pd.read_csv(results / champion.CHAMPION_SEEDS)
+    assert list(zip(seeds.scale, seeds.seed)) == [(3, 0), (3, 0), (3, 1), (3, 1), (5, 0)]
+    for table, text in published.items():  # the earlier rows, byte for byte, ahead of the new
+        assert (results / table).read_text().startswith(text.rsplit("\n", 1)[0])
+    table = pd.read_csv(results / champion.CHAMPION_TABLE).set_index(["scale", "opponent"])
+    assert table.loc[(3, "pursuit"), "seeds"] == 2 and table.loc[(5, "heuristic"), "net_mean"] == pytest.approx(0.7)
+    # a run the cache holds replaces its own published rows, and only those
+    champion.write_tables([], [_crossplay(rerun, 0, {"heuristic": (0.2, 0.7)})], results)
+    seeds = pd.read_csv(results / champion.CHAMPION_SEEDS)
+    assert len(seeds) == 4 and set(seeds[(seeds.scale == 3) & (seeds.seed == 0)].opponent) == {"heuristic"}
+    assert seeds[(seeds.scale == 3) & (seeds.seed == 0)].win_rate.tolist() == [0.2]
+    assert len(pd.read_csv(results / champion.EXPLOIT_TABLE)) == 2  # no exploiter in this cache: both kept
 
 
 def test_champion_tables_goals_and_blocks(tmp_path):

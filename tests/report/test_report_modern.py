@@ -58,6 +58,18 @@ def test_tables_give_the_final_rate_of_the_last_three_evaluations_over_seeds(tmp
     assert "| 3v3 | MAPPO | 400 | 2 | 70% [" in text and "IPPO (no death penalty)" in text
 
 
+def test_a_part_published_from_a_later_cache_keeps_the_other_runs_curves(tmp_path):
+    results = tmp_path / "results"
+    modern.write_tables([_run(tmp_path, "mappo", 3, 0, [0.0, 0.5, 0.6, 0.7])], results)
+    first = (results / modern.CURVES).read_text()
+    later = tmp_path / "later"
+    later.mkdir()
+    modern.write_tables([_run(later, "mappo", 5, 0, [0.0, 0.9, 0.9, 0.9])], results)  # a cache of 5v5 alone
+    assert (results / modern.CURVES).read_text().startswith(first)
+    table = pd.read_csv(results / modern.TABLE).set_index("scale")
+    assert table.loc[3, "win_rate_mean"] == pytest.approx(0.6) and table.loc[5, "win_rate_mean"] == pytest.approx(0.9)
+
+
 def test_the_collapse_block_counts_the_seeds_that_end_in_draws(tmp_path):
     rows = []
     for seed, (draw, win) in enumerate([(0.98, 0.0), (0.4, 0.4), (0.9, 0.05)]):
