@@ -283,6 +283,12 @@ SHORT = {
 }
 
 
+EXPLOITER_LABEL = re.compile(r"(?P<learner>.+)_exploit_(?P<target>[a-z]+)")
+"""An exploiter's team label (stages.champion: <exploiter tag>_exploit_<target>)."""
+EXPLOITER_NAMES = {"hmappo": "h-MAPPO", "hmaddpg": "h-MADDPG", "mappo_nodeath": "MAPPO (no death penalty)"}
+EXPLOITED_NAMES = {"champion": "the champion", "hmaddpg": "the paper's h-MADDPG"}
+
+
 def team_name(team: str, short: bool = False) -> str:
     """A team's name in the figures (`short`) and in Table R31."""
     robust = robust_label(team)
@@ -295,6 +301,10 @@ def team_name(team: str, short: bool = False) -> str:
         return SHORT.get(team, team)
     if _kind(team) == "scripted":
         return f"{team} (scripted)"
+    exploiter = EXPLOITER_LABEL.fullmatch(team)
+    if exploiter is not None:
+        learner = EXPLOITER_NAMES.get(exploiter["learner"], exploiter["learner"])
+        return f"{learner}, exploiter of {EXPLOITED_NAMES.get(exploiter['target'], exploiter['target'])}"
     return {**CROSSPLAY_NAMES, "hmaddpg": "h-MADDPG (paper)", "hmappo_selfplay": "champion: h-MAPPO, self-play"}.get(
         team, team
     )

@@ -84,6 +84,10 @@ def test_blue_opponents_map_to_the_red_teams_labels():
     assert ratings.blue_team("hmaddpg_3v3_league_loo_evade_s0", 3) == ("hmaddpg_league_loo_evade", 0)
     assert ratings.blue_team("hmaddpg_10v10_obstacles_s4", 10) == ("hmaddpg", 4)
     assert ratings.blue_team("pursuit", 3) == ("pursuit", 0)
+    exploiter = ratings.blue_team("mappo_nodeath_5v5_exploit_hmaddpg_s1", 5)
+    assert exploiter == ("mappo_nodeath_exploit_hmaddpg", 1)
+    assert ratings.team_name(exploiter[0]) == "MAPPO (no death penalty), exploiter of the paper's h-MADDPG"
+    assert ratings.team_name("hmappo_exploit_champion") == "h-MAPPO, exploiter of the champion"
 
 
 def test_the_fit_recovers_known_strengths_side_term_and_draws():
