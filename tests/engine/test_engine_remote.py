@@ -184,7 +184,14 @@ def test_two_pushes_of_one_key_race_without_corrupting_it(tmp_path, remote_url, 
     assert a.ok and b.ok
     (key,) = plan.runs
     done_a, done_b = (cache.run_dir(tmp_path / x, key) / cache.DONE for x in "ab")
-    assert done_a.read_bytes() != done_b.read_bytes()  # trained twice: other timings
+    # two entries of one key that a reader can tell apart: their run times, which may round the same
+    manifest = json.loads(done_b.read_text())
+    manifest["seconds"] = float(manifest["seconds"]) + 1.0
+    done_b.write_text(json.dumps(manifest, indent=1) + "\n")
+    assert done_a.read_bytes() != done_b.read_bytes()
+    assert (
+        cache.inspect(cache.run_dir(tmp_path / "b", key), key).state == "done"
+    )  # the timing is not part of the digest
     first, second = open_remote(remote_url), open_remote(remote_url)
     b_done = threading.Event()
     put = first._put

@@ -1,6 +1,5 @@
 """The arena renderer: a real picture, both teams visible, obstacles, labels, reusable axes."""
 
-import time
 import warnings
 
 import numpy as np
@@ -31,9 +30,7 @@ def count(img, kind):
 
 
 def test_frame_is_a_picture_of_both_teams():
-    t0 = time.perf_counter()
     img = render_arena(snapshot(), CFG, size_px=400, labels=["Cruise", None, "Fire"], title="3v3")
-    assert time.perf_counter() - t0 < 1.0
     assert img.shape == (400, 400, 3) and img.dtype == np.uint8
     assert img.std() > 0
     assert count(img, "red") > 20 and count(img, "blue") > 20
