@@ -40,6 +40,13 @@ TABLE = "tables/modern.csv"
 FIGURE = "figures/modern.png"
 LEARNERS = ("ippo", "mappo", "hmappo")
 NAMES = {"ippo": "IPPO", "mappo": "MAPPO", "hmappo": "h-MAPPO", "hmaddpg": "h-MADDPG"}
+
+
+def learner_name(algo: str, variant: str = "default") -> str:
+    """A learner's name in the tables, figures and ratings, e.g. "MAPPO (no death penalty)"."""
+    return NAMES.get(algo, algo) + (" (no death penalty)" if variant == "nodeath" else "")
+
+
 CURVE_COLUMNS = [
     "algorithm",
     "variant",
@@ -159,7 +166,7 @@ def draw_figure(results: Path) -> list[Path]:
                 if part.empty:
                     continue
                 band = curves(part, ["algorithm"], "win_rate")
-                label = NAMES[algo] + (" (no death penalty)" if variant == "nodeath" else "")
+                label = learner_name(algo, variant)
                 (line,) = ax.plot(band.env_steps, band["mean"], color=color, ls=style)
                 ax.fill_between(band.env_steps, band.ci_low, band.ci_high, color=color, alpha=0.15, lw=0)
                 seen.setdefault(label, line)
@@ -182,7 +189,7 @@ def _modern(t: Tables) -> str:
     rows = []
     for r in table.sort_values(["scale", "env_steps", "algorithm", "variant"], kind="stable").itertuples():
         mean = SimpleNamespace(mean=r.win_rate_mean, ci95_low=r.ci95_low, ci95_high=r.ci95_high)
-        name = NAMES.get(r.algorithm, r.algorithm) + (" (no death penalty)" if r.variant == "nodeath" else "")
+        name = learner_name(r.algorithm, r.variant)
         rows.append([_vs(r.scale), name, _steps(r.env_steps), str(r.seeds), _rate(mean), _pct(r.draw_rate_mean)])
     return markdown_table(
         "scale | learner | env steps | seeds | final win rate vs heuristic [95% CI] | draw rate", rows

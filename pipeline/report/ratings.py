@@ -62,6 +62,7 @@ from pipeline.report.crossplay import (
     scripted_panel,
 )
 from pipeline.report.io import save_png, write_csv
+from pipeline.report.modern import learner_name
 
 TABLE = "tables/ratings.csv"
 MODEL_TABLE = "tables/ratings_model.csv"
@@ -285,7 +286,6 @@ SHORT = {
 
 EXPLOITER_LABEL = re.compile(r"(?P<learner>.+)_exploit_(?P<target>[a-z]+)")
 """An exploiter's team label (stages.champion: <exploiter tag>_exploit_<target>)."""
-EXPLOITER_NAMES = {"hmappo": "h-MAPPO", "hmaddpg": "h-MADDPG", "mappo_nodeath": "MAPPO (no death penalty)"}
 EXPLOITED_NAMES = {"champion": "the champion", "hmaddpg": "the paper's h-MADDPG"}
 
 
@@ -303,7 +303,8 @@ def team_name(team: str, short: bool = False) -> str:
         return f"{team} (scripted)"
     exploiter = EXPLOITER_LABEL.fullmatch(team)
     if exploiter is not None:
-        learner = EXPLOITER_NAMES.get(exploiter["learner"], exploiter["learner"])
+        algo, _, variant = exploiter["learner"].partition("_")  # the tag: learner[_variant]
+        learner = learner_name(algo, variant or "default")
         return f"{learner}, exploiter of {EXPLOITED_NAMES.get(exploiter['target'], exploiter['target'])}"
     return {**CROSSPLAY_NAMES, "hmaddpg": "h-MADDPG (paper)", "hmappo_selfplay": "champion: h-MAPPO, self-play"}.get(
         team, team
