@@ -14,9 +14,11 @@ Opponents every registered scripted team (the panel: docs/panel.md) and every pu
          policy of the scale flying blue (mirrored, pipeline.env.mirror), one entry each.
 Episodes `crossplay_episodes` fixed episodes of the scale's own stream (rng.crossplay_seed),
          of at most `crossplay_max_steps` steps (the scenario's own 200 but in smoke).
-Writes   (after hook, from every run of the stage: a reproduce cut by `--runs` reads the
-         others from the cache, and writes nothing rather than drop the rows of runs the cache
-         lacks; an uncut one that cannot publish fails with the reason)
+Writes   (after hook, from the runs of every scale and obstacle setting whose runs are all
+         done: a reproduce cut by `--runs` reads the others from the cache; a setting with a
+         run the cache lacks keeps its published rows, named in a note, so the stage publishes
+         a setting at a time and never mixes two plans' rows in one; nothing is written when no
+         setting is whole, and an uncut reproduce that cannot publish fails with the reason)
          results/tables/crossplay.csv (mean over seeds, Student-t 95% CI; Wilson over
          episodes for a red team without seeds), crossplay_seeds.csv (every run's
          rows), crossplay_worst.csv (each policy's worst opponent) and
@@ -82,22 +84,50 @@ def runs(profile: Profile) -> list[RunSpec]:
     return specs
 
 
-def after(ctx: StageContext) -> None:
+def _setting(spec: RunSpec) -> tuple[int, bool]:
+    env = spec.config["env"]
+    return int(env["n_per_team"]), bool(env["obstacles"])
+
+
+def after(ctx: StageContext) -> str | None:
+    """The tables from every setting (scale and obstacles) whose runs are all done; the
+    published rows of the others stay (a note names them). Nothing is written when no
+    setting is whole."""
     specs = runs(ctx.profile)
     chosen = {spec.key() for spec, _ in ctx.runs}  # done: the engine calls after() only then
-    missing = [s.name for s in specs if s.key() not in chosen and cache.status(s, ctx.results) != "done"]
-    if missing:
-        shown = ", ".join(missing[:3]) + (f" and {len(missing) - 3} more" if len(missing) > 3 else "")
+    settings: dict[tuple[int, bool], list[RunSpec]] = {}
+    for spec in specs:
+        settings.setdefault(_setting(spec), []).append(spec)
+    missing = {
+        setting: [s.name for s in group if s.key() not in chosen and cache.status(s, ctx.results) != "done"]
+        for setting, group in settings.items()
+    }
+    whole = [setting for setting in settings if not missing[setting]]
+    if not whole:
+        lost = [name for names in missing.values() for name in names]
         raise NotPublished(
-            f"tables not written: {len(missing)} of the stage's {len(specs)} runs are not done "
-            f"({shown}); run the whole stage (`--stages crossplay`) to publish them"
+            f"tables not written: {_missing(lost, len(specs))}; run the whole stage (`--stages crossplay`) to publish them"
         )
-    tables([cache.run_dir(ctx.results, spec) for spec in specs], ctx.results)
+    kept = [
+        f"{_tag(*setting)} ({_missing(missing[setting], len(settings[setting]))})"
+        for setting in settings
+        if missing[setting]
+    ]
+    run_dirs = [cache.run_dir(ctx.results, s) for setting in whole for s in settings[setting]]
+    tables(run_dirs, ctx.results, keep_published=bool(kept))
+    return f"published {', '.join(_tag(*s) for s in whole)}; kept as published: {'; '.join(kept)}" if kept else None
 
 
-def tables(run_dirs: list[Path], results: Path) -> None:
-    """The cross-play tables and heatmaps from these runs' rows, in their order."""
-    build_crossplay(pd.concat([pd.read_parquet(d / "crossplay.parquet") for d in run_dirs], ignore_index=True), results)
+def _missing(names: list[str], total: int) -> str:
+    shown = ", ".join(names[:3]) + (f" and {len(names) - 3} more" if len(names) > 3 else "")
+    return f"{len(names)} of {total} runs not done ({shown})"
+
+
+def tables(run_dirs: list[Path], results: Path, keep_published: bool = False) -> None:
+    """The cross-play tables and heatmaps from these runs' rows, in their order (with
+    `keep_published`, the published rows of the settings these runs do not cover stay)."""
+    rows = pd.concat([pd.read_parquet(d / "crossplay.parquet") for d in run_dirs], ignore_index=True)
+    build_crossplay(rows, results, keep_published=keep_published)
 
 
 STAGE = Stage("crossplay", "1", runs, after=after, doc=__doc__.splitlines()[0], plans_after=("policies",))

@@ -18,7 +18,8 @@ stages it plans after have finished (runs done, after hooks run), it is planned 
 what they published and executed in a round of its own (Snakemake's checkpoints), so one
 uncut `reproduce` reaches the state a second leaves unchanged. A plan cut by `--runs` is
 executed as planned, in one round. An after hook that raises `NotPublished` (its stage left
-its published files as they were) is an error of an uncut `reproduce` and a note of a cut one.
+its published files as they were) is an error of an uncut `reproduce` and a note of a cut one;
+a hook that published a part returns a note, which the log shows.
 
 A run whose DONE fails its check (corrupt, or stale: an input it consumed was rebuilt with
 different content, cache.py) is moved whole to results/quarantine/<key>-<n>/ by the driver,
@@ -581,7 +582,7 @@ def _run_after_hooks(plan: Plan, results: Path, summary: Summary, stream: TextIO
             results=results, profile=plan.profile, runs=[(plan.runs[k], cache.run_dir(results, k)) for k in keys]
         )
         try:
-            stage.after(ctx)
+            note = stage.after(ctx)
         except NotPublished as why:
             if plan.cut:  # a part of the graph: the other parts' published files stay
                 stream.write(f"{stage.name}: {why}\n")
@@ -590,6 +591,8 @@ def _run_after_hooks(plan: Plan, results: Path, summary: Summary, stream: TextIO
         except Exception as err:  # noqa: BLE001 - reported, the exit code says it
             summary.after_errors.append(f"stage {stage.name}: after() failed: {type(err).__name__}: {err}")
         else:
+            if note:
+                stream.write(f"{stage.name}: {note}\n")
             summary.finished.add(stage.name)
 
 

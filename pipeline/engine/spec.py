@@ -181,7 +181,8 @@ class Stage:
         runs in the driver once every run of the stage is done: cheap work that reads the
         runs' directories (publish a figure, gather a table). It runs on every reproduce,
         so anything expensive belongs in a run instead. One that must leave what the stage
-        published as it is raises `NotPublished` with the reason.
+        published as it is raises `NotPublished` with the reason; one that published a part
+        returns a one-line note saying what it left (the log shows it), else None.
     plans_after
         the stages whose published files `runs` reads (cross-play reads the policies that
         the policies stage's after hook writes): where one of them is in the same command,
@@ -192,7 +193,7 @@ class Stage:
     name: str
     code_version: str
     runs: Callable[["Profile"], list[RunSpec]]
-    after: Callable[[StageContext], None] | None = None
+    after: Callable[[StageContext], str | None] | None = None
     doc: str = ""
     plans_after: tuple[str, ...] = ()
 

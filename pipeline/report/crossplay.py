@@ -29,7 +29,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from pipeline.env import SCALES
-from pipeline.report.io import save_png, write_csv
+from pipeline.report.io import save_png, with_published, write_csv
 from pipeline.report.stats import CONFIDENCE, normal_quantile, t_interval
 
 TABLE = "crossplay.csv"
@@ -259,11 +259,22 @@ def draw_heatmaps(results: Path) -> list[Path]:
     return paths
 
 
-def build_crossplay(rows: pd.DataFrame, results: Path) -> list[Path]:
-    """The three tables and the heatmaps from the runs' rows."""
-    rows = rows.sort_values(["scale", "obstacles", "policy", "seed", "opponent"]).reset_index(drop=True)
-    table = aggregate(rows)
+SETTING = ["scale", "obstacles"]
+"""A cross-play setting: the rows of one scale and obstacle setting come from one set of runs."""
+
+
+def build_crossplay(rows: pd.DataFrame, results: Path, keep_published: bool = False) -> list[Path]:
+    """The three tables and the heatmaps from the runs' rows; with `keep_published`, the
+    published rows of every setting that `rows` lacks stay as they are (a setting is
+    published whole, from one set of runs: its opponents are the scale's published policies
+    when it was planned, so a part can only replace whole settings)."""
     tables = results / "tables"
+    table = aggregate(rows)
+    if keep_published:
+        rows = with_published(tables / SEEDS_TABLE, rows, SETTING)
+        table = with_published(tables / TABLE, table, SETTING)
+    rows = rows.sort_values([*SETTING, "policy", "seed", "opponent"]).reset_index(drop=True)
+    table = table.sort_values(["policy", "opponent", *SETTING]).reset_index(drop=True)  # aggregate's order
     paths = [
         write_csv(tables / SEEDS_TABLE, rows),
         write_csv(tables / TABLE, table),

@@ -7,7 +7,17 @@ import pandas as pd
 import pytest
 
 from pipeline.report import markdown
-from pipeline.report.crossplay import COLUMNS, TABLE, aggregate, build_crossplay, draw_heatmaps, wilson, worst_case
+from pipeline.report.crossplay import (
+    COLUMNS,
+    SEEDS_TABLE,
+    TABLE,
+    WORST_TABLE,
+    aggregate,
+    build_crossplay,
+    draw_heatmaps,
+    wilson,
+    worst_case,
+)
 
 matplotlib.use("Agg")
 
@@ -63,6 +73,23 @@ def test_heatmaps_redraw_byte_for_byte(tmp_path):
     png.unlink()
     assert draw_heatmaps(tmp_path) == [png] and png.read_bytes() == first
     assert list(pd.read_csv(tmp_path / "tables" / TABLE).columns[: len(COLUMNS)]) == COLUMNS
+
+
+def _at(rows: pd.DataFrame, scale: int, shift: float = 0.0) -> pd.DataFrame:
+    return rows.assign(scale=scale, win_rate=rows["win_rate"] + shift, loss_rate=rows["loss_rate"] - shift)
+
+
+def test_a_part_replaces_whole_settings_and_keeps_the_published_others_byte_for_byte(tmp_path):
+    whole, parts = tmp_path / "whole", tmp_path / "parts"
+    small, large = _at(_rows(), 3), _at(_rows(), 5)
+    build_crossplay(pd.concat([small, large]), whole)
+    build_crossplay(pd.concat([small, _at(_rows(), 5, 0.1)]), parts)  # published once with other 5v5 numbers
+    build_crossplay(large, parts, keep_published=True)  # a later part: 5v5 alone
+    for name in (SEEDS_TABLE, TABLE, WORST_TABLE):
+        assert (parts / "tables" / name).read_bytes() == (whole / "tables" / name).read_bytes(), name
+    # without keep_published a part is the whole table: the 3v3 rows go
+    build_crossplay(large, parts)
+    assert set(pd.read_csv(parts / "tables" / SEEDS_TABLE)["scale"]) == {5}
 
 
 # ---- the robust stage's tables (Table R23, R24) ------------------------------------------------

@@ -121,7 +121,7 @@ def test_second_reproduce_is_all_cache_hits_and_figures_regenerate_identically(s
     assert "225 runs: 225 done, 0 partial, 0 missing" in status.stdout + status.stderr
 
 
-def test_a_reproduce_cut_by_runs_publishes_the_whole_crossplay_table_or_none(smoke, tmp_path):
+def test_a_reproduce_cut_by_runs_publishes_whole_crossplay_settings_only(smoke, tmp_path):
     results, _ = smoke
     tables = sorted((results / "tables").glob("crossplay*.csv"))
     before = {p.name: digest(p) for p in tables}
@@ -129,7 +129,8 @@ def test_a_reproduce_cut_by_runs_publishes_the_whole_crossplay_table_or_none(smo
     out = cli(*one, "--runs", "crossplay/heuristic_3v3")
     assert out.returncode == 0, out.stderr[-2000:]
     assert {p.name: digest(p) for p in tables} == before  # the other runs read from the cache, not left out
-    # a run the cache has lost: the published tables stay as they were rather than lose its rows
+    # a run the cache has lost: its setting keeps its published rows rather than lose the run's,
+    # the whole settings are written again from the cache (the same bytes)
     lost = (results / "runs" / "smoke" / "crossplay" / "pursuit_5v5").resolve()
     lost.rename(tmp_path / lost.name)
     try:
@@ -137,7 +138,10 @@ def test_a_reproduce_cut_by_runs_publishes_the_whole_crossplay_table_or_none(smo
     finally:
         (tmp_path / lost.name).rename(lost)
     assert out.returncode == 0, out.stderr[-2000:]
-    assert "crossplay: tables not written: 1 of the stage's 84 runs are not done (pursuit_5v5)" in out.stderr
+    assert (
+        "crossplay: published 3v3, 3v3_obstacles, 5v5_obstacles, 10v10, 10v10_obstacles; kept as published: 5v5 (1 of 14 runs not done (pursuit_5v5))"
+        in out.stderr
+    )
     assert {p.name: digest(p) for p in tables} == before
 
 
