@@ -44,6 +44,7 @@ import torch.nn.functional as F
 from pipeline.agents.buffer import Batch
 from pipeline.agents.configs import DDPGConfig  # the config of this file's learner, torch-free there
 from pipeline.agents.gumbel import gumbel_sample, gumbel_softmax_st, masked_logits, policy_logits, sample_actions
+from pipeline.agents.memory import Memory
 from pipeline.agents.networks import Actor, Critic
 from pipeline.core.device import configure
 from pipeline.env import NUM_ACTIONS
@@ -111,8 +112,14 @@ class DDPGLearner:
         raise NotImplementedError
 
     # ---- acting ----------------------------------------------------------------------
-    def act(self, view, explore: bool) -> np.ndarray:
-        """Actions [E, n] for a RedView: a softmax-policy sample, or the argmax when greedy."""
+    def memory(self) -> None:
+        """What a caller carries between steps for this learner: nothing (the PPO family's
+        recurrent option carries hidden states, `ppo.PPOLearner.memory`)."""
+        return None
+
+    def act(self, view, explore: bool, memory: Memory | None = None) -> np.ndarray:
+        """Actions [E, n] for a RedView: a softmax-policy sample, or the argmax when greedy
+        (`memory` is the on-policy learners'; a feed-forward learner reads none)."""
         logits = policy_logits(self.actor, view, self.device, self.cfg.action_mask)
         if explore:
             return sample_actions(logits, self.rng)

@@ -111,6 +111,15 @@ class PPOConfig(Config):
     device: str = bounded("cpu", choices=DEVICES, omit_default=True)
     """Torch device of the networks and updates: cpu, cuda or auto (resolved before a config
     is stored) [ours]; left out of the config dict at cpu."""
+    recurrent: bool = bounded(False, omit_default=True)
+    """A GRU policy and value (`networks.GRUNet`; MAPPO's default, Yu et al. 2022), the hidden
+    state held per arena by each caller (`memory.Memory`) and trained by backpropagation through
+    time (`ppo.py`'s docstring) [an option, off: feed-forward networks]; left out of the config
+    dict when off."""
+    recurrent_chunk: int = bounded(16, ge=1, le=100_000, omit_default=True)
+    """Rows of each sequence the recurrent update backpropagates through, from the hidden state
+    stored with its first row [ours: 16 divides the rollouts of 64 steps and of 16 decisions;
+    MAPPO: 10]; left out of the config dict at 16."""
 
 
 LearnerConfig = DDPGConfig | PPOConfig

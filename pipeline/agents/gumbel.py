@@ -65,6 +65,12 @@ def policy_logits(actor: torch.nn.Module, view, device: torch.device, action_mas
     with torch.no_grad():
         obs = to_device(torch.from_numpy(np.ascontiguousarray(view.obs, np.float32)), device)
         logits = to_host(actor(obs))
+    return mask_on_host(logits, view, action_mask)
+
+
+def mask_on_host(logits: np.ndarray, view, action_mask: bool) -> np.ndarray:
+    """Host logits [E, n, A] with -inf where the view's action mask says unavailable (with
+    `action_mask`; else as they are)."""
     if action_mask:
         logits = np.where(np.asarray(view.action_mask, bool), logits, np.float32(-np.inf))
     return logits

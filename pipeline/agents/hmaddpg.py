@@ -72,8 +72,18 @@ class HMADDPG(MADDPG):
 
 
 def high_view(view: MacroView) -> RedView:
-    """A MacroView as the high level's RedView: the macro mask in place of the action mask."""
-    return RedView(obs=view.obs, state=view.state, action_mask=view.macro_mask, alive=view.alive)
+    """A MacroView as the high level's RedView: the macro mask in place of the action mask
+    (and the arenas, episodes and times of its state, for a recurrent high level's memory)."""
+    s = view.swarm
+    return RedView(
+        obs=view.obs,
+        state=view.state,
+        action_mask=view.macro_mask,
+        alive=view.alive,
+        arena=s.arena,
+        episode=s.episode,
+        t=s.t,
+    )
 
 
 def interval_reward(out, hcfg: HierarchyConfig) -> np.ndarray:

@@ -12,6 +12,11 @@ once as [B, 1, d] and broadcast. Its parameters are those of the plain Linear la
 With `precision="bf16"` every network runs its forward pass under bfloat16 autocast (the
 matrix products in bfloat16, accumulated in float32 by the kernels; parameters, gradients and
 optimiser state stay float32) and returns float32; "fp32" runs it as it is.
+
+`GRUNet` is the recurrent counterpart of `Actor` and `Critic` (the PPO family's option,
+`PPOConfig.recurrent`): the same MLP trunk up to the last hidden width, a GRU cell of that
+width, and a linear head. Its hidden state is an input and an output, never kept inside it,
+so one network serves any number of arena batches at once (`ppo.py`, `memory.py`).
 """
 
 from __future__ import annotations
@@ -115,3 +120,43 @@ class Critic(nn.Module):
     def forward(self, parts: Sequence[torch.Tensor]) -> torch.Tensor:
         """parts [B, n or 1, d_k] -> Q [B, n]."""
         return self.net(parts).squeeze(-1)
+
+
+class GRUNet(nn.Module):
+    """parts [B, n, d_k] (+ agent one-hot) and a hidden state h [B, n, H] -> (outputs
+    [B, n, out_dim], the next h): the `MLP` trunk of `hidden` (its last layer's width H, then
+    ReLU), a `GRUCell` of width H, a Linear head (MAPPO's RNN policy and value, Yu et al. 2022,
+    without its LayerNorms). fp32 only: the PPO family runs in fp32."""
+
+    def __init__(self, part_dims: Sequence[int], n_agents: int, out_dim: int, hidden: Sequence[int]):
+        super().__init__()
+        self.width = hidden[-1]
+        self.trunk = MLP(part_dims, n_agents, self.width, hidden[:-1])
+        self.gru = nn.GRUCell(self.width, self.width)
+        self.head = nn.Linear(self.width, out_dim)
+
+    def forward(self, parts: Sequence[torch.Tensor], h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """One step: parts [B, n, d_k], h [B, n, H] -> (outputs [B, n, out_dim], h [B, n, H])."""
+        x = torch.relu(self.trunk(parts))
+        h = self.gru(x.reshape(-1, self.width), h.reshape(-1, self.width)).reshape(h.shape)
+        return self.head(h), h
+
+    def unroll(
+        self, parts: Sequence[torch.Tensor], h: torch.Tensor, reset: torch.Tensor
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """L steps of B sequences (backpropagation through time): parts [L, B, n, d_k], h [B, n, H]
+        the state before the first step, reset [L, B] bool (an episode starts at that step: it
+        starts from zeros) -> (outputs [L, B, n, out_dim], the state after each step [L, B, n, H])."""
+        steps, b = reset.shape
+        n = h.shape[1]
+        # the trunk and the head see every step at once; only the cell runs step by step
+        x = torch.relu(self.trunk([p.reshape(steps * b, n, p.shape[-1]) for p in parts]))
+        x = x.reshape(steps, b * n, self.width)
+        keep = (~reset).to(h.dtype).repeat_interleave(n, dim=1)[..., None]  # [L, B * n, 1]
+        state = h.reshape(b * n, self.width)
+        states = []
+        for t in range(steps):
+            state = self.gru(x[t], state * keep[t])
+            states.append(state)
+        after = torch.stack(states)
+        return self.head(after).reshape(steps, b, n, -1), after.reshape(steps, b, n, self.width)

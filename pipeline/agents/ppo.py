@@ -29,6 +29,27 @@ that led to it; a dead agent's value is taken as 0 [ours: its input carries noth
 estimate from, and a zero keeps the bonus undiscounted by an untrained estimate], and its rows
 carry neither policy nor value loss (`death_mask`). Off, every row counts.
 
+Recurrent (`cfg.recurrent`, MAPPO's default; off here): the actor and the value are GRU
+networks (`networks.GRUNet`), parameters shared as above. Their hidden state belongs to the
+caller, not the learner, since one learner flies training, greedy evaluation and league or
+cross-play opponents on different arena batches at once: each caller holds a `Memory`
+(`learner.memory()`, one per batch of episodes), `act(view, explore, memory)` reads the view's
+arenas' states from it (zeros at an episode's start) and writes the next ones back. An
+exploring `act` steps the value's state too and hands the rollout the states it acted from
+([E, 2, n, H] float32, `sampled()["hidden"]`). The update then
+1. takes each row's value from the state stored with it, and the row after the rollout's from
+   the state its last row led to (the weights have not changed since they acted);
+2. cuts the rollout into sequences of `recurrent_chunk` rows of one arena
+   (`rollout.sequences`: the last padded with rows that carry no loss), each started from the
+   states stored with its first row and reset to zeros where an episode begins within it (the
+   row after a done);
+3. runs both networks through the sequences (backpropagation through time within a chunk),
+   with the losses above, minibatches drawn over sequences instead of rows.
+In the first pass the sequences reproduce what acting computed: the log-probability of every
+taken action is the stored one, the ratio 1. The h-MAPPO high level acts, and so steps its
+state, only at decisions. Feed-forward (the default) builds no GRU, draws nothing more and
+computes what it computed before the option existed.
+
 Device: the networks and updates live on `cfg.device`, the rollout on the host; as in
 `base.py` a learner on the CPU in float32 is deterministic, bit for bit across a resume.
 """
@@ -41,10 +62,11 @@ import torch.nn.functional as F
 
 from pipeline.agents.base import on_cpu
 from pipeline.agents.configs import PPOConfig  # the config of this file's learner, torch-free there
-from pipeline.agents.gumbel import masked_logits, policy_logits, sample_actions
-from pipeline.agents.networks import Actor, Critic
-from pipeline.agents.rollout import Rollout
-from pipeline.core.device import configure, to_device
+from pipeline.agents.gumbel import mask_on_host, masked_logits, policy_logits, sample_actions
+from pipeline.agents.memory import Memory
+from pipeline.agents.networks import Actor, Critic, GRUNet
+from pipeline.agents.rollout import Rollout, sequences
+from pipeline.core.device import configure, to_device, to_host
 from pipeline.env import NUM_ACTIONS
 
 
@@ -125,10 +147,16 @@ class PPOLearner:
         name = device or cfg.device
         self.device = torch.device(configure(name, f"learner.device {name}"))
         value_dim = state_dim if self.uses_state else obs_dim
+        self.actor: Actor | GRUNet
+        self.value: Critic | GRUNet
         with torch.random.fork_rng(devices=[]):  # the same initial weights on every device
             torch.manual_seed(seed)
-            self.actor = Actor(obs_dim, n_agents, n_actions, cfg.hidden).to(self.device)
-            self.value = Critic([value_dim], n_agents, cfg.hidden).to(self.device)
+            if cfg.recurrent:
+                self.actor = GRUNet([obs_dim], n_agents, n_actions, cfg.hidden).to(self.device)
+                self.value = GRUNet([value_dim], n_agents, 1, cfg.hidden).to(self.device)
+            else:
+                self.actor = Actor(obs_dim, n_agents, n_actions, cfg.hidden).to(self.device)
+                self.value = Critic([value_dim], n_agents, cfg.hidden).to(self.device)
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
         self.value_opt = torch.optim.Adam(self.value.parameters(), lr=cfg.lr, eps=cfg.adam_eps)
         self.value_norm = ValueNorm()
@@ -137,10 +165,20 @@ class PPOLearner:
         self._sampled: dict[str, np.ndarray] = {}
 
     # ---- acting ----------------------------------------------------------------------
-    def act(self, view, explore: bool) -> np.ndarray:
+    def memory(self) -> Memory | None:
+        """A fresh memory for one caller's arenas (recurrent), or None: a feed-forward learner
+        carries nothing from one step to the next."""
+        return Memory(self.n, self.cfg.hidden[-1]) if self.cfg.recurrent else None
+
+    def act(self, view, explore: bool, memory: Memory | None = None) -> np.ndarray:
         """Actions [E, n] for a RedView: a sample of the masked softmax (kept with its
-        log-probability for `sampled`), or the masked argmax when greedy."""
-        logits = policy_logits(self.actor, view, self.device, self.cfg.action_mask)
+        log-probability for `sampled`), or the masked argmax when greedy. A recurrent learner
+        acts from, and moves on, the view's arenas' states in `memory` (module docstring)."""
+        hidden = None
+        if self.cfg.recurrent:
+            logits, hidden = self._recurrent_logits(view, explore, memory)
+        else:
+            logits = policy_logits(self.actor, view, self.device, self.cfg.action_mask)
         if not explore:
             return logits.argmax(-1)
         action = sample_actions(logits, self.rng)
@@ -148,7 +186,29 @@ class PPOLearner:
         log_z = top[..., 0] + np.log(np.exp(logits - top).sum(-1))
         logp = np.take_along_axis(logits, action[..., None], -1)[..., 0] - log_z
         self._sampled = {"policy_action": action, "logp": logp.astype(np.float32)}
+        if hidden is not None:
+            self._sampled["hidden"] = hidden
         return action
+
+    def _recurrent_logits(self, view, explore: bool, memory: Memory | None) -> tuple[np.ndarray, np.ndarray]:
+        """The GRU actor's logits [E, n, A] on the host, masked as `policy_logits` masks them,
+        and the states [E, 2, n, H] they came from; `memory` moves on to the next states (the
+        value's only when exploring: greedy play never reads them)."""
+        if memory is None or view.arena is None or view.episode is None or view.t is None:
+            raise ValueError(
+                f"a recurrent {self.name} acts with a memory (learner.memory()) on views that name "
+                "their arenas (RedView.arena, episode and t, which red_view fills from the state)"
+            )
+        h = memory.recall(view.arena, view.episode, view.t)
+        assert isinstance(self.actor, GRUNet) and isinstance(self.value, GRUNet)  # cfg.recurrent
+        with torch.no_grad():
+            h_in = to_device(torch.from_numpy(h), self.device)
+            logits, h_actor = self.actor([_tensor(view.obs, self.device)], h_in[:, 0])
+            h_value = h_in[:, 1]
+            if explore:
+                _, h_value = self.value([_tensor(view.state if self.uses_state else view.obs, self.device)], h_value)
+            memory.store(view.arena, view.episode, to_host(torch.stack([h_actor, h_value], 1)))
+            return mask_on_host(to_host(logits), view, self.cfg.action_mask), h
 
     def sampled(self) -> dict[str, np.ndarray]:
         """What the last exploring `act` sampled and its log-probability [E, n] float32 (the
@@ -172,8 +232,7 @@ class PPOLearner:
         value_in = r.state if self.uses_state else r.obs  # [T + 1, E, n, d]
         assert value_in is not None  # the rollout keeps the state where the value reads it
         with torch.no_grad():
-            v_out = self.value([to_device(value_in.reshape(-1, n, value_in.shape[-1]), self.device)])
-            values = self._denormalise(v_out.cpu().reshape(T + 1, E, n))
+            values = self._denormalise(self._values(r, value_in))
             if cfg.death_mask:
                 values = values * torch.cat([live, r.last_alive.float()[None]])
             adv = gae(r.reward, values.double(), r.done, self.discount(r), cfg.gae_lambda).float()
@@ -187,22 +246,27 @@ class PPOLearner:
             std = ((live * (adv - mean) ** 2).sum() / w).sqrt()
             adv = (adv - mean) / (std + 1e-8)
 
-        flat = {
-            "obs": r.obs[:-1].reshape(T * E, n, -1),
-            "value_in": value_in[:-1].reshape(T * E, n, -1),
-            "mask": r.action_mask.reshape(T * E, n, -1),
-            "action": r.action.reshape(T * E, n),
-            "logp": r.logp.reshape(T * E, n),
-            "adv": adv.reshape(T * E, n),
-            "target": target.reshape(T * E, n),
-            "old_value": old_value.reshape(T * E, n),
-            "live": live.reshape(T * E, n),
+        per_row = {
+            "obs": r.obs[:-1],
+            "value_in": value_in[:-1],
+            "mask": r.action_mask,
+            "action": r.action,
+            "logp": r.logp,
+            "adv": adv,
+            "target": target,
+            "old_value": old_value,
+            "live": live,
         }
+        if cfg.recurrent:
+            flat = sequences(r, cfg.recurrent_chunk, per_row)
+        else:
+            flat = {k: v.reshape(T * E, *v.shape[2:]) for k, v in per_row.items()}
+        rows = len(flat["live"])  # T * E rows, or the sequences
         flat = {k: to_device(v, self.device) for k, v in flat.items()}
         sums = torch.zeros(5, device=self.device)
         steps = 0
         for _ in range(cfg.epochs):
-            order = torch.randperm(T * E, generator=self.generator)
+            order = torch.randperm(rows, generator=self.generator)
             for idx in torch.chunk(order, cfg.minibatches):
                 mb = {k: v[to_device(idx, self.device)] for k, v in flat.items()}
                 sums += self._step(mb)
@@ -210,12 +274,26 @@ class PPOLearner:
         values_out = (sums / steps).tolist()  # one read back
         return dict(zip(("loss/policy", "loss/value", "entropy", "approx_kl", "clip_frac"), values_out))
 
+    def _values(self, r: Rollout, value_in: torch.Tensor) -> torch.Tensor:
+        """The value of every row and of the view after the rollout, [T + 1, E, n] on the host."""
+        T, E, n = r.reward.shape
+        if not self.cfg.recurrent:
+            v_out = self.value([to_device(value_in.reshape(-1, n, value_in.shape[-1]), self.device)])
+            return v_out.cpu().reshape(T + 1, E, n)
+        assert r.hidden is not None  # a recurrent learner's rollout keeps the states it acted from
+        x = to_device(value_in[:-1].reshape(T * E, n, -1), self.device)
+        v, h_next = self.value([x], to_device(r.hidden[:, :, 1].reshape(T * E, n, -1), self.device))
+        # where the last row ended its episode the state restarts (that value is never bootstrapped)
+        keep = to_device(1.0 - r.done[-1], self.device)[:, None, None]
+        v_last, _ = self.value([to_device(value_in[-1], self.device)], h_next.reshape(T, E, n, -1)[-1] * keep)
+        return torch.cat([v.reshape(T, E, n), v_last.reshape(1, E, n)]).cpu()
+
     def _step(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
         """One gradient step of both networks on a minibatch; its five statistics."""
         cfg = self.cfg
         live = mb["live"]
         w = live.sum().clamp(min=1.0)
-        logits = masked_logits(self.actor(mb["obs"]), mb["mask"] if cfg.action_mask else None)
+        logits = masked_logits(self._policy_out(mb), mb["mask"] if cfg.action_mask else None)
         log_probs = torch.log_softmax(logits, -1)
         logp = log_probs.gather(-1, mb["action"][..., None]).squeeze(-1)
         log_ratio = logp - mb["logp"]
@@ -229,7 +307,7 @@ class PPOLearner:
         entropy = -(log_probs.exp() * finite_logp).sum(-1)
         entropy_mean = (live * entropy).sum() / w
 
-        value = self.value([mb["value_in"]])
+        value = self._value_out(mb)
         loss_v = F.huber_loss(value, mb["target"], reduction="none", delta=cfg.huber_delta)
         if cfg.value_clip:
             clipped = mb["old_value"] + (value - mb["old_value"]).clamp(-cfg.clip, cfg.clip)
@@ -248,6 +326,22 @@ class PPOLearner:
             kl = (live * ((ratio - 1.0) - log_ratio)).sum() / w  # the k3 estimator
             clip_frac = (live * ((ratio - 1.0).abs() > cfg.clip).float()).sum() / w
         return torch.stack([policy_loss.detach(), value_loss.detach(), entropy_mean.detach(), kl, clip_frac])
+
+    def _policy_out(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The actor's logits for a minibatch: [B, n, A] of rows, or [B, L, n, A] of sequences."""
+        if not self.cfg.recurrent:
+            return self.actor(mb["obs"])
+        assert isinstance(self.actor, GRUNet)  # cfg.recurrent
+        logits, _ = self.actor.unroll([mb["obs"].transpose(0, 1)], mb["h0"][:, 0], mb["reset"].T)
+        return logits.transpose(0, 1)
+
+    def _value_out(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The value for a minibatch: [B, n] of rows, or [B, L, n] of sequences."""
+        if not self.cfg.recurrent:
+            return self.value([mb["value_in"]])
+        assert isinstance(self.value, GRUNet)  # cfg.recurrent
+        value, _ = self.value.unroll([mb["value_in"].transpose(0, 1)], mb["h0"][:, 1], mb["reset"].T)
+        return value.transpose(0, 1).squeeze(-1)
 
     def _normalise(self, x: torch.Tensor) -> torch.Tensor:
         return self.value_norm.normalise(x) if self.cfg.value_norm else x
@@ -274,3 +368,7 @@ class PPOLearner:
 
 
 _STATEFUL = ("actor", "value", "actor_opt", "value_opt")
+
+
+def _tensor(x: np.ndarray, device: torch.device) -> torch.Tensor:
+    return to_device(torch.from_numpy(np.ascontiguousarray(x, np.float32)), device)

@@ -8,6 +8,10 @@ the ratio of PPO needs them exactly), and the reward and episode end that follow
 h-MAPPO high level a row is one macro decision and keeps the primitive steps it took.
 Observations are float32 here: a rollout is small (10v10: 64 x 64 x 10 rows) and is read once.
 
+A recurrent learner's rows also keep the hidden states its actor and value acted from
+([2, n, H] per arena, float32; `hidden`), so that its update can run the networks again over
+chunks of rows from the states stored with their first rows (`sequences`, `ppo.py`).
+
 `rollout(last)` adds the view after the last row (for the value's bootstrap) and hands the
 rows to the learner as torch tensors. The rows written so far are part of every checkpoint
 (`state_dict`), so a run killed mid-rollout resumes bit for bit.
@@ -35,6 +39,7 @@ class Rollout:
     reward: torch.Tensor  # [T, E, n]
     done: torch.Tensor  # [T, E] float, 1 = the episode ended with this row
     steps: torch.Tensor | None = None  # [T, E] primitive steps of each decision (macro rollouts)
+    hidden: torch.Tensor | None = None  # [T, E, 2, n, H] float32 the states acted from (recurrent)
 
 
 class RolloutBuffer:
@@ -50,7 +55,9 @@ class RolloutBuffer:
         n_actions: int,
         keep_state: bool,
         keep_steps: bool = False,
+        hidden: int | None = None,
     ):
+        """`hidden`: the width H of a recurrent learner's states (kept per row), else None."""
         self.length, self.num_envs = length, num_envs
         shape = (length, num_envs, n_agents)
         self.arrays: dict[str, np.ndarray] = {
@@ -66,6 +73,8 @@ class RolloutBuffer:
             self.arrays["state"] = np.zeros((*shape, state_dim), np.float32)
         if keep_steps:
             self.arrays["steps"] = np.zeros(shape[:2], np.int32)
+        if hidden is not None:
+            self.arrays["hidden"] = np.zeros((*shape[:2], 2, n_agents, hidden), np.float32)
         self.t = 0
 
     def __len__(self) -> int:
@@ -86,9 +95,11 @@ class RolloutBuffer:
         *,
         policy_action: np.ndarray,
         logp: np.ndarray,
+        hidden: np.ndarray | None = None,
     ) -> None:
         """One batched step: the view acted on, what the policy sampled there (`action`, what
-        ran, is the replay's; a rollout keeps the sample), and what followed."""
+        ran, is the replay's; a rollout keeps the sample) and the states [E, 2, n, H] it acted
+        from where it is recurrent, and what followed."""
         if self.full:
             raise RuntimeError("the rollout is full: the learner updates and clears it first")
         a, t = self.arrays, self.t
@@ -105,6 +116,10 @@ class RolloutBuffer:
             if steps is None:
                 raise ValueError("this rollout keeps each decision's primitive steps")
             a["steps"][t] = steps
+        if "hidden" in a:
+            if hidden is None:
+                raise ValueError("this rollout keeps the hidden states a recurrent policy acted from")
+            a["hidden"][t] = hidden
         self.t += 1
 
     def rollout(self, last) -> Rollout:
@@ -130,6 +145,7 @@ class RolloutBuffer:
             reward=rows("reward"),
             done=rows("done"),
             steps=rows("steps"),
+            hidden=rows("hidden"),
         )
 
     def clear(self) -> None:
@@ -147,3 +163,24 @@ class RolloutBuffer:
                 raise ValueError(f"a rollout checkpoint of another shape (its {k!r})")
             v[:t] = d[k].numpy()
         self.t = t
+
+
+def sequences(r: Rollout, length: int, rows: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    """Per-row tensors [T, E, ...] of a recurrent rollout as C * E sequences of `length` rows of
+    one arena, [C * E, length, ...] (sequence c * E + e holds rows c * length .. (c + 1) *
+    length - 1 of arena e; C = ceil(T / length)), with `h0` [C * E, 2, n, H] the states stored
+    with each sequence's first row and `reset` [C * E, length] where an episode begins (the row
+    after a done). Rows past T pad the last chunk: zeros (their `live` weight too), and ones in
+    the action mask ("mask"), so that their logits stay finite."""
+    T, E = r.done.shape
+    C = -(-T // length)
+    assert r.hidden is not None  # a recurrent learner's rollout keeps the states it acted from
+
+    def cut(x: torch.Tensor, fill: float | bool = 0) -> torch.Tensor:
+        if C * length > T:
+            x = torch.cat([x, torch.full((C * length - T, *x.shape[1:]), fill, dtype=x.dtype)])
+        return x.reshape(C, length, *x.shape[1:]).transpose(1, 2).reshape(C * E, length, *x.shape[2:])
+
+    start = torch.cat([torch.zeros(1, E), r.done[:-1]]) > 0
+    out = {k: cut(v, True if k == "mask" else 0) for k, v in rows.items()}
+    return {**out, "reset": cut(start), "h0": r.hidden[::length].reshape(C * E, *r.hidden.shape[2:])}

@@ -42,9 +42,10 @@ class FinalRun:
         """Whether the run's learner chooses macros (its collector is the macro one)."""
         return collector_for(self.cfg.algo) is MacroCollector
 
-    def greedy(self, view):
-        """The greedy actions (macros, for the hierarchy) of the final weights for a view."""
-        return collector_for(self.cfg.algo).greedy(self.learner)(view)
+    def greedy(self) -> Callable:
+        """The greedy policy of the final weights (macros, for the hierarchy) for one batch of
+        episodes (a recurrent learner's hidden states fresh)."""
+        return collector_for(self.cfg.algo).greedy(self.learner)
 
     def play(
         self, policy: Callable | None = None, on_step: Callable | None = None, on_decision: Callable | None = None
@@ -52,7 +53,7 @@ class FinalRun:
         """`policy` (default `greedy`) on the run's evaluation episodes, as its collector's
         evaluation plays them: the rollout's statistics (`pipeline.env.rollout.play`, which
         passes on the hooks), checked against the run's last evaluation."""
-        stats = collector_for(self.cfg.algo).replay(self.cfg, policy or self.greedy, on_step, on_decision)
+        stats = collector_for(self.cfg.algo).replay(self.cfg, policy or self.greedy(), on_step, on_decision)
         check_replay(self.run_dir, "final.pt", stats, self.final["table"][-1])
         return stats
 

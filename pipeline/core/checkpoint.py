@@ -110,10 +110,11 @@ def to_arrays(tensors: dict[str, torch.Tensor]) -> dict[str, np.ndarray]:
 
 
 def dump_dataclass(obj: Any) -> Any:
-    """A (nested) dataclass of numpy arrays and plain scalars -> nested dict of tensors/scalars."""
+    """A (nested) dataclass of numpy arrays, plain scalars and None -> nested dict of
+    tensors/scalars."""
     if dataclasses.is_dataclass(obj):
         return {f.name: dump_dataclass(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
-    if isinstance(obj, (bool, int, float, str, np.generic)):
+    if obj is None or isinstance(obj, (bool, int, float, str, np.generic)):
         return obj.item() if isinstance(obj, np.generic) else obj
     if isinstance(obj, np.ndarray):
         return torch.from_numpy(np.array(obj))
@@ -121,10 +122,13 @@ def dump_dataclass(obj: Any) -> Any:
 
 
 def restore_dataclass(template: Any, d: Any) -> Any:
-    """Inverse of `dump_dataclass`, using `template`'s (nested) dataclass types."""
+    """Inverse of `dump_dataclass`, using `template`'s (nested) dataclass types. A field with
+    default None that `d` lacks (a checkpoint written before the field existed) is None."""
     if dataclasses.is_dataclass(template) and not isinstance(template, type):
-        fields = dataclasses.fields(template)
+        fields = [f for f in dataclasses.fields(template) if f.name in d or f.default is not None]
         return type(template)(**{f.name: restore_dataclass(getattr(template, f.name), d[f.name]) for f in fields})
+    if d is None:
+        return None
     if isinstance(template, np.ndarray):
         return d.numpy()
     return type(template)(d)

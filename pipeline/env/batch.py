@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -138,8 +138,10 @@ def red_view_rows(cfg: SwarmConfig, state: SwarmState, mask: np.ndarray) -> RedV
 
 def _rows_replaced(base: RedView, rows: RedView, mask: np.ndarray) -> RedView:
     out = {}
-    for name in ("obs", "state", "action_mask", "alive"):
-        arr = getattr(base, name).copy()
-        arr[mask] = getattr(rows, name)
-        out[name] = arr
+    for f in fields(base):
+        arr = getattr(base, f.name)
+        if arr is not None:
+            arr = arr.copy()
+            arr[mask] = getattr(rows, f.name)
+        out[f.name] = arr
     return RedView(**out)

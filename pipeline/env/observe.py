@@ -10,8 +10,9 @@ Sizes depend only on the scale n and the obstacle count, never on who is alive o
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -26,12 +27,26 @@ OBST = 5  # present, rel x, rel y, clearance, radius
 
 @dataclass(frozen=True)
 class RedView:
-    """The red team's inputs for one step, batch first."""
+    """The red team's inputs for one step, batch first. `arena`, `episode` and `t` say which
+    arena, episode and time each row is (`red_view` fills them from the state; None where a
+    view is built by hand): a recurrent policy keys its memory on them (`pipeline.agents.memory`)."""
 
     obs: np.ndarray  # [E, n, obs_dim] f32 local observation o_i
     state: np.ndarray  # [E, n, state_dim] f32 critic input s_i (per cfg.state_mode)
     action_mask: np.ndarray  # [E, n, 6] i8, 1 = available; a dead UAV has only no-op
     alive: np.ndarray  # [E, n] bool, the death mask (False = dead)
+    arena: np.ndarray | None = None  # [E] i64 the arena's id in its stream (SwarmState.arena)
+    episode: np.ndarray | None = None  # [E] i64 its current episode (SwarmState.episode)
+    t: np.ndarray | None = None  # [E] i32 steps taken in that episode (SwarmState.t)
+
+
+def view_rows(view: RedView, rows: np.ndarray) -> RedView:
+    """The rows `rows` (an index array) of a view, every field (None stays None)."""
+    parts: dict[str, Any] = {}
+    for f in fields(view):
+        v = getattr(view, f.name)
+        parts[f.name] = None if v is None else v[rows]
+    return RedView(**parts)
 
 
 def obs_dim(cfg: SwarmConfig) -> int:
@@ -252,4 +267,12 @@ def red_view(cfg: SwarmConfig, s: SwarmState) -> RedView:
             state[lo : lo + BLOCK] = concat_state(obs[lo : lo + BLOCK])
         else:
             agent_specific_state(cfg, block, pairs, out=state[lo : lo + BLOCK])
-    return RedView(obs=obs, state=state, action_mask=action_mask(cfg, s), alive=s.alive[:, :n].copy())
+    return RedView(
+        obs=obs,
+        state=state,
+        action_mask=action_mask(cfg, s),
+        alive=s.alive[:, :n].copy(),
+        arena=s.arena.copy(),
+        episode=s.episode.copy(),
+        t=s.t.copy(),
+    )

@@ -37,7 +37,7 @@ Decisions:
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -330,7 +330,9 @@ class MacroTeam:
     arena id (`state.arena`), so it may be called with changing sets of arenas (a population
     member flies only the arenas that drew it, `pipeline.env.population`). `labels(view, state)`
     names arena 0's running macros (the recorder's labels_fn); `red_policy()` is the team as
-    the recorder's `policy(view, state)`.
+    the recorder's `policy(view, state)`. `policy_memory`, where the macro policy keeps state of
+    its own between decisions (a recurrent high level's hidden states: any object with
+    `state_dict` and `load_state_dict`), is checkpointed with the team's.
     """
 
     def __init__(
@@ -340,8 +342,10 @@ class MacroTeam:
         low_level: LowLevel,
         interval: int = 5,
         fire_interrupt: bool = False,
+        policy_memory: Any = None,
     ):
         self.cfg, self.macro_policy, self.low_level = cfg, macro_policy, low_level
+        self.policy_memory = policy_memory
         self.timing = MacroTiming(cfg, interval, fire_interrupt)
         self.macro: np.ndarray | None = None  # [E, n] held macros (after the fallback)
         self._clock: np.ndarray | None = None  # [2, E] (episode, t) `_running` belongs to
@@ -406,11 +410,17 @@ class MacroTeam:
 
     MEMORY = ("macro", "_clock", "_running", "_arena")
 
-    def state_dict(self) -> dict[str, np.ndarray | None]:
-        """Each arena's held macros and clock: a run that checkpoints a team it flies (a league
-        snapshot, `pipeline.training.league`) resumes it mid-interval as it was."""
-        return {k: None if getattr(self, k) is None else getattr(self, k).copy() for k in self.MEMORY}
+    def state_dict(self) -> dict[str, Any]:
+        """Each arena's held macros and clock (and the policy's memory): a run that checkpoints
+        a team it flies (a league snapshot, `pipeline.training.league`) resumes it mid-interval
+        as it was."""
+        d: dict[str, Any] = {k: None if getattr(self, k) is None else getattr(self, k).copy() for k in self.MEMORY}
+        if self.policy_memory is not None:
+            d["policy_memory"] = self.policy_memory.state_dict()
+        return d
 
-    def load_state_dict(self, d: dict[str, np.ndarray | None]) -> None:
+    def load_state_dict(self, d: dict[str, Any]) -> None:
         for k in self.MEMORY:
             setattr(self, k, None if d[k] is None else np.asarray(d[k], np.int64).copy())
+        if self.policy_memory is not None:
+            self.policy_memory.load_state_dict(d["policy_memory"])

@@ -25,10 +25,17 @@ policy the final recording flies (the hierarchy's labels each red UAV with its r
 (`collector`, mapped by `COLLECTORS`). Either collector feeds either memory: a replay ring
 (the DDPG family) or a rollout (the PPO family, which also keeps what its policy sampled and
 its log-probability, `learner.sampled()`).
+
+A recurrent learner (`PPOConfig.recurrent`) carries hidden states per arena in a memory that
+its caller holds (`pipeline.agents.memory`): the collector holds the training arenas' (`Run`
+gives it `learner.memory()`; it is part of the collector's checkpoint), and every greedy
+policy or team made here holds its own, fresh for the batch of episodes it flies. For the
+others `learner.memory()` is None and every call is the one it always was.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Callable
 
@@ -36,11 +43,12 @@ import numpy as np
 
 from pipeline.agents import LEARNERS, Learner
 from pipeline.agents.buffer import ReplayBuffer
+from pipeline.agents.memory import Memory
 from pipeline.agents.rollout import RolloutBuffer
 from pipeline.agents.hmaddpg import HierarchyConfig, high_view, interval_reward
 from pipeline.core.checkpoint import dump_dataclass, restore_dataclass
 from pipeline.env import RedView, SwarmBatch, SwarmConfig
-from pipeline.env.observe import red_view
+from pipeline.env.observe import red_view, view_rows
 from pipeline.env.rollout import play
 from pipeline.env.state import SwarmState
 from pipeline.hierarchy import MacroBatch, MacroTeam, scripted_low_level, with_obstacle_guard
@@ -60,19 +68,21 @@ class Collected:
 
 class GreedyTeam:
     """A primitive learner's greedy policy as a red team `fn(cfg, state, side=0)`, with the
-    (empty) memory interface of `MacroTeam`."""
+    memory interface of `MacroTeam`: empty, or a recurrent learner's hidden states."""
 
-    def __init__(self, learner: Learner):
-        self.learner = learner
+    def __init__(self, learner: Learner, name: str):
+        self.learner, self.memory = learner, learner.memory()
+        self.__name__ = name
 
     def __call__(self, cfg: SwarmConfig, state: SwarmState, side: int = 0) -> np.ndarray:
-        return self.learner.act(red_view(cfg, state), explore=False)
+        return self.learner.act(red_view(cfg, state), explore=False, memory=self.memory)
 
     def state_dict(self) -> dict:
-        return {}
+        return {} if self.memory is None else {"memory": self.memory.state_dict()}
 
     def load_state_dict(self, d: dict) -> None:
-        pass
+        if self.memory is not None:
+            self.memory.load_state_dict(d["memory"])
 
 
 class ScenarioTeams:
@@ -113,6 +123,7 @@ class PrimitiveCollector:
         self.cfg = cfg
         self.sim = SwarmBatch(cfg.env, num_envs=cfg.num_envs, seed=sim_seed)
         self.view: RedView = self.sim.reset()
+        self.memory: Memory | None = None  # the training arenas' hidden states (`Run` sets it)
 
     @property
     def swarm(self) -> SwarmBatch:
@@ -126,7 +137,7 @@ class PrimitiveCollector:
 
     def collect(self, learner: Learner, buffer: ReplayBuffer | RolloutBuffer) -> Collected:
         """One primitive step of every arena, its transitions stored."""
-        actions = learner.act(self.view, explore=True)
+        actions = learner.act(self.view, explore=True, memory=self.memory)
         out = self.sim.step(actions)
         buffer.add(self.view, actions, out.reward, out.done, **learner.sampled())
         assert out.view is not None  # the step observed (its default)
@@ -139,8 +150,10 @@ class PrimitiveCollector:
 
     @staticmethod
     def greedy(learner: Learner) -> Callable[[RedView], np.ndarray]:
-        """The learner's greedy policy on this collector's views (its final-weights replay)."""
-        return lambda view: learner.act(view, explore=False)
+        """The learner's greedy policy on this collector's views (its final-weights replay),
+        for one batch of episodes (its own memory)."""
+        memory = learner.memory()
+        return lambda view: learner.act(view, explore=False, memory=memory)
 
     @staticmethod
     def replay(
@@ -151,41 +164,38 @@ class PrimitiveCollector:
 
     def greedy_evaluation(self, learner: Learner) -> dict:
         """The greedy policy on the fixed evaluation episodes (`evaluate.py`)."""
-        return evaluate(self.cfg.env, lambda v: learner.act(v, explore=False), self.cfg.eval_episodes)
+        return evaluate(self.cfg.env, self.greedy(learner), self.cfg.eval_episodes)
 
     @staticmethod
-    def red_team(cfg: TrainConfig, learner: Learner, low_level=None) -> Callable[[SwarmConfig, SwarmState], np.ndarray]:
+    def red_team(cfg: TrainConfig, learner: Learner, low_level=None) -> GreedyTeam:
         """The greedy policy as a red team `fn(env, state) -> actions [E, n]` (`low_level` is
         the hierarchy's; unused here), for code that steps a SwarmBatch itself (`pipeline.zoo`)."""
-
-        def team(env: SwarmConfig, state: SwarmState) -> np.ndarray:
-            return learner.act(red_view(env, state), explore=False)
-
-        team.__name__ = cfg.algo
-        return team
+        return GreedyTeam(learner, cfg.algo)
 
     @staticmethod
     def snapshot_team(cfg: TrainConfig, learner: Learner, low_level=None) -> GreedyTeam:
-        """The greedy policy as a red team with a (here empty) checkpointable memory."""
-        return GreedyTeam(learner)
+        """The greedy policy as a red team with a checkpointable memory (empty unless recurrent)."""
+        return GreedyTeam(learner, cfg.algo)
 
     def episode_policy(self, learner: Learner) -> tuple[Callable, Callable | None]:
         """(policy, labels_fn) for `pipeline.record.play_episode`: the greedy policy, and
         None (the recorder labels primitive actions)."""
+        memory = learner.memory()
 
         def policy(view: RedView, state) -> np.ndarray:
-            return learner.act(view, explore=False)
+            return learner.act(view, explore=False, memory=memory)
 
         policy.__name__ = self.cfg.algo
         return policy, None
 
     def state_dict(self) -> dict:
-        return {"sim": dump_dataclass(self.sim.state), "view": dump_dataclass(self.view)}
+        return {"sim": dump_dataclass(self.sim.state), "view": dump_dataclass(self.view), **_memory_state(self.memory)}
 
     def load_state_dict(self, d: dict) -> None:
-        """Put a checkpoint's simulator state and view back."""
+        """Put a checkpoint's simulator state, view (and hidden states) back."""
         self.sim.state = restore_dataclass(self.sim.state, d["sim"])
         self.view = restore_dataclass(self.view, d["view"])
+        _load_memory(self.memory, d)
 
 
 class MacroCollector:
@@ -206,6 +216,7 @@ class MacroCollector:
             fire_interrupt=h.fire_interrupt,
         )
         self.view = self.sim.reset()
+        self.memory: Memory | None = None  # the training arenas' hidden states (`Run` sets it)
 
     @property
     def swarm(self) -> SwarmBatch:
@@ -218,7 +229,7 @@ class MacroCollector:
     def collect(self, learner: Learner, buffer: ReplayBuffer | RolloutBuffer) -> Collected:
         """One macro interval of every arena (Algorithm 1 lines 6-14), one transition per arena."""
         hv = high_view(self.view)
-        macros = learner.act(hv, explore=True)
+        macros = learner.act(hv, explore=True, memory=self.memory)
         out = self.sim.step(macros, self.low_level)
         buffer.add(hv, out.macro, interval_reward(out, self.hcfg), out.done, steps=out.steps, **learner.sampled())
         self.view = out.view
@@ -230,8 +241,10 @@ class MacroCollector:
 
     @staticmethod
     def greedy(learner: Learner) -> Callable:
-        """The high level's greedy macros for a MacroView."""
-        return lambda view: learner.act(high_view(view), explore=False)
+        """The high level's greedy macros for a MacroView, for one batch of episodes (its own
+        memory; every arena of a MacroBatch decides at every call)."""
+        memory = learner.memory()
+        return lambda view: learner.act(high_view(view), explore=False, memory=memory)
 
     @staticmethod
     def replay(
@@ -262,15 +275,34 @@ class MacroCollector:
     @staticmethod
     def macro_team(cfg: TrainConfig, learner: Learner, low_level, env: SwarmConfig | None = None) -> MacroTeam:
         """The greedy high level over `low_level` as a `MacroTeam` flying red in scenario `env`
-        (default the run's): each arena keeps its macros between decisions."""
+        (default the run's): each arena keeps its macros between decisions, and a recurrent
+        high level its hidden states, which move on only where the arena decides."""
         h = _hierarchy(cfg)
+        memory = learner.memory()
 
         def macro_policy(env, state, mask) -> np.ndarray:
-            red = red_view(env, state)
-            return learner.act(RedView(obs=red.obs, state=red.state, action_mask=mask, alive=red.alive), explore=False)
+            view = dataclasses.replace(red_view(env, state), action_mask=mask)
+            if memory is None:
+                return learner.act(view, explore=False)
+            # the team asks every arena whenever one is due and keeps the others' macros, so
+            # only the due arenas act and step their states (an arena standing still after its
+            # episode ended may step again: nothing reads its state)
+            due = np.flatnonzero(team.timing.due(state))
+            out = np.zeros(mask.shape[:2], np.int64)
+            if due.size:
+                out[due] = learner.act(view_rows(view, due), explore=False, memory=memory)
+            return out
 
         macro_policy.__name__ = cfg.algo
-        return MacroTeam(env or cfg.env, macro_policy, low_level, interval=h.interval, fire_interrupt=h.fire_interrupt)
+        team = MacroTeam(
+            env or cfg.env,
+            macro_policy,
+            low_level,
+            interval=h.interval,
+            fire_interrupt=h.fire_interrupt,
+            policy_memory=memory,
+        )
+        return team
 
     @classmethod
     def red_team(cls, cfg: TrainConfig, learner: Learner, low_level) -> ScenarioTeams:
@@ -284,11 +316,12 @@ class MacroCollector:
         return cls.macro_team(cfg, learner, low_level)
 
     def state_dict(self) -> dict:
-        return {"sim": dump_dataclass(self.sim.state), "view": dump_dataclass(self.view)}
+        return {"sim": dump_dataclass(self.sim.state), "view": dump_dataclass(self.view), **_memory_state(self.memory)}
 
     def load_state_dict(self, d: dict) -> None:
         self.sim.sim.state = restore_dataclass(self.sim.state, d["sim"])
         self.view = self.sim.view = restore_dataclass(self.view, d["view"])
+        _load_memory(self.memory, d)
 
 
 Collector = PrimitiveCollector | MacroCollector
@@ -300,6 +333,16 @@ COLLECTORS: dict[str, type[Collector]] = {"primitive": PrimitiveCollector, "macr
 def collector_for(algo: str) -> type[Collector]:
     """The collector class of learner `algo` (a key of `pipeline.agents.LEARNERS`)."""
     return COLLECTORS[LEARNERS[algo].collector]
+
+
+def _memory_state(memory: Memory | None) -> dict:
+    """A collector's checkpoint entry of the training arenas' hidden states (none without)."""
+    return {} if memory is None else {"recurrent": memory.state_dict()}
+
+
+def _load_memory(memory: Memory | None, d: dict) -> None:
+    if memory is not None:
+        memory.load_state_dict(d["recurrent"])
 
 
 def _hierarchy(cfg: TrainConfig) -> HierarchyConfig:

@@ -19,7 +19,8 @@ either the scripted mix of `env.enemy` or a frozen snapshot of the learner itsel
   one team: the mirror, the macro clock and the low level run once over all their arenas, and
   each arena's decision comes from the actor of the member it drew (`Router`; the latest self
   is the learner itself), so the hot path stays batched however large the pool; its memory
-  (held macros, clocks) is kept per arena. Snapshots live on the learner's device.
+  (held macros, clocks; a recurrent learner's hidden states, one memory per member, `Memories`)
+  is kept per arena. Snapshots live on the learner's device.
 - A published member flies blue as cross-play flies it (`policy:<sha256>` through
   `pipeline.env.get_enemy`, which needs `pipeline.zoo` loaded: the train command and the
   stages load it), over its own low level, one batched call per member over the arenas that
@@ -41,9 +42,10 @@ import numpy as np
 import torch
 
 from pipeline.agents import Learner, make_learner
+from pipeline.agents.memory import Memory
 from pipeline.env import SwarmConfig, get_enemy, rng
 from pipeline.env.mirror import either_side
-from pipeline.env.observe import RedView
+from pipeline.env.observe import RedView, view_rows
 from pipeline.env.state import SwarmState, select_arenas
 from pipeline.training.collectors import Collector, collector_for
 from pipeline.training.config import TrainConfig
@@ -90,19 +92,65 @@ class Snapshot(WinRecord):
 class Router:
     """Stands in for a learner in the team that flies every snapshot's arenas at once: each
     row of a view goes to the actor of the snapshot flying that arena (`who`, set per call),
-    so the low level, the mirror and the macro clock run once for the whole pool."""
+    so the low level, the mirror and the macro clock run once for the whole pool. Recurrent
+    members each keep their own hidden states per arena (`memory()`: a `Memories`)."""
 
-    def __init__(self) -> None:
+    def __init__(self, recurrent: bool = False) -> None:
         self.learners: dict[int, Learner] = {}
         self.who = np.zeros(0, np.int64)  # [rows] the snapshot id of each row of the next call
+        self.arena = np.zeros(0, np.int64)  # [rows] the arena id of each of those rows
+        self.recurrent = recurrent
 
-    def act(self, view: RedView, explore: bool = False) -> np.ndarray:
+    def memory(self) -> Memories | None:
+        """What the team that flies the router carries: each member's memory, or None."""
+        return Memories() if self.recurrent else None
+
+    def act(self, view: RedView, explore: bool = False, memory: Memories | None = None) -> np.ndarray:
         out = np.zeros(view.obs.shape[:2], np.int64)
-        for sid in np.unique(self.who):
-            rows = np.flatnonzero(self.who == sid)
-            part = RedView(view.obs[rows], view.state[rows], view.action_mask[rows], view.alive[rows])
-            out[rows] = self.learners[int(sid)].act(part, explore=False)
+        who = self.who
+        if len(view.obs) != len(who):  # some of the rows (a recurrent high level's deciders): by arena
+            assert view.arena is not None  # red_view names them
+            order = np.argsort(self.arena, kind="stable")
+            who = who[order[np.searchsorted(self.arena[order], view.arena)]]
+        if memory is not None:
+            memory.keep(self.learners)
+        for sid in np.unique(who):
+            rows = np.flatnonzero(who == sid)
+            learner = self.learners[int(sid)]
+            member = None if memory is None else memory.of(int(sid), learner)
+            out[rows] = learner.act(view_rows(view, rows), explore=False, memory=member)
         return out
+
+
+class Memories:
+    """The hidden states of the recurrent members a `Router` flies, one `Memory` per member
+    (a member's arenas change from episode to episode; its memory keys them), made as each
+    member first flies and dropped once it has left the league."""
+
+    def __init__(self) -> None:
+        self.members: dict[int, Memory] = {}
+
+    def of(self, sid: int, learner: Learner) -> Memory:
+        if sid not in self.members:
+            memory = learner.memory()
+            assert memory is not None  # the router of a recurrent learner's league
+            self.members[sid] = memory
+        return self.members[sid]
+
+    def keep(self, learners: dict[int, Learner]) -> None:
+        """Drop the memories of members no longer flying."""
+        self.members = {sid: m for sid, m in self.members.items() if sid in learners}
+
+    def state_dict(self) -> dict:
+        ids = sorted(self.members)
+        return {"ids": torch.tensor(ids, dtype=torch.int64), "memories": [self.members[i].state_dict() for i in ids]}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.members = {}
+        for sid, state in zip(np.asarray(d["ids"]).tolist(), d["memories"]):
+            memory = Memory(state["hidden"].shape[2], state["hidden"].shape[3])
+            memory.load_state_dict(state)
+            self.members[int(sid)] = memory
 
 
 @dataclass
@@ -146,7 +194,7 @@ class League:
         self.next_id = 0
         self.member: np.ndarray | None = None  # [E] SCRIPTED or a snapshot id
         self.drawn_for: np.ndarray | None = None  # [E] the episode `member` was drawn for
-        self.router = Router()
+        self.router = Router(recurrent=cfg.ppo is not None and cfg.ppo.recurrent)
         self._route()
         self.team = self.kind.snapshot_team(cfg, self.router, low_level)  # type: ignore[arg-type]  # acts like a learner
         self.fly = either_side(lambda env, st: self.team(env, st, 0), "snapshots")
@@ -233,7 +281,7 @@ class League:
         teams: list[tuple[np.ndarray, Callable]] = [(member == SCRIPTED, self.scripted)]
         teams += [(member == PUBLISHED - k, p.team) for k, p in enumerate(self.published)]
         own = (member >= 0) | (member == LATEST)
-        self.router.who = member[own]
+        self.router.who, self.router.arena = member[own], state.arena[own]
         teams.append((own, self.fly))
         out = np.zeros((len(member), cfg.n_per_team), np.int64)
         for mask, team in teams:
@@ -287,7 +335,7 @@ class League:
             "pool": [dump(s) for s in self.pool],
             "retired": [dump(s) for s in self.retired.values()],
             "next_id": self.next_id,
-            "memory": {k: tensor(v) for k, v in self.team.state_dict().items()},
+            "memory": _convert(self.team.state_dict(), to_tensor=True),
             "member": tensor(self.member),
             "drawn_for": tensor(self.drawn_for),
             "latest": list(self.latest),
@@ -312,7 +360,7 @@ class League:
         self.retired = {int(e["id"]): load(e) for e in d["retired"]}
         self._route()
         self.next_id = int(d["next_id"])
-        self.team.load_state_dict({k: array(v) for k, v in d["memory"].items()})
+        self.team.load_state_dict(_convert(d["memory"], to_tensor=False))
         self.member, self.drawn_for = array(d["member"]), array(d["drawn_for"])
         self.latest = list(d.get("latest", [0.5, 1.0]))  # checkpoints before self-play have none
         for p, e in zip(self.published, d.get("published", [])):

@@ -13,8 +13,9 @@ Run folder:
   config.json      the resolved configuration
   eval.parquet     one row per evaluation (written atomically after each one)
   ckpt/            checkpoint.pt (weights, optimisers, every generator's state, the
-                   simulator's arenas, counters, the table) and the replay rows in chunks;
-                   removed when the run ends unless `keep_checkpoint`
+                   simulator's arenas, a recurrent learner's hidden states, counters, the
+                   table; an on-policy learner's rollout so far) and the replay rows in
+                   chunks; removed when the run ends unless `keep_checkpoint`
   eval_episode.rrd, curves.rrd   Rerun recordings written after the final evaluation
   final.pt         the final learner state and table (verified format), written last: its
                    presence marks the run complete, and running it again returns the table
@@ -96,6 +97,7 @@ class Run:
         self.learner: Learner = make_learner(
             cfg.algo, cfg.learner_config, cfg.env, cfg.seed, **kind.learner_options(cfg)
         )
+        self.collector.memory = self.learner.memory()  # a recurrent learner's hidden states
         self.buffer = memory(cfg, self.learner, kind.keeps_steps)
         self.league = League.install(cfg, self.collector, self.learner) if cfg.league is not None else None
         self.sample_rng = np.random.default_rng([cfg.seed, 2])
@@ -273,6 +275,7 @@ def memory(cfg: TrainConfig, learner: Learner, keeps_steps: bool) -> ReplayBuffe
             learner.n_actions,
             learner.uses_state,
             keeps_steps,
+            hidden=cfg.ppo.hidden[-1] if cfg.ppo.recurrent else None,
         )
     state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if learner.uses_state else "none"
     ring = (

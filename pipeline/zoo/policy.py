@@ -10,9 +10,10 @@
 A policy file (`policy.pt`) is a plain `torch.save` of
 
     format          POLICY_FORMAT
-    algo            the learner ("iddpg", "maddpg", "hmaddpg")
+    algo            the learner ("iddpg", "maddpg", "hmaddpg", "ippo", "mappo", "hmappo")
     config          the run's TrainConfig as a dict, hierarchy.skills left empty
-    actor           the actor's state dict (the only weights a greedy policy needs)
+    actor           the actor's state dict (the only weights a greedy policy needs; a GRU
+                    network's where the config says `ppo.recurrent`, and the loader builds one)
     skills_sha256   h-MADDPG: the SHA-256 of the skills file it flies (stored once per seed
                     under <store>/skills/<sha256>.pt, the pretraining's own file); else None
     source          where it came from: stage, run, run key, env steps, the run's final
@@ -24,7 +25,11 @@ repository's results/policies.
 
 Greedy play is the run's own: `collectors.collector_for(algo).greedy` on the same views, the
 same low level and macro clock, so `p.evaluate(p.config.env, p.config.eval_episodes,
-eval_seed(p.config.env))` is the run's final evaluation.
+eval_seed(p.config.env))` is the run's final evaluation. A recurrent policy's hidden states
+are held per arena by the function that flies it (`pipeline.agents.memory`): every
+`greedy()`, `red_team()`, `team_policy()` and `recorder_policy()` call makes a fresh one for
+the batch of episodes it flies, and a team's memory is part of its `state_dict` (a league
+that flies a published member checkpoints it).
 """
 
 from __future__ import annotations
@@ -314,7 +319,8 @@ class Policy:
             )
 
     def greedy(self) -> Callable:
-        """The greedy choice for a view (actions; macros for h-MADDPG), as the run evaluated it."""
+        """The greedy choice for a view (actions; macros for h-MADDPG), as the run evaluated
+        it, for one batch of episodes."""
         return collector_for(self.algo).greedy(self.learner)
 
     def evaluate(self, cfg: SwarmConfig, episodes: int, seed: int, on_step: Callable | None = None) -> dict[str, float]:
@@ -344,7 +350,7 @@ class Policy:
             return team(env, state)
 
         fly.__name__ = self.name
-        for memory in ("state_dict", "load_state_dict"):  # h-MADDPG's macros and clocks
+        for memory in ("state_dict", "load_state_dict"):  # macros and clocks, hidden states
             if hasattr(team, memory):
                 setattr(fly, memory, getattr(team, memory))
         return fly

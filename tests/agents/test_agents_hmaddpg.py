@@ -42,7 +42,9 @@ def test_high_level_decides_every_interval_and_stores_the_summed_reward(tmp_path
     decisions, rewards, stepped = [], [], []
     act = run.learner.act
     monkeypatch.setattr(
-        run.learner, "act", lambda v, explore: decisions.append(run.collector.sim.state.t.copy()) or act(v, explore)
+        run.learner,
+        "act",
+        lambda v, explore, memory=None: decisions.append(run.collector.sim.state.t.copy()) or act(v, explore, memory),
     )
     step = SwarmBatch.step
 

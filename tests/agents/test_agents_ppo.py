@@ -1,5 +1,6 @@
 """The PPO family (IPPO, MAPPO, h-MAPPO): masked sampling, death masking, GAE and the clipped
-loss against hand computations, the value normaliser and the GRU-free resume, bit for bit."""
+loss against hand computations, the value normaliser and the feed-forward resume, bit for bit
+(the recurrent option: test_agents_recurrent.py)."""
 
 from __future__ import annotations
 
