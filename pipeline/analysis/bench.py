@@ -13,6 +13,7 @@ once as separate processes (time-sliced on the GPU unless CUDA MPS runs; docs/gp
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import multiprocessing
 import tempfile
 import time
@@ -29,6 +30,7 @@ from pipeline.agents.base import DDPGConfig, DDPGLearner
 from pipeline.agents.buffer import ReplayBuffer
 from pipeline.analysis.throughput import training_throughput
 from pipeline.core.device import PRECISIONS, available_cores, cuda_available, this_machine
+from pipeline.training.config import train_config
 from pipeline.engine.graph import build_plan
 from pipeline.engine.profiles import get_profile
 from pipeline.engine.spec import load_stages
@@ -198,9 +200,11 @@ def run_training(seconds: float) -> pd.DataFrame:
     ]
 
 
-MODERN_RUNS = [(algo, n) for n in (3, 10) for algo in ("ippo", "mappo", "hmappo", "hmaddpg")]
-"""(learner, n per team) of the modern baseline's rows (issue 36): the PPO family beside
-h-MADDPG, the high levels over the scripted low level, one thread each."""
+MODERN_RUNS = [(algo, n, False) for n in (3, 10) for algo in ("ippo", "mappo", "hmappo", "hmaddpg")]
+MODERN_RUNS += [(algo, n, True) for n in (3, 10) for algo in ("mappo", "hmappo")]
+"""(learner, n per team, recurrent) of the modern baseline's rows (issue 36): the PPO family
+beside h-MADDPG, the high levels over the scripted low level, one thread each; MAPPO and
+h-MAPPO also with the recurrent option (`ppo.recurrent`, a GRU actor and value)."""
 LONG_RUN_HOURS = 2.0
 """The second budget of issue 36: the longest at which one 10v10 run takes at most this long
 on one core."""
@@ -208,15 +212,22 @@ on one core."""
 
 def run_modern(seconds: float) -> pd.DataFrame:
     """`training_throughput` of each of MODERN_RUNS, with one 1M-step run's projected hours."""
-    table = pd.DataFrame([training_throughput(algo, n, seconds=seconds) for algo, n in MODERN_RUNS])
+    rows = []
+    for algo, n, recurrent in MODERN_RUNS:
+        ppo = train_config(algo).ppo if recurrent else None
+        learner = dataclasses.replace(ppo, recurrent=True) if ppo is not None else None
+        rows.append({**training_throughput(algo, n, seconds=seconds, learner=learner), "recurrent": recurrent})
+    table = pd.DataFrame(rows)
     table["hours_per_1m"] = 1e6 / table.env_steps_per_s / 3600
-    return table[["algo", "scale", "env_steps_per_s", "env_steps_per_cpu_s", "update_share", "hours_per_1m"]]
+    columns = ["algo", "recurrent", "scale", "env_steps_per_s", "env_steps_per_cpu_s", "update_share", "hours_per_1m"]
+    return table[columns]
 
 
 def long_budget(table: pd.DataFrame, hours: float = LONG_RUN_HOURS) -> int:
     """The second budget: whole millions of env steps the slowest learner of `table` takes
-    at 10v10 in `hours` on one core, by its CPU-time rate (less sensitive to other load)."""
-    slowest = table[table.scale == 10].env_steps_per_cpu_s.min()
+    at 10v10 in `hours` on one core, by its CPU-time rate (less sensitive to other load); the
+    published learners' (feed-forward) rows only."""
+    slowest = table[(table.scale == 10) & ~table.recurrent.astype(bool)].env_steps_per_cpu_s.min()
     return int(hours * 3600 * slowest // 1_000_000) * 1_000_000
 
 
