@@ -7,8 +7,8 @@ selfplay   per scale and seed (5 seeds, 3 at 20v20): h-MAPPO over the panel's sk
            own snapshots, one drawn per arena episode. The published members are one policy
            (the lowest seed) of every published team of the scale that trained against the
            heuristic or the whole panel (the leave-one-out ablations and this module's own
-           teams left out), read from the policy stores when the stage is planned, as
-           cross-play reads them. At Table 1's budget (the profile's env_steps). Greedy
+           teams left out) when the champion was trained, the teams named in `MEMBER_TEAMS`
+           and their files read from the policy stores, as cross-play reads them. At Table 1's budget (the profile's env_steps). Greedy
            evaluations against the panel mix.
 exploit    per scale, target and exploiter (3 seeds): a best response trained from scratch
            against the target's seeds flying blue as one mix (`mix:policy:...`), 1M env steps
@@ -54,6 +54,18 @@ EXPLOITERS: dict[str, tuple[str, dict]] = {
 """Exploiter tag -> (learner, scenario changes)."""
 MEMBER_STAGES = ("train_high", "robust", "scale_up", "modern")
 """The stages whose published teams fly in the champion's league."""
+_MODERN_3V3 = ("hmappo", "hmappo_x10", "ippo", "ippo_nodeath", "mappo", "mappo_nodeath")
+MEMBER_TEAMS: dict[int, tuple[tuple[str, str], ...]] = {
+    3: (*(("modern", t) for t in _MODERN_3V3), ("robust", "hmaddpg_league_panel"), ("robust", "hmaddpg_panel"), ("train_high", "hmaddpg")),
+    5: (("modern", "hmappo"), ("modern", "ippo_nodeath"), ("modern", "mappo_nodeath"), ("robust", "hmaddpg_league_panel"), ("train_high", "hmaddpg")),
+    10: (("modern", "hmappo"), ("robust", "hmaddpg_league_panel"), ("train_high", "hmaddpg")),
+    20: (("scale_up", "hmaddpg"), ("scale_up", "hmaddpg_league_panel")),
+}  # fmt: skip
+"""The (stage, label) of every published team that flies in the champion's league at each
+scale: those of `MEMBER_STAGES` that trained against the heuristic or the whole panel when the
+champion was trained, frozen, so that a team published later (the flat learners at 10v10) joins
+no published champion's league: the stage's graph does not depend on which policy files
+happen to be present, and its published keys stand."""
 SHARES = {"scripted_share": 0.4, "latest_share": 0.2, "published_share": 0.2}
 """The league's shares per kind of member [ours]; the snapshots get the rest (0.2)."""
 CONTROL = "hmaddpg"
@@ -67,9 +79,10 @@ def seeds(profile: Profile, scale: int) -> list[int]:
 def members(profile: Profile, scale: int) -> str:
     """The league's published members at `scale` (module docstring), joined as the config names them."""
     chosen: dict[tuple[str, str], zoo.Entry] = {}
+    teams = set(MEMBER_TEAMS.get(scale, ()))
     for e in zoo.catalog(profile.name):
         stage = str(e.source.get("stage"))
-        if e.scale != scale or e.obstacles or stage not in MEMBER_STAGES or "_loo_" in f"_{e.label}_":
+        if e.scale != scale or e.obstacles or (stage, e.label) not in teams:
             continue
         if (stage, e.label) not in chosen or e.seed < chosen[(stage, e.label)].seed:
             chosen[(stage, e.label)] = e
