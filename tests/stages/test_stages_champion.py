@@ -37,7 +37,6 @@ def test_selfplay_runs_fly_a_league_with_every_kind_of_member(plan):
         assert e.seed == min(team)
 
 
-
 def test_a_team_published_after_the_champion_joins_no_league():
     """The flat learners at 10v10 were published after the champion: its league (and so the
     keys of its published policies and exploiters) stays the one it trained with."""
@@ -45,6 +44,7 @@ def test_a_team_published_after_the_champion_joins_no_league():
     assert len(later) == 10
     members = champion.members(get_profile("paper"), 10)
     assert not any(e.sha256 in members for e in later) and len(members.split("+")) == 3
+
 
 def test_exploiters_consume_the_champions_export_runs_and_the_control_its_published_files(plan):
     mine = {s.name: s for s in plan.runs.values() if s.stage == "exploit"}
