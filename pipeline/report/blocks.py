@@ -42,7 +42,17 @@ NAMES = {
     "random": "random macros",
     "expert (scripted low level)": "expert macros, scripted low level",
     "random (scripted low level)": "random macros, scripted low level",
+    "ippo": "IPPO",
+    "mappo": "MAPPO",
+    "hmappo": "h-MAPPO",
 }
+
+
+def learner_name(algo: str, variant: str = "default") -> str:
+    """A learner's name in the tables, figures and ratings, e.g. "MAPPO (no death penalty)"."""
+    return NAMES.get(algo, algo) + (" (no death penalty)" if variant == "nodeath" else "")
+
+
 VARIANTS = {
     "default": "h-MADDPG (both masks)",
     "no_action_mask": "no action masking",
@@ -754,7 +764,12 @@ CROSSPLAY_NAMES = {
     "random_macro_scripted": "random macros, scripted low level",
     "heuristic": "heuristic (red)",
     "pursuit": "pursuit (red)",
+    "ippo_nodeath": learner_name("ippo", "nodeath"),
+    "mappo_nodeath": learner_name("mappo", "nodeath"),
+    "hmappo_x10": f"{NAMES['hmappo']}, ten times the budget",
 }
+CHAMPION_LABEL = re.compile(r"(^|_)(selfplay|exploit)(_|$)")
+"""The champion module's teams (its self-play and exploiters): Tables R31-R33 are theirs."""
 CROSSPLAY_ROWS = LEARNERS + (
     "expert_macro",
     "random_macro",
@@ -774,7 +789,7 @@ def _crossplay(t: Tables, rel: str = "tables/crossplay.csv") -> dict[tuple, Any]
 def _crossplay_rows(policies: set[str]) -> list[str]:
     """The red teams of the paper's methods and references, in table order (the robust
     stage's have tables of their own, `_robust_*`)."""
-    policies = {p for p in policies if robust_label(p) is None}
+    policies = {p for p in policies if robust_label(p) is None and not CHAMPION_LABEL.search(p)}
     return [p for p in CROSSPLAY_ROWS if p in policies] + sorted(policies - set(CROSSPLAY_ROWS))
 
 
@@ -832,7 +847,7 @@ def _crossplay_worst(t: Tables) -> str:
     for (policy, opponent, scale, obstacles), r in sorted(
         worst.items(), key=lambda kv: (kv[0][3], kv[0][2], order.get(kv[0][0], len(order)), kv[0][0])
     ):
-        if robust_label(policy) is not None:  # Table R23 and R24 name theirs
+        if robust_label(policy) is not None or CHAMPION_LABEL.search(policy):  # Tables R23-R24, R31-R33 name theirs
             continue
         home = c.get((policy, "heuristic", scale, obstacles))
         rows.append([_vs(scale), _yes(obstacles), CROSSPLAY_NAMES.get(policy, policy), _rate(home), opponent, _rate(r)])

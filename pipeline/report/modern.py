@@ -29,7 +29,7 @@ import pandas as pd
 from matplotlib.lines import Line2D
 
 from pipeline.env import SCALES
-from pipeline.report.blocks import Block, Tables, _pct, _rate, _steps, _vs, markdown_table
+from pipeline.report.blocks import NAMES, Block, Tables, _pct, _rate, _steps, _vs, learner_name, markdown_table
 from pipeline.report.figures import _figure, _no_data, _steps_label
 from pipeline.report.io import save_png, with_published, write_csv
 from pipeline.report.table import grid_steps
@@ -39,14 +39,6 @@ CURVES = "tables/modern_curves.csv"
 TABLE = "tables/modern.csv"
 FIGURE = "figures/modern.png"
 LEARNERS = ("ippo", "mappo", "hmappo")
-NAMES = {"ippo": "IPPO", "mappo": "MAPPO", "hmappo": "h-MAPPO", "hmaddpg": "h-MADDPG"}
-
-
-def learner_name(algo: str, variant: str = "default") -> str:
-    """A learner's name in the tables, figures and ratings, e.g. "MAPPO (no death penalty)"."""
-    return NAMES.get(algo, algo) + (" (no death penalty)" if variant == "nodeath" else "")
-
-
 CURVE_COLUMNS = [
     "algorithm",
     "variant",

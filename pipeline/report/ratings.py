@@ -51,7 +51,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from scipy.optimize import minimize
 
-from pipeline.report.blocks import CROSSPLAY_NAMES, Block, Tables, markdown_table
+from pipeline.report.blocks import CROSSPLAY_NAMES, Block, Tables, learner_name, markdown_table
 from pipeline.report.crossplay import (
     ROW_ORDER,
     SEEDS_TABLE,
@@ -62,7 +62,6 @@ from pipeline.report.crossplay import (
     scripted_panel,
 )
 from pipeline.report.io import save_png, write_csv
-from pipeline.report.modern import learner_name
 
 TABLE = "tables/ratings.csv"
 MODEL_TABLE = "tables/ratings_model.csv"

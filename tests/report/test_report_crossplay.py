@@ -256,3 +256,13 @@ def test_the_scale_figure_is_drawn_past_the_papers_scales_only(tmp_path):
     draw_heatmaps(tmp_path)
     assert (tmp_path / "figures" / "scale_up_20v20.png").read_bytes() == first
     assert not any("scale_up" in p.name for p in build_crossplay(_rows(), tmp_path / "paper_only"))
+
+
+def test_the_paper_tables_name_the_modern_learners_and_leave_the_champions_teams_out(tmp_path):
+    rows = _rows()
+    extra = [rows.assign(policy=p) for p in ("ippo_nodeath", "hmappo_selfplay", "hmaddpg_exploit_champion")]
+    build_crossplay(pd.concat([rows, *extra], ignore_index=True), tmp_path)
+    for name in ("crossplay", "crossplay_worst"):
+        text = markdown.render_block(name, markdown._tables(tmp_path), tmp_path)
+        assert "| IPPO (no death penalty) |" in text
+        assert "selfplay" not in text and "exploit" not in text  # Tables R31-R33 are theirs
