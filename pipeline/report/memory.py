@@ -10,11 +10,10 @@ each seed's net against that member, the member worst on the mean).
 from __future__ import annotations
 
 from pipeline.report.blocks import Block, Tables, markdown_table
+from pipeline.report.champion import NET, _fmt
 from pipeline.report.stats import t_interval
 
 STUDY = "studies/champion_memory.csv"
-NET = (-1.0, 1.0)
-"""A net score's bounds (the interval is clipped to them)."""
 MEMORY_NAMES = {"reactive": "reactive (MLP)", "gru": "recurrent (GRU)"}
 
 
@@ -38,7 +37,7 @@ def _memory(t: Tables) -> str:
                     f"{entropy:g}",
                     str(seeds),
                     *(f"{net[m]:+.2f}" for m in members),
-                    f"{worst}: {mean:+.2f} [{low:+.2f}, {high:+.2f}]",
+                    f"{worst}: {_fmt(mean, low, high)}",
                     f"{win:.0%}",
                 ]
             )

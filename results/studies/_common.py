@@ -18,6 +18,7 @@ committed one.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import subprocess
 import sys
@@ -25,11 +26,12 @@ import tempfile
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Iterable, Sequence, TypeVar
+from typing import Callable, Iterable, Iterator, Sequence, TypeVar
 
 import pandas as pd
 
 from pipeline.report.table import METRICS
+from pipeline.zoo import export_policy, load_policy
 
 STUDIES = Path(__file__).resolve().parent
 REPO = STUDIES.parents[1]
@@ -148,6 +150,17 @@ def train(
         *("--no-record", "--no-progress", "--out", out),
     )
     return out
+
+
+def final_record(run_dir: Path, opponents: Iterable[str], episodes: int, seed: int) -> Iterator[tuple[str, dict]]:
+    """(opponent, its win, draw and loss rates) of a finished run's final greedy policy against
+    each opponent flying blue, `episodes` episodes of stream `seed`; the run is exported beside
+    its files first (a run folder is a policy once exported)."""
+    export_policy(run_dir, run_dir / "policy")
+    policy = load_policy(run_dir / "policy")
+    for opponent in opponents:
+        stats = policy.evaluate(dataclasses.replace(policy.config.env, enemy=opponent), episodes, seed)
+        yield opponent, {k: stats[k] for k in ("win_rate", "draw_rate", "loss_rate")}
 
 
 def evaluations(run_dir: Path) -> pd.DataFrame:

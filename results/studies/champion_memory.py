@@ -22,13 +22,12 @@ episode_seed, win_rate, draw_rate, loss_rate. REPORT.md Table R34.
 
 from __future__ import annotations
 
-import dataclasses
 import os
 
 import _common as c
 import pandas as pd
 
-from pipeline.zoo import export_policy, load_policy
+from pipeline.zoo import load_policy
 from stages.robust import PANEL
 
 SEEDS, STEPS, EVAL_EVERY = (10, 11), 1_000_000, 100_000
@@ -56,11 +55,7 @@ def main() -> None:
 
     rows = []
     for (memory, entropy, seed), folder in zip(runs, c.in_parallel(args.jobs, run, runs)):
-        export_policy(folder, folder / "policy")  # a run folder is a policy once exported
-        policy = load_policy(folder / "policy")
-        for member in PANEL:
-            env = dataclasses.replace(policy.config.env, enemy=member)
-            stats = policy.evaluate(env, episodes, EPISODE_SEED)
+        for member, rates in c.final_record(folder, PANEL, episodes, EPISODE_SEED):
             rows.append(
                 {
                     "run": folder.name,
@@ -70,7 +65,7 @@ def main() -> None:
                     "opponent": member,
                     "episodes": episodes,
                     "episode_seed": EPISODE_SEED,
-                    **{k: stats[k] for k in ("win_rate", "draw_rate", "loss_rate")},
+                    **rates,
                 }
             )
     c.write_table(args, pd.DataFrame(rows))

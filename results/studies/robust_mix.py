@@ -22,13 +22,12 @@ draw_rate, loss_rate. REPORT.md Table R27.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import os
 
 import _common as c
 import pandas as pd
 
-from pipeline.zoo import export_policy, load_policy
+from pipeline.zoo import load_policy
 from stages.robust import PANEL
 
 SEED, STEPS, EVAL_EVERY = 0, 1_000_000, 100_000
@@ -66,11 +65,7 @@ def main() -> None:
 
     rows = []
     for name, folder in zip(RUNS, c.in_parallel(args.jobs, run, list(RUNS))):
-        export_policy(folder, folder / "policy")  # a run folder is a policy once exported
-        policy = load_policy(folder / "policy")
-        for member in PANEL:
-            env = dataclasses.replace(policy.config.env, enemy=member)
-            stats = policy.evaluate(env, episodes, EPISODE_SEED)
+        for member, rates in c.final_record(folder, PANEL, episodes, EPISODE_SEED):
             rows.append(
                 {
                     "run": name,
@@ -78,7 +73,7 @@ def main() -> None:
                     "opponent": member,
                     "episodes": episodes,
                     "seed": EPISODE_SEED,
-                    **{k: stats[k] for k in ("win_rate", "draw_rate", "loss_rate")},
+                    **rates,
                 }
             )
     c.write_table(args, pd.DataFrame(rows))
