@@ -21,28 +21,41 @@ from pipeline.agents.buffer import Batch
 from pipeline.env import SwarmConfig
 from pipeline.training.config import TrainConfig
 
-# slowest first, by their time on 2 cores (a file not named here runs after these, in its order)
+# slowest first, by their time on 2 cores (a file not named here runs after these, in its order).
+# xdist hands each worker two files at the start: the first worker gets the smoke reproduce's
+# first file (it builds the reproduce, on both cores) and the second the slowest file that needs
+# no smoke results, so that it works instead of waiting on the reproduce's lock.
 SLOWEST_FIRST = [
     "stages/test_stages_smoke.py",
-    "stages/test_stages_smoke_finals.py",
-    "stages/test_stages_smoke_crashes.py",
     "engine/test_engine_orphans.py",
+    "stages/test_stages_smoke_finals.py",
+    "record/test_web_viewer.py",
+    "test_cli_view.py",
     "engine/test_engine_remote_ray.py",
     "engine/test_engine_remote.py",
-    "record/test_web_viewer.py",
     "stages/test_stages_quarantine.py",
+    "stages/test_stages_smoke_crashes.py",
     "test_cli_errors.py",
     "agents/test_agents_hmaddpg.py",
-    "test_lint.py",
-    "training/test_training_checkpoint.py",
-    "zoo/test_zoo.py",
     "training/test_training_league.py",
-    "record/test_recordings_reproducible.py",
-    "training/test_training_learning.py",
+    "agents/test_agents_recurrent.py",
     "engine/test_engine_resume.py",
-    "hierarchy/test_hierarchy_skills.py",
-    "env/test_clients_torchrl.py",
+    "record/test_recordings_reproducible.py",
+    "training/test_training_checkpoint.py",
     "env/test_clients_rllib.py",
+    "zoo/test_zoo_league.py",
+    "zoo/test_zoo.py",
+    "training/test_training_learning.py",
+    "engine/test_engine_ray.py",
+    "test_cli_train.py",
+    "training/test_training_trustworthy.py",
+    "report/test_report_figures.py",
+    "test_pipeline_threads.py",
+    "stages/test_stages_plan.py",
+    "env/test_clients_torchrl.py",
+    "stages/test_stages_published_keys.py",
+    "hierarchy/test_hierarchy_skills.py",
+    "test_lint.py",
 ]
 TESTS = Path(__file__).resolve().parent
 

@@ -61,7 +61,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_episodes": 4,
         "learning_starts": 500,
         "crossplay_episodes": 2,
-        "crossplay_max_steps": 40,
+        "crossplay_max_steps": 20,
     },
     "quick": {
         "seeds": 5,

@@ -91,7 +91,11 @@ def test_the_references_fly_the_paper_policies_skills_and_every_run_name_is_uniq
 
 
 def test_only_smoke_shortens_the_crossplay_episodes(graph):
-    assert {spec.config["env"]["max_steps"] for spec in graph.values()} == {40}
+    assert (
+        {spec.config["env"]["max_steps"] for spec in graph.values()}
+        == {PROFILES["smoke"]["crossplay_max_steps"]}
+        != {SwarmConfig().max_steps}
+    )
     # elsewhere the scenario's own: the paper's cross-play configs, and keys, are as published
     assert (
         PROFILES["paper"]["crossplay_max_steps"] == PROFILES["quick"]["crossplay_max_steps"] == SwarmConfig().max_steps
