@@ -22,17 +22,18 @@ from pipeline.env import SwarmConfig
 from pipeline.training.config import TrainConfig
 
 # slowest first, by their time on 2 cores (a file not named here runs after these, in its order).
-# xdist hands each worker two files at the start: the first worker gets the smoke reproduce's
-# first file (it builds the reproduce, on both cores) and the second the slowest file that needs
-# no smoke results, so that it works instead of waiting on the reproduce's lock.
+# The first worker takes the first smoke file and builds the smoke reproduce (on both cores,
+# about 75-95 s); xdist gives a worker its next file when two of its tests are left, so the files
+# that need no smoke results come next, enough of them to keep the other worker busy meanwhile
+# instead of waiting on the reproduce's lock in a smoke file's setup.
 SLOWEST_FIRST = [
     "stages/test_stages_smoke.py",
     "engine/test_engine_orphans.py",
-    "stages/test_stages_smoke_finals.py",
     "record/test_web_viewer.py",
     "test_cli_view.py",
     "engine/test_engine_remote_ray.py",
     "engine/test_engine_remote.py",
+    "stages/test_stages_smoke_finals.py",
     "stages/test_stages_quarantine.py",
     "stages/test_stages_smoke_crashes.py",
     "test_cli_errors.py",
