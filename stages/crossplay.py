@@ -35,11 +35,13 @@ import pandas as pd
 
 from pipeline import zoo
 from pipeline.engine import cache
+from pipeline.engine.memo import MEMO_DIR
 from pipeline.engine.spec import NotPublished
 from pipeline.env import ENEMY_POLICIES, SCALES, SwarmConfig
 from pipeline.report.crossplay import build_crossplay
 
 from ._common import REFERENCES, Profile, RunSpec, Stage, StageContext
+from .runs import remember_crossplay
 
 CROSSPLAY = "stages.runs:crossplay"
 RED_SCRIPTED = ("heuristic", "pursuit")
@@ -95,6 +97,10 @@ def after(ctx: StageContext) -> str | None:
     setting is whole."""
     specs = runs(ctx.profile)
     chosen = {spec.key() for spec, _ in ctx.runs}  # done: the engine calls after() only then
+    memo_dir = cache.cache_root(ctx.results) / MEMO_DIR
+    for spec in specs:  # the pairs of runs played without the memo, for the runs re-keyed later
+        if spec.key() in chosen or cache.status(spec, ctx.results) == "done":
+            remember_crossplay(cache.run_dir(ctx.results, spec), memo_dir)
     settings: dict[tuple[int, bool], list[RunSpec]] = {}
     for spec in specs:
         settings.setdefault(_setting(spec), []).append(spec)

@@ -37,7 +37,8 @@ import pandas as pd
 from pipeline.core import checkpoint as ckpt
 from pipeline import zoo
 from pipeline.core.io import copy_atomic, timing_columns
-from pipeline.engine.cache import RunContext
+from pipeline.engine.cache import SPEC, RunContext
+from pipeline.engine.memo import Memo
 from pipeline.env import SwarmConfig, get_enemy, rollout
 from pipeline.env.rng import crossplay_seed
 from pipeline.agents.hmaddpg import HierarchyConfig
@@ -412,17 +413,30 @@ def _red_team(red: dict, env: SwarmConfig):
     return lambda cfg, episodes, seed: rollout.play_team(cfg, team, episodes, seed)
 
 
+CROSSPLAY_STATS = ("win_rate", "draw_rate", "loss_rate", "kills", "losses")
+
+
 def crossplay(config: dict, seed: int, ctx: RunContext) -> None:
     """crossplay.parquet: one row per opponent, the red team's rates on the scale's cross-play
-    episodes (`crossplay_seed`) against it; `seed` is the red team's training seed (a label)."""
+    episodes (`crossplay_seed`) against it; `seed` is the red team's training seed (a label).
+    A pair's rates depend on the red team, the opponent, the scenario and the episodes alone, so
+    each is kept in the cache's memo (pipeline.engine.memo): a run re-keyed by a newly published
+    opponent plays only the pairs no run of this cache has played."""
     _check_crossplay(config)
     env = SwarmConfig.from_dict(config["env"])
-    evaluate_red = _red_team(config["red"], env)
     episodes, stream = int(config["crossplay_episodes"]), crossplay_seed(env)
+    memo = Memo(ctx.memo_dir, "crossplay")
+    evaluate_red = None  # loaded at the first pair the memo lacks
     rows = []
     for k, opponent in enumerate(config["opponents"]):
         ctx.report_progress(k, total=len(config["opponents"]))
-        stats = evaluate_red(dataclasses.replace(env, enemy=opponent["enemy"]), episodes, stream)
+        cfg = dataclasses.replace(env, enemy=opponent["enemy"])
+        parts = crossplay_pair(config["red"], cfg, episodes, stream, ctx.code_version)
+        stats = memo.get(parts)
+        if stats is None:
+            evaluate_red = evaluate_red or _red_team(config["red"], env)
+            stats = {key: float(v) for key, v in evaluate_red(cfg, episodes, stream).items() if key in CROSSPLAY_STATS}
+            memo.put(parts, stats)
         rows.append(
             {
                 "policy": config["policy"],
@@ -430,13 +444,51 @@ def crossplay(config: dict, seed: int, ctx: RunContext) -> None:
                 "opponent": opponent["label"],
                 "scale": env.n_per_team,
                 "obstacles": env.obstacles,
-                **{key: float(stats[key]) for key in ("win_rate", "draw_rate", "loss_rate", "kills", "losses")},
+                **{key: float(stats[key]) for key in CROSSPLAY_STATS},
                 "episodes": episodes,
                 "episode_seed": stream,
             }
         )
     write_parquet(ctx.run_dir / CROSSPLAY_FILE, pd.DataFrame(rows))
     ctx.report_progress(len(rows), total=len(rows))
+    print(f"cross-play: {memo.misses} pair(s) played, {memo.hits} from the memo")
+
+
+def crossplay_pair(red: dict, cfg: SwarmConfig, episodes: int, stream: int, code_version: str) -> dict:
+    """What one cross-play pair's rates are a function of: its memo entry's parts (the red
+    entry and the opponent name teams by content, SHA-256 for a policy or skills)."""
+    return {
+        "red": red,
+        "env": cfg.to_dict(),
+        "episodes": int(episodes),
+        "episode_seed": int(stream),
+        "code_version": code_version,
+    }
+
+
+def remember_crossplay(rdir: Path, memo_dir: Path) -> int:
+    """Put the pairs of a done cross-play run (its spec.json and rows) into the memo, unless its
+    first and last pairs are there (a run played with this memo, or remembered before); the
+    pairs it adds: those of a run played before the memo, or on a worker without one."""
+    spec = json.loads((rdir / SPEC).read_text())
+    config, rows = spec["config"], pd.read_parquet(rdir / CROSSPLAY_FILE).to_dict("records")
+    env, memo = SwarmConfig.from_dict(config["env"]), Memo(memo_dir, "crossplay")
+    by_label = {o["label"]: o["enemy"] for o in config["opponents"]}
+    pairs = [
+        crossplay_pair(
+            config["red"],
+            dataclasses.replace(env, enemy=by_label[row["opponent"]]),
+            row["episodes"],
+            row["episode_seed"],
+            spec["code_version"],
+        )
+        for row in rows
+    ]
+    if not pairs or all(memo.get(pairs[k]) is not None for k in (0, -1)):
+        return 0
+    for parts, row in zip(pairs, rows):
+        memo.put(parts, {key: float(row[key]) for key in CROSSPLAY_STATS})
+    return len(pairs)
 
 
 def _check_crossplay(config: dict) -> None:

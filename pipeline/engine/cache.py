@@ -365,12 +365,17 @@ class RunContext:
                     removed once the run is done. A run must end with the same outputs
                     whether or not it resumed.
     key             the run's cache key
+    memo_dir        <cache>/.memo (pipeline.engine.memo): results of pure pieces of a run,
+                    shared by the runs of this cache; None: no memo (the same outputs, slower)
+    code_version    the run's stage's code_version, for a memo entry's parts
     """
 
     run_dir: Path
     inputs: dict[str, Path]
     checkpoint_dir: Path
     key: str
+    memo_dir: Path | None = None
+    code_version: str = ""
     min_interval: float = 0.5
     _last_write: float = field(default=0.0, repr=False)
     _pending: tuple[int, int | None] | None = field(default=None, repr=False)

@@ -40,6 +40,7 @@ from multiprocessing import context, reduction
 from pathlib import Path
 
 from pipeline.core.io import FolderBusy, folder_lock
+from pipeline.engine.memo import MEMO_DIR
 from pipeline.engine import cache, remote
 from pipeline.engine.spec import RunSpec, resolve
 
@@ -418,6 +419,8 @@ def _execute(job: Job) -> RunResult:
         inputs={name: cache.run_dir(job.results, inp.key()) for name, inp in spec.inputs.items()},
         checkpoint_dir=rdir / cache.CKPT,
         key=key,
+        memo_dir=cache.cache_root(job.results) / MEMO_DIR,
+        code_version=spec.code_version,
     )
     with _redirect_output(log):
         print(f"==== {label} key={key} pid={os.getpid()} started {time.strftime('%Y-%m-%d %H:%M:%S')}", flush=True)

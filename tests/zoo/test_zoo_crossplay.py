@@ -4,6 +4,7 @@ graph comes from the committed files, named by SHA-256, and its run writes one r
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 
 import pandas as pd
@@ -11,13 +12,14 @@ import pytest
 
 import stages.crossplay as crossplay_stage
 import stages.policies as policies_stage
+import stages.runs as runs_module
 from pipeline import zoo
 from pipeline.cli.reproduce import planned_in, policy_store
 from pipeline.engine.cache import RunContext
 from pipeline.engine.profiles import PROFILES, get_profile
 from pipeline.env import ENEMY_POLICIES, SwarmConfig
 from pipeline.report.crossplay import SEEDS_TABLE, TABLE, WORST_TABLE
-from stages.runs import CROSSPLAY_FILE, crossplay
+from stages.runs import CROSSPLAY_FILE, crossplay, remember_crossplay
 
 
 @pytest.fixture
@@ -116,3 +118,53 @@ def test_the_store_follows_the_results_folder_while_its_stages_are_planned(store
     with policy_store(results):  # reproduce's workers take it from the environment
         assert os.environ["PIPELINE_POLICIES"] == str((results / "policies").resolve())
     assert planned_in(policies_stage.STAGE, results) is policies_stage.STAGE
+
+
+def test_a_run_plays_only_the_pairs_the_memo_lacks_and_writes_the_rows_of_a_run_without_it(
+    graph, tmp_path, monkeypatch
+):
+    spec = graph["hmaddpg_2v2_s3"]
+    by_label = {o["label"]: o for o in spec.config["opponents"]}
+    played: list[str] = []
+    real = runs_module._red_team
+
+    def counting(red, env):
+        evaluate = real(red, env)
+
+        def play(cfg, episodes, seed):
+            played.append(cfg.enemy)
+            return evaluate(cfg, episodes, seed)
+
+        return play
+
+    monkeypatch.setattr(runs_module, "_red_team", counting)
+
+    def run(name, labels, memo_dir, code_version="1"):
+        config = {**spec.config, "opponents": [by_label[label] for label in labels]}
+        rdir = tmp_path / name
+        rdir.mkdir()
+        ctx = RunContext(rdir, {}, rdir / "ckpt", spec.key(), memo_dir=memo_dir, code_version=code_version)
+        crossplay(config, spec.seed, ctx)
+        (rdir / "spec.json").write_text(json.dumps({"config": config, "code_version": code_version}))
+        played_here = list(played)
+        played.clear()
+        return rdir, pd.read_parquet(rdir / CROSSPLAY_FILE), played_here
+
+    memo = tmp_path / "memo"
+    blue = by_label["maddpg_2v2_s3"]["enemy"]
+    assert run("first", ["idle", "maddpg_2v2_s3"], memo)[2] == ["idle", blue]
+    # one more published opponent re-keys the run: only its pair is played
+    _, second, now = run("second", ["idle", "pursuit", "maddpg_2v2_s3"], memo)
+    assert now == ["pursuit"]
+    fresh_dir, fresh, now = run("fresh", ["idle", "pursuit", "maddpg_2v2_s3"], None)
+    assert len(now) == 3
+    pd.testing.assert_frame_equal(second, fresh)  # the same rows, bit for bit
+    assert run("v2", ["idle"], memo, code_version="2")[2] == ["idle"]  # another code version plays again
+
+    # a run played without the memo (before it, or on a worker without it) is remembered once
+    other = tmp_path / "other_memo"
+    assert remember_crossplay(fresh_dir, other) == 3 and remember_crossplay(fresh_dir, other) == 0
+    _, again, now = run("again", ["pursuit", "maddpg_2v2_s3", "idle"], other)
+    assert now == [] and again.set_index("opponent").loc[["idle", "pursuit", "maddpg_2v2_s3"]].equals(
+        fresh.set_index("opponent")
+    )
