@@ -53,6 +53,8 @@ def test_smoke_runs_every_stage(smoke):
     assert len(list((results / "policies").rglob("policy.pt"))) == 36
     assert sum("start crossplay/" in line for line in first.splitlines()) == 3 * 2 * 14
     assert len(pd.read_csv(results / "tables" / "crossplay.csv")) == 3 * 2 * 9 * (8 + 6)
+    # each of those pairs played once and kept in the cache's memo (pipeline.engine.memo)
+    assert len(list((results / "cache" / ".memo" / "crossplay").rglob("*.json"))) == 3 * 2 * 14 * (8 + 6)
     assert (results / "profile.json").read_text() == '{"profile": "smoke"}\n'
     hosts = {json.loads(p.read_text())["host"] for p in (results / "cache").glob("*/spec.json")}
     assert hosts == {host()}  # each run names the host it ran on, outside its key
