@@ -766,7 +766,12 @@ CROSSPLAY_NAMES = {
     "pursuit": "pursuit (red)",
     "ippo_nodeath": learner_name("ippo", "nodeath"),
     "mappo_nodeath": learner_name("mappo", "nodeath"),
-    "hmappo_x10": f"{NAMES['hmappo']}, ten times the budget",
+    # the modern stage's second budget (stages.modern: `_x10` after the variant)
+    **{
+        f"{algo}{'_' + variant if variant != 'default' else ''}_x10": f"{learner_name(algo, variant)}, ten times the budget"
+        for algo in ("hmaddpg", "hmappo", "ippo", "mappo")
+        for variant in ("default", "nodeath")
+    },
 }
 CHAMPION_LABEL = re.compile(r"(^|_)(selfplay|exploit)(_|$)")
 """The champion module's teams (its self-play and exploiters): Tables R31-R33 are theirs."""
