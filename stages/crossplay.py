@@ -97,17 +97,15 @@ def after(ctx: StageContext) -> str | None:
     setting is whole."""
     specs = runs(ctx.profile)
     chosen = {spec.key() for spec, _ in ctx.runs}  # done: the engine calls after() only then
+    done = {s.key() for s in specs if s.key() in chosen or cache.status(s, ctx.results) == "done"}
     memo_dir = cache.cache_root(ctx.results) / MEMO_DIR
     for spec in specs:  # the pairs of runs played without the memo, for the runs re-keyed later
-        if spec.key() in chosen or cache.status(spec, ctx.results) == "done":
+        if spec.key() in done:
             remember_crossplay(cache.run_dir(ctx.results, spec), memo_dir)
     settings: dict[tuple[int, bool], list[RunSpec]] = {}
     for spec in specs:
         settings.setdefault(_setting(spec), []).append(spec)
-    missing = {
-        setting: [s.name for s in group if s.key() not in chosen and cache.status(s, ctx.results) != "done"]
-        for setting, group in settings.items()
-    }
+    missing = {setting: [s.name for s in group if s.key() not in done] for setting, group in settings.items()}
     whole = [setting for setting in settings if not missing[setting]]
     if not whole:
         lost = [name for names in missing.values() for name in names]

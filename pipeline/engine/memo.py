@@ -18,10 +18,9 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
-import uuid
 from pathlib import Path
 
+from pipeline.core.io import atomic_write
 from pipeline.engine.spec import canonical_json as _canonical
 
 MEMO_DIR = ".memo"
@@ -77,13 +76,5 @@ class Memo:
         path, key = self._path(parts)
         entry = {"format": FORMAT, "key": key, "parts": parts, "value": value, "sha256": _sha(_canonical(value))}
         text = json.dumps(entry, sort_keys=True, indent=1, allow_nan=False) + "\n"
-        # renamed into place, not fsynced: an entry lost in a crash is played again, and a torn
-        # one fails its checksum (a cross-play run writes a hundred of them)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex}.tmp")
-        try:
-            tmp.write_text(text)
-            os.replace(tmp, path)
-        except BaseException:
-            tmp.unlink(missing_ok=True)
-            raise
+        # not fsynced: an entry a crash loses is played again (a cross-play run writes a hundred)
+        atomic_write(path, lambda f: f.write(text.encode()), durable=False)
