@@ -2,8 +2,8 @@
 `after` hook that publishes each stage's recordings under results/recordings/<stage>/.
 
 A learner run's config is a `TrainConfig` as a dict (without its seed) in which the profile
-sets `steps` (env_steps or sweep_env_steps), `eval_every`, `eval_episodes` and the learner's
-`learning_starts`; everything else is the paper's setting or ours as documented in
+sets `steps` (env_steps or sweep_env_steps), `eval_every`, `eval_episodes`, the learner's
+`learning_starts` and the scenario's `max_steps`; everything else is the paper's setting or ours as documented in
 pipeline/agents/. The report labels a run from this config alone
 (pipeline.report.table.labels_from_spec): algo, env.n_per_team, env.obstacles and the
 ablation switches learner.action_mask, learner.death_mask, env.state_mode, hierarchy.interval.
@@ -19,9 +19,11 @@ from pipeline.engine import Profile, Stage, StageContext
 from pipeline.engine.spec import RunSpec
 from pipeline.env import SCALES, SwarmConfig
 from pipeline.report.table import ALGORITHMS
-from pipeline.training.config import train_config
+from pipeline.training.config import PretrainConfig, train_config
 
 REFERENCES = ("expert", "random")
+EPISODE_LENGTH = {"env.max_steps": "max_steps"}
+"""The profile's episode length, in every config with a scenario but cross-play's (its own)."""
 
 TRAIN = "stages.runs:train_learner"
 EXPLOIT = "stages.runs:train_exploiter"
@@ -56,7 +58,15 @@ def learner_config(
     base = train_config(algo, dotted(changes)).to_dict()
     del base["seed"]  # the spec's seed
     starts = {} if algo in ON_POLICY else {"learner.learning_starts": "learning_starts"}
-    return profile.apply(base, steps=steps_budget, **starts)
+    return profile.apply(base, steps=steps_budget, **starts, **EPISODE_LENGTH)
+
+
+def skills_config(profile: Profile, base: PretrainConfig | None = None) -> dict:
+    """The resolved config of one skill-pretraining run: `base` (PretrainConfig's defaults)
+    with the profile's skill budget, episode length and quality episodes."""
+    return profile.apply(
+        base or PretrainConfig(), steps="skill_env_steps", quality_episodes="eval_episodes", **EPISODE_LENGTH
+    )
 
 
 def reference_config(profile: Profile, policy: str, scale: int, obstacles: bool) -> dict:
@@ -69,7 +79,7 @@ def reference_config(profile: Profile, policy: str, scale: int, obstacles: bool)
         "fire_interrupt": h.fire_interrupt,
         "eval_episodes": 0,
     }
-    return profile.apply(base)
+    return profile.apply(base, **EPISODE_LENGTH)
 
 
 def run_name(algo: str, scale: int, seed: int, *tags: str) -> str:

@@ -2,22 +2,19 @@
 
 Runs     one per seed: PretrainConfig defaults (3v3 with obstacles; the skills see the
          scale-free intrinsic observation, so every scale flies the same skills), budgets
-         skill_env_steps and (for the quality report) eval_episodes.
+         skill_env_steps, max_steps and (for the quality report) eval_episodes.
 Consumes nothing.
 Writes   skills.pt, pretrain.parquet (learning log), skill_quality.parquet, eval_episode.rrd
          (the expert macro policy flying the skills); recordings published under
          results/recordings/pretrain_skills/.
 """
 
-from pipeline.training.pretrain import PretrainConfig
-
-from ._common import PRETRAIN, Profile, RunSpec, Stage, publish_recordings
+from ._common import PRETRAIN, Profile, RunSpec, Stage, publish_recordings, skills_config
 
 
 def skills_run(profile: Profile, seed: int) -> RunSpec:
     """The skills of `seed`: every h-MADDPG run and reference of that seed consumes this run."""
-    config = profile.apply(PretrainConfig(), steps="skill_env_steps", quality_episodes="eval_episodes")
-    return STAGE.run(f"skills_s{seed}", PRETRAIN, config, seed)
+    return STAGE.run(f"skills_s{seed}", PRETRAIN, skills_config(profile), seed)
 
 
 def runs(profile: Profile) -> list[RunSpec]:

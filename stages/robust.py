@@ -21,13 +21,13 @@ from __future__ import annotations
 
 import dataclasses
 
+from pipeline.engine import Profile, RunSpec, Stage
+from pipeline.env import SCALES
 from pipeline.training.config import LeagueConfig
 from pipeline.training.pretrain import PretrainConfig
 
-from pipeline.env import SCALES
-
 from . import policies
-from ._common import PRETRAIN, TRAIN, Profile, RunSpec, Stage, learner_config, publish_recordings, run_name
+from ._common import PRETRAIN, TRAIN, learner_config, publish_recordings, run_name, skills_config
 
 PANEL = ("heuristic", "pursuit", "evade", "flank", "hold", "swarm")
 """The tactical members of the panel (docs/panel.md); `random` and `idle` test sanity only."""
@@ -41,8 +41,7 @@ def mix(members: tuple[str, ...]) -> str:
 def skills_run(profile: Profile, seed: int, tag: str, enemy: str) -> RunSpec:
     base = PretrainConfig()
     cfg = dataclasses.replace(base, env=dataclasses.replace(base.env, enemy=enemy))
-    config = profile.apply(cfg, steps="skill_env_steps", quality_episodes="eval_episodes")
-    return STAGE.run(f"skills_{tag}_s{seed}", PRETRAIN, config, seed)
+    return STAGE.run(f"skills_{tag}_s{seed}", PRETRAIN, skills_config(profile, cfg), seed)
 
 
 def population_run(

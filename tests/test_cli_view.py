@@ -1,6 +1,6 @@
 """`python -m pipeline view FILE.rrd` (issue 35): serves the recording to the web viewer on
 127.0.0.1 and, when stopped, leaves no process holding its ports (the `rerun` launcher runs
-the viewer as a child); `--screenshot` headless, where Chromium is installed."""
+the viewer as a child). Its `--screenshot` in headless Chromium: tests/record/test_web_viewer.py."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import pytest
 from cli_helpers import REPO, cli
 from test_cli_errors import one_error_line
 
-from pipeline.record.web_viewer import RERUN, chromium
+from pipeline.record.web_viewer import RERUN
 
 
 @pytest.fixture(scope="module")
@@ -72,11 +72,3 @@ def test_view_screenshot_keeps_an_existing_png(rrd, tmp_path):
     line = one_error_line(cli("view", str(rrd), "--screenshot", str(png)))
     assert line == f"error: --screenshot {png}: exists; --force overwrites it, or give another PNG"
     assert png.read_bytes() == b"mine"
-
-
-@pytest.mark.skipif(chromium() is None or not RERUN.exists(), reason="no chromium on PATH (make browser-test)")
-def test_view_screenshot_headless(rrd, tmp_path):
-    png = tmp_path / "viewer.png"
-    result = cli("view", str(rrd), "--screenshot", str(png), "--timeout", "180")
-    assert result.returncode == 0, result.stderr
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

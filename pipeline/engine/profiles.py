@@ -44,13 +44,16 @@ BUDGET_KEYS: dict[str, str] = {
     "sweep_env_steps": "environment steps of one ablation or interval-sweep run",
     "learning_starts": "environment steps collected before a learner's first update",
     "crossplay_episodes": "episodes of each policy-opponent pair of the cross-play stage",
+    "max_steps": "steps of one episode at most (the scenario's max_steps) but in cross-play",
     "crossplay_max_steps": "steps of one cross-play episode at most (the scenario's max_steps)",
 }
 
 # [ours] The paper's x-axes end near 1M environment steps; quick keeps every figure's shape
-# in minutes, smoke only proves the graph runs end to end. Cross-play episodes end at the
-# scenario's 200 steps (SwarmConfig.max_steps) but in smoke, whose 84 cross-play runs would
-# otherwise cost more than the rest of its graph (its barely trained swarms rarely end a fight).
+# in minutes, smoke only proves the graph runs end to end. Episodes end at the scenario's 200
+# steps (SwarmConfig.max_steps) but in smoke, whose barely trained swarms rarely end a fight:
+# there its evaluations, recordings and skill probes would fly 200 steps each, most of its
+# time. Its learner episodes end at 50 (the teams meet near step 40), its cross-play ones at
+# 20 (its 84 runs of 14x14 pairs would otherwise cost more than the rest of its graph).
 PROFILES: dict[str, dict[str, int]] = {
     "smoke": {
         "seeds": 2,
@@ -61,6 +64,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_episodes": 4,
         "learning_starts": 500,
         "crossplay_episodes": 2,
+        "max_steps": 50,
         "crossplay_max_steps": 20,
     },
     "quick": {
@@ -72,6 +76,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_episodes": 20,
         "learning_starts": 2_000,
         "crossplay_episodes": 50,
+        "max_steps": 200,
         "crossplay_max_steps": 200,
     },
     "paper": {
@@ -83,6 +88,7 @@ PROFILES: dict[str, dict[str, int]] = {
         "eval_episodes": 100,
         "learning_starts": 5_000,
         "crossplay_episodes": 200,
+        "max_steps": 200,
         "crossplay_max_steps": 200,
     },
 }

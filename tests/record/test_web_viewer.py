@@ -1,15 +1,20 @@
-"""An episode recording opens in Rerun's web viewer, in headless Chromium, in its blueprint's
-layout: the arena view shows both teams (where the blueprint puts it), which the viewer's
-welcome screen does not. About 15-40 s; skipped without Chromium, which `make browser-test`
-installs (and there a missing Chromium fails the test instead: WEB_VIEWER_TEST=required).
+"""An episode recording opens in Rerun's web viewer (`python -m pipeline view --screenshot`),
+in headless Chromium, in its blueprint's layout: the arena view shows both teams (where the
+blueprint puts it), which the viewer's welcome screen does not. About 15-40 s; skipped without
+Chromium, which `make browser-test` installs (and there a missing Chromium fails the test
+instead: WEB_VIEWER_TEST=required). tests/test_cli_view.py serves a recording without a browser.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 
 import pytest
-from web_viewer import RERUN, capture, chromium, example_recording
+from web_viewer import RERUN, SCREENSHOT, chromium, example_recording, stats
+
+from pipeline.cli import main
+from pipeline.record import web_viewer as viewer
 
 REQUIRED = os.environ.get("WEB_VIEWER_TEST") == "required"
 
@@ -29,24 +34,43 @@ def browser_ready():
         pytest.skip(missing)
 
 
-def test_the_web_viewer_shows_the_arena(browser_ready, tmp_path):
+def test_view_screenshot_shows_the_arena(browser_ready, tmp_path, monkeypatch, capsys):
+    """`python -m pipeline view FILE.rrd --screenshot PNG` as a user runs it, in-process so
+    that the test sees the capture (the suite's one Chromium session): the viewer's welcome
+    screen first (`bare`, which the command skips), then the recording."""
     rrd = example_recording(tmp_path / "episode.rrd")
-    shot = capture(rrd, budget=180.0)  # bounds a hung browser; a loaded machine needs > 40 s
-    (tmp_path / "viewer.png").write_bytes(shot.png)  # to look at when this fails
-    (tmp_path / "welcome.png").write_bytes(shot.bare_png)
+    shots, capture = [], viewer.capture
+
+    def capture_with_welcome(rrd, budget, bare):
+        shots.append(capture(rrd, budget=budget, bare=True))
+        return shots[-1]
+
+    monkeypatch.setattr(viewer, "capture", capture_with_welcome)
+    png = tmp_path / "viewer.png"
+    sigterm = signal.getsignal(signal.SIGTERM)  # `view` makes SIGTERM unwind; not this worker's
+    try:
+        # bounds a hung browser; a loaded machine needs > 40 s
+        assert main(["view", str(rrd), "--screenshot", str(png), "--timeout", "180"]) == 0
+    finally:
+        signal.signal(signal.SIGTERM, sigterm)
+    assert capsys.readouterr().out.startswith(f"wrote {png} (")
+    (shot,) = shots
+    (tmp_path / "welcome.png").write_bytes(shot.bare_png)  # to look at when this fails
     where = f"(screenshots in {tmp_path})"
     # The welcome screen rendered (WebGL works) and the check tells it from the arena.
     assert shot.bare_stats.rendered(), f"the viewer drew nothing: {shot.bare_stats} {where}"
     assert not shot.bare_stats.shows_arena(), f"{shot.bare_stats} {where}"
     assert shot.stats.shows_arena(), f"no arena with both teams: {shot.stats} {where}"
     assert shot.stats.colors > shot.bare_stats.colors, where
+    # what the command wrote: the small PNG of that screen, still showing the arena
+    written = png.read_bytes()
+    assert written[:8] == b"\x89PNG\r\n\x1a\n" and len(written) < 300_000
+    assert stats(written).shows_arena(), f"{stats(written)} {where}"
 
 
 def test_the_committed_screenshot_shows_the_arena():
     """results/recordings/examples/viewer.png (written by `python tests/record/web_viewer.py`)
     is the blueprint's layout: one large arena with both teams."""
-    from web_viewer import SCREENSHOT, stats
-
     if not SCREENSHOT.exists():
         pytest.skip(f"no {SCREENSHOT}")
     assert SCREENSHOT.stat().st_size < 300_000

@@ -20,14 +20,13 @@ if str(ROOT) not in sys.path:  # run as a script, from anywhere
 
 from pipeline.record.web_viewer import (  # noqa: E402  (the path above first)
     RERUN,
-    capture,
     chromium,
     save_screenshot,
     stats,
 )
 
 SCREENSHOT = ROOT / "results" / "recordings" / "examples" / "viewer.png"
-__all__ = ["RERUN", "SCREENSHOT", "capture", "chromium", "example_recording", "stats"]
+__all__ = ["RERUN", "SCREENSHOT", "chromium", "example_recording", "stats"]
 
 
 def example_recording(path: Path) -> Path:

@@ -6,6 +6,7 @@ import pytest
 
 import stages
 from pipeline.engine import build_plan, check_configs, get_profile, load_stages
+from pipeline.env import SwarmConfig
 from pipeline.report.table import labels_from_spec
 from stages import interval_sweep, pretrain_skills, train_high
 
@@ -119,6 +120,14 @@ def test_budgets_reach_the_configs():
             b["eval_episodes"],
             b["learning_starts"],
         )
+        # every episode is max_steps long at most, but cross-play's (crossplay_max_steps)
+        lengths = {
+            spec.config["env"]["max_steps"]
+            for spec in runs.values()
+            if spec.stage != "crossplay" and "env" in spec.config
+        }
+        assert lengths == {b["max_steps"]}, name
+    assert get_profile("paper")["max_steps"] == SwarmConfig().max_steps > get_profile("smoke")["max_steps"]
     # the paper profile keeps the paper's hyperparameters
     cfg = by_label(plan("paper"))["baselines/maddpg_10v10_s4"].config
     assert cfg["learner"]["lr_actor"] == 4e-4 and cfg["learner"]["lr_critic"] == 1e-3
