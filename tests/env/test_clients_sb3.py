@@ -28,8 +28,10 @@ NOOP_ONLY = np.eye(NUM_ACTIONS, dtype=bool)[NOOP]
 
 
 @pytest.fixture(autouse=True)
-def one_thread():
-    """Two shared cores: keep torch off the second one, and SuperSuit's warnings quiet."""
+def one_thread(tmp_path, monkeypatch):
+    """Two shared cores: keep torch off the second one, and SuperSuit's warnings quiet; SB3's
+    logger makes a folder per learn() (SB3-<time> in /tmp unless SB3_LOGDIR), here the test's."""
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3"))
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     with warnings.catch_warnings():
