@@ -3,8 +3,8 @@
 
 A learner run's config is a `TrainConfig` as a dict (without its seed) in which the profile
 sets `steps` (env_steps or sweep_env_steps), `eval_every`, `eval_episodes`, the learner's
-`learning_starts` and the scenario's `max_steps`; everything else is the paper's setting or ours as documented in
-pipeline/agents/. The report labels a run from this config alone
+`learning_starts` and the scenario's `max_steps`; everything else is the paper's setting or
+ours as documented in pipeline/agents/. The report labels a run from this config alone
 (pipeline.report.table.labels_from_spec): algo, env.n_per_team, env.obstacles and the
 ablation switches learner.action_mask, learner.death_mask, env.state_mode, hierarchy.interval.
 """
