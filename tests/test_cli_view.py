@@ -48,17 +48,18 @@ def test_view_serves_on_localhost_and_stopping_it_frees_the_ports(rrd):
     try:
         line = proc.stdout.readline()
         assert line.startswith("the web viewer: http://127.0.0.1:"), line + proc.stderr.read()
-        web, grpc = (int(p) for p in re.findall(r"127\.0\.0\.1(?::|%3A)(\d+)", line))
+        # the viewer's page, and the recording it fetches (served by `view` itself)
+        web, files = (int(p) for p in re.findall(r"127\.0\.0\.1(?::|%3A)(\d+)", line))
         with urllib.request.urlopen(f"http://127.0.0.1:{web}/", timeout=10) as page:
             assert page.status == 200
-        assert not port_free(web) and not port_free(grpc)
+        assert not port_free(web) and not port_free(files)
         proc.send_signal(signal.SIGTERM)  # as a service manager or `kill` stops it
         proc.wait(timeout=30)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert port_free(web) and port_free(grpc)  # the viewer child is gone too
+    assert port_free(web) and port_free(files)  # the viewer child is gone too
 
 
 def test_view_of_what_is_no_recording(tmp_path):

@@ -53,19 +53,21 @@ BUDGET_KEYS: dict[str, str] = {
 # steps (SwarmConfig.max_steps) but in smoke, whose barely trained swarms rarely end a fight:
 # there its evaluations, recordings and skill probes would fly 200 steps each, most of its
 # time. Its learner episodes end at 50 (the teams meet near step 40), its cross-play ones at
-# 20 (its 84 runs of 14x14 pairs would otherwise cost more than the rest of its graph).
+# 10, two macro decisions at the paper's interval of 5 (its 84 runs of 14x14 pairs would
+# otherwise cost more than the rest of its graph), and its runs are evaluated at their start
+# and end only (a curve of two points still goes through every figure).
 PROFILES: dict[str, dict[str, int]] = {
     "smoke": {
         "seeds": 2,
         "env_steps": 2_000,
         "sweep_env_steps": 2_000,
         "skill_env_steps": 1_000,
-        "eval_every": 1_000,
+        "eval_every": 2_000,
         "eval_episodes": 4,
         "learning_starts": 500,
         "crossplay_episodes": 2,
         "max_steps": 50,
-        "crossplay_max_steps": 20,
+        "crossplay_max_steps": 10,
     },
     "quick": {
         "seeds": 5,

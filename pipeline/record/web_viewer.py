@@ -8,12 +8,18 @@ Chromium renders in software (SwiftShader); on two busy cores a load takes 10-30
 `rerun` is a Python launcher that runs the real viewer as its child, so both it and Chromium
 run in process groups of their own, killed whole when they are done with (stopping the
 launcher alone leaves the child holding its ports).
+
+The page fetches the recording itself, over HTTP from a server of this process (`serve_file`):
+`rerun FILE --web-viewer` (0.41) keeps polling a file it was given, a whole core for as long
+as it serves, which is what `view` does until stopped; given an http:// URL, it only hosts
+the viewer's page.
 """
 
 from __future__ import annotations
 
 import base64
 import fcntl
+import http.server
 import io
 import json
 import os
@@ -24,6 +30,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.parse
 import urllib.request
@@ -97,13 +104,12 @@ def free_port() -> int:
 class Viewer:
     process: subprocess.Popen
     web_port: int
-    grpc_port: int
+    file_url: str  # where the page fetches the recording from (`serve_file`)
 
     @property
     def url(self) -> str:
-        """The web viewer, connected to the gRPC server that holds the recording."""
-        proxy = f"rerun+http://127.0.0.1:{self.grpc_port}/proxy"
-        return f"http://127.0.0.1:{self.web_port}/?url={urllib.parse.quote(proxy, safe='')}"
+        """The web viewer, opening the recording."""
+        return f"http://127.0.0.1:{self.web_port}/?url={urllib.parse.quote(self.file_url, safe='')}"
 
     @property
     def bare_url(self) -> str:
@@ -111,34 +117,68 @@ class Viewer:
         return f"http://127.0.0.1:{self.web_port}/"
 
 
-def viewer_command(rrd: str | os.PathLike, web_port: int = 9090, grpc_port: int = 9876) -> list[str]:
-    """The command of docs/usage.md: serve `rrd` to the web viewer on local ports only."""
-    return [
-        str(RERUN),
-        str(rrd),
-        "--web-viewer",
-        "--bind",
-        "127.0.0.1",
-        "--web-viewer-port",
-        str(web_port),
-        "--port",
-        str(grpc_port),
-    ]
+def viewer_command(url: str, web_port: int = 9090) -> list[str]:
+    """Host the web viewer on a local port only, for a recording at an http:// `url`."""
+    return [str(RERUN), "--web-viewer", "--bind", "127.0.0.1", "--web-viewer-port", str(web_port), url]
+
+
+class _OneFile(http.server.BaseHTTPRequestHandler):
+    """GET /<name> answers the file's bytes, read at each request; anything else is a 404. The
+    viewer's page lies on another port, hence the CORS header."""
+
+    server: "_FileServer"
+
+    def do_GET(self) -> None:
+        if urllib.parse.unquote(self.path.split("?")[0]) != "/" + self.server.path.name:
+            self.send_error(404)
+            return
+        body = self.server.path.read_bytes()
+        self.send_response(200)
+        self.send_header("Content-Type", "application/octet-stream")
+        self.send_header("Content-Length", str(len(body)))
+        self.send_header("Access-Control-Allow-Origin", "*")
+        self.end_headers()
+        self.wfile.write(body)
+
+    def log_message(self, format: str, *args) -> None:
+        pass  # the viewer's requests are not the user's business
+
+
+class _FileServer(http.server.ThreadingHTTPServer):
+    daemon_threads = True
+
+    def __init__(self, path: Path):
+        self.path = path
+        super().__init__(("127.0.0.1", 0), _OneFile)
+
+
+@contextmanager
+def serve_file(rrd: str | os.PathLike) -> Iterator[str]:
+    """`rrd` over HTTP on a free port of 127.0.0.1, until the block ends: its URL."""
+    server = _FileServer(Path(rrd).resolve())
+    thread = threading.Thread(target=server.serve_forever, name="rrd-server", daemon=True)
+    thread.start()
+    try:
+        yield f"http://127.0.0.1:{server.server_address[1]}/{urllib.parse.quote(server.path.name)}"
+    finally:
+        server.shutdown()
+        server.server_close()
+        thread.join(timeout=5)
 
 
 @contextmanager
 def web_viewer(rrd: str | os.PathLike, timeout: float = 20.0) -> Iterator[Viewer]:
-    """`rerun FILE --web-viewer` on free ports, in a process group of its own (the venv's
-    `rerun` is a Python launcher that runs the real binary as a child): the whole group is
-    killed on exit."""
+    """The web viewer on a free port, in a process group of its own (the venv's `rerun` is a
+    Python launcher that runs the real binary as a child), for `rrd` served by this process:
+    the whole group is killed and the file's server stopped on exit."""
     if not RERUN.exists():
         raise FileNotFoundError(f"no rerun CLI at {RERUN}")
-    web, grpc = free_port(), free_port()
+    web = free_port()
     # BROWSER=true: rerun would open a browser on the URL; here it opens nothing.
     env = {**os.environ, "BROWSER": "true", "RUST_LOG": "warn"}
-    with tempfile.TemporaryFile() as log:
+    with serve_file(rrd) as file_url, tempfile.TemporaryFile() as log:
         proc = subprocess.Popen(
-            viewer_command(rrd, web, grpc),
+            viewer_command(file_url, web),
             stdin=subprocess.DEVNULL,
             stdout=log,
             stderr=subprocess.STDOUT,
@@ -160,7 +200,7 @@ def web_viewer(rrd: str | os.PathLike, timeout: float = 20.0) -> Iterator[Viewer
                     if time.monotonic() > deadline:
                         raise TimeoutError(f"the web viewer did not answer on port {web} in {timeout} s")
                     time.sleep(0.2)
-            yield Viewer(proc, web, grpc)
+            yield Viewer(proc, web, file_url)
         finally:
             _kill_group(proc)
 

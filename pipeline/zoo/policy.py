@@ -102,12 +102,28 @@ _GIVEN: dict[str, Path] = {}
 by its path can fly as the enemy `policy:<sha256>` without being in a store."""
 
 
+_FOUND: dict[str, Path] = {}
+"""SHA-256 -> the store file a search found it in: walking every store per lookup took most of
+a short cross-play pair. A hit still holds those bytes and lies in a current store, or the
+stores are searched again."""
+
+
 def find_policy(sha256: str) -> Path:
     """The policy file whose bytes hash to `sha256`: one given by path in this process, or
     one from the stores."""
-    for path in [*_GIVEN.values(), *published()]:
-        if path.is_file() and file_sha256(path) == sha256:
-            return path
+    given = [path for path in _GIVEN.values() if path.is_file() and file_sha256(path) == sha256]
+    if given:
+        return given[0]
+    hit, roots = _FOUND.get(sha256), stores()
+    if hit is not None and hit.is_file() and any(hit.is_relative_to(r) for r in roots) and file_sha256(hit) == sha256:
+        return hit
+    found: dict[str, Path] = {}
+    for path in published():
+        if path.is_file():
+            found.setdefault(file_sha256(path), path)
+    _FOUND.update(found)
+    if sha256 in found:
+        return found[sha256]
     raise PolicyError(
         f"policy:{sha256}: no published policy has this SHA-256 (searched {', '.join(map(str, stores()))})"
     )

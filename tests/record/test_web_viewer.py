@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import os
 import signal
+import urllib.error
+import urllib.request
 
 import pytest
 from web_viewer import RERUN, SCREENSHOT, chromium, example_recording, stats
@@ -75,3 +77,22 @@ def test_the_committed_screenshot_shows_the_arena():
         pytest.skip(f"no {SCREENSHOT}")
     assert SCREENSHOT.stat().st_size < 300_000
     assert stats(SCREENSHOT.read_bytes()).shows_arena()
+
+
+def test_the_recording_is_served_to_the_page_alone(tmp_path):
+    """The viewer's page fetches the recording from `serve_file` (rerun given the file itself
+    polls it, a core for as long as it serves): its bytes, readable from the page's origin;
+    nothing else of its folder."""
+    rrd = tmp_path / "my episode.rrd"
+    rrd.write_bytes(b"RRF2 not really")
+    (tmp_path / "secret.txt").write_text("no")
+    with viewer.serve_file(rrd) as url:
+        assert url.startswith("http://127.0.0.1:") and url.endswith("/my%20episode.rrd")
+        with urllib.request.urlopen(url, timeout=10) as answer:
+            assert answer.read() == rrd.read_bytes()
+            assert answer.headers["Access-Control-Allow-Origin"] == "*"
+        for other in ("/secret.txt", "/", "/../secret.txt"):
+            with pytest.raises(urllib.error.HTTPError, match="404"):
+                urllib.request.urlopen(url.rsplit("/", 1)[0] + other, timeout=10)
+    with pytest.raises(urllib.error.URLError):  # stopped with the block
+        urllib.request.urlopen(url, timeout=5)

@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 from pathlib import Path
 
 import pandas as pd
@@ -42,8 +43,8 @@ def test_smoke_runs_every_stage(smoke):
         ("interval_sweep", "hmaddpg", False, "interval_1"),
     } <= seen
     assert sorted(runs["scale"].unique()) == [3, 5, 10] and sorted(runs["seed"].unique()) == [0, 1]
-    # 0, 1000, 2000 env steps: the smoke budget's evaluation grid (pipeline.report.table.grid_steps)
-    assert sorted(runs["env_steps"].unique()) == [0, 1000, 2000]
+    # 0 and 2000 env steps: the smoke budget's evaluation grid (pipeline.report.table.grid_steps)
+    assert sorted(runs["env_steps"].unique()) == [0, 2000]
     refs = pd.read_parquet(results / "references.parquet")
     assert len(refs) == 2 * 3 * 2 * 2  # policies x scales x obstacles x seeds
     # every learner run exported (policies), and cross-play of those (the store follows
@@ -113,11 +114,9 @@ def test_second_reproduce_is_all_cache_hits_and_figures_regenerate_identically(s
     second = cli("reproduce", "--profile", "smoke", "--results", str(results), "--jobs", "2")
     assert second.returncode == 0, second.stderr[-2000:]
     assert "225 runs, 225 already done, 0 run now, 0 failed" in second.stderr
-    assert contents(results) == everything  # the state one pass reached: no file changes
-    # the Makefile's `figures` target, as the user runs it
-    again = pipeline("figures", "--results", str(results))
-    assert again.returncode == 0, again.stderr[-2000:]
-    # every figure reproduce drew, byte for byte (figures also draws those only it writes)
+    # the state one pass reached: no file changes, every figure its hooks drew again byte for
+    # byte (the `figures` command draws them the same: the next test)
+    assert contents(results) == everything
     assert {name: digest(results / "figures" / name) for name in before} == before
     status = cli("status", "--profile", "smoke", "--results", str(results))
     assert "225 runs: 225 done, 0 partial, 0 missing" in status.stdout + status.stderr
@@ -149,7 +148,6 @@ def test_a_reproduce_cut_by_runs_publishes_whole_crossplay_settings_only(smoke, 
 
 def test_figures_regenerate_from_the_published_results_alone(smoke, tmp_path):
     """What a fresh clone has: the tables and the published recordings, no cache."""
-    import shutil
 
     results, _ = smoke
     clone = tmp_path / "results"
@@ -158,7 +156,7 @@ def test_figures_regenerate_from_the_published_results_alone(smoke, tmp_path):
         (clone / name).parent.mkdir(exist_ok=True)
         shutil.copy(results / name, clone / name)
     shutil.copytree(results / "recordings" / "figures", clone / "recordings" / "figures")
-    out = cli("figures", "--results", str(clone))
+    out = pipeline("figures", "--results", str(clone))  # the Makefile's `figures` target, as the user runs it
     assert out.returncode == 0 and "warning" not in out.stderr, out.stderr[-2000:]
     for path in sorted((results / "figures").glob("*")):
         assert digest(clone / "figures" / path.name) == digest(path), path.name

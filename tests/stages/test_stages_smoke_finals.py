@@ -41,7 +41,7 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     )
     # one evaluation changed, one reference left out: named, and the check fails
     runs = pd.read_parquet(results / "runs.parquet")
-    changed = runs.index[(runs["algorithm"] == "maddpg") & (runs["env_steps"] == 1000)][0]
+    changed = runs.index[(runs["algorithm"] == "maddpg") & (runs["env_steps"] == 2000)][0]
     runs.loc[changed, "kills"] += 0.01
     runs.to_parquet(tmp_path / "runs.parquet")
     refs = pd.read_parquet(results / "references.parquet")
@@ -49,7 +49,7 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     other = cli("finals", "--results", str(results), "--profile", "smoke", "--check", "--against", str(tmp_path))
     assert other.returncode == 1, other.stderr[-2000:]
     assert "1 differ, 1 not published" in other.stdout
-    assert f"({runs.loc[changed, 'run_key']}): kills at 1,000 env steps" in other.stdout
+    assert f"({runs.loc[changed, 'run_key']}): kills at 2,000 env steps" in other.stdout
     # bit for bit fails in one cell: its verdict over seeds, with the test's margin and level,
     # and the host every rerun ran on (its spec.json)
     assert f"rerun on: {host()} ({3 * 2 * 17} runs)" in other.stdout
@@ -79,7 +79,9 @@ def test_finals_merge_adds_finished_runs_to_the_published_tables(smoke, tmp_path
     (part / "cache").symlink_to(results / "cache")
     # published: the runs of another run key set (here the copy keeps the baselines' rows only,
     # with a fake run that no cache holds); the cache then adds everything else
-    extra = runs[runs["stage"] == "baselines"].head(3).assign(run_key="0123456789abcdef", seed=7)
+    baselines = runs[runs["stage"] == "baselines"]
+    one_run = baselines[baselines["run_key"] == baselines["run_key"].iloc[0]]
+    extra = one_run.assign(run_key="0123456789abcdef", seed=7)
     runs[runs["stage"] == "baselines"].pipe(lambda df: pd.concat([df, extra])).to_parquet(part / "runs.parquet")
     refs.iloc[:2].to_parquet(part / "references.parquet")
     out = cli("finals", "--results", str(part), "--profile", "smoke", "--tables", "--merge")

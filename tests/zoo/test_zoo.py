@@ -82,6 +82,28 @@ def test_bad_references(published, tmp_path):
         zoo.load_policy(bad)
 
 
+def test_find_policy_follows_files_that_move_and_stores_that_change(store, tmp_path, monkeypatch):
+    # find_policy remembers where it found a hash; that memory must never outlive the file or its store
+    root, _ = store
+    src = root / "store" / "train" / "maddpg" / "policy.pt"
+    sha = zoo.policy.file_sha256(src)
+    monkeypatch.setattr(zoo.policy, "_GIVEN", {})  # other tests gave this file by path
+    first, second = tmp_path / "a", tmp_path / "b"
+    (first / "x").mkdir(parents=True)
+    (first / "x" / "policy.pt").write_bytes(src.read_bytes())
+    monkeypatch.setenv(zoo.policy.STORE_ENV, str(first))
+    assert zoo.find_policy(sha) == first / "x" / "policy.pt"
+    (first / "x").rename(first / "y")  # moved within its store: found again where it lies now
+    assert zoo.find_policy(sha) == first / "y" / "policy.pt"
+    (second / "z").mkdir(parents=True)
+    (second / "z" / "policy.pt").write_bytes(src.read_bytes())
+    monkeypatch.setenv(zoo.policy.STORE_ENV, str(second))  # the first store is no longer searched
+    assert zoo.find_policy(sha) == second / "z" / "policy.pt"
+    (second / "z" / "policy.pt").unlink()
+    with pytest.raises(zoo.PolicyError, match="no published policy has this SHA-256"):
+        zoo.find_policy(sha)
+
+
 def test_play_prints_the_rates_of_evaluate(published, capsys):
     policies, _ = published
     p = policies["hmaddpg"]
