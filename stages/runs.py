@@ -55,6 +55,9 @@ from pipeline.training.train import train
 
 SKILLS_FILE = "skills.pt"
 EPISODE_FILE = "eval_episode.rrd"
+WORKER_PRELOAD = ("torch._dynamo",)
+"""Imported by the engine's fork server besides this module (pipeline.engine.executors):
+torch.optim imports it at the first optimiser every training run builds, ~1.5 s a worker."""
 
 
 # ---- digests -----------------------------------------------------------------------------

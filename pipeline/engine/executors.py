@@ -89,12 +89,21 @@ def driver_link() -> worker.DriverLink:
     return _link[1]
 
 
-FORKSERVER_PRELOAD = ["pipeline.engine.worker", "numpy", "torch", "torch._dynamo"]
+FORKSERVER_PRELOAD = ["pipeline.engine.worker"]
 """What the fork server imports before it forks a worker: the worker module first (it watches
-the driver), then what every run of this project imports, so that no worker pays for it
-(~2.5 s for torch, ~1.5 s for torch._dynamo, which torch.optim imports on an optimiser's first
-construction). Imported with one BLAS/OpenMP thread (`_start_forkserver`), they start no
-thread, so forking from there is safe."""
+the driver), then (`preload_of`) the module of the first run it is given and the modules that
+module names in its `WORKER_PRELOAD`, so that no worker pays for them (stages.runs: torch,
+~2.5 s, and torch._dynamo, ~1.5 s more, which torch.optim imports on an optimiser's first
+construction; the engine's toy graph needs neither optimiser nor dynamo). Imported with one
+BLAS/OpenMP thread (`_start_forkserver`), they start no thread, so forking from there is safe.
+A run of another module imports it in its worker."""
+
+
+def preload_of(job: Job) -> list[str]:
+    """The fork server's modules for a pool whose first run is `job` (`FORKSERVER_PRELOAD`)."""
+    module = job.spec.fn.split(":")[0]
+    extra = getattr(sys.modules.get(module), "WORKER_PRELOAD", ())
+    return list(dict.fromkeys([*FORKSERVER_PRELOAD, module, *extra]))
 
 
 def _start_forkserver(link: worker.DriverLink) -> None:
@@ -192,7 +201,7 @@ class LocalExecutor:
     """A `ProcessPoolExecutor` of `jobs` workers on this machine.
 
     Workers come from a fork server ("forkserver", the default) that has imported
-    `pipeline.engine.worker` and torch (`FORKSERVER_PRELOAD`) and run nothing, so each starts
+    `pipeline.engine.worker` and the first run's module (`FORKSERVER_PRELOAD`) and run nothing, so each starts
     clean and cheaply; "spawn" starts each from a fresh interpreter. Either way a worker
     takes the driver's environment as it was when the pool started and sets one
     BLAS/OpenMP/torch thread before the run's module is imported. A worker that dies (SIGKILL, out of memory, segfault) breaks the pool: the
@@ -210,15 +219,15 @@ class LocalExecutor:
         if context not in ("forkserver", "spawn"):
             raise ValueError(f"context must be 'forkserver' or 'spawn', got {context!r}")
         self._context = multiprocessing.get_context(context)
-        if context == "forkserver":
-            self._context.set_forkserver_preload(FORKSERVER_PRELOAD)
         self._pool: cf.ProcessPoolExecutor | None = None
         self._jobs: dict[cf.Future, Job] = {}
 
-    def _ensure_pool(self) -> cf.ProcessPoolExecutor:
+    def _ensure_pool(self, job: Job) -> cf.ProcessPoolExecutor:
         if self._pool is None:
             link = driver_link()
             if self._context.get_start_method() == "forkserver":
+                # the preload of the fork server's first start stands for the rest of this process
+                self._context.set_forkserver_preload(preload_of(job))
                 _start_forkserver(link)
             self._pool = cf.ProcessPoolExecutor(
                 max_workers=self.jobs,
@@ -230,10 +239,10 @@ class LocalExecutor:
 
     def submit(self, job: Job) -> cf.Future:
         try:
-            fut = self._ensure_pool().submit(worker.execute, job)
+            fut = self._ensure_pool(job).submit(worker.execute, job)
         except cf.process.BrokenProcessPool:
             self._discard_pool()
-            fut = self._ensure_pool().submit(worker.execute, job)
+            fut = self._ensure_pool(job).submit(worker.execute, job)
         self._jobs[fut] = job
         return fut
 

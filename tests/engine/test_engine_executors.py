@@ -9,8 +9,11 @@ import sys
 
 import pytest
 
-from pipeline.engine.executors import LocalExecutor, make_executor
+import stages.runs
+from pipeline.engine.executors import LocalExecutor, make_executor, preload_of
 from pipeline.engine.progress import Progress
+from pipeline.engine.spec import RunSpec
+from pipeline.engine.worker import Job
 
 
 def test_ray_missing_is_a_clear_error(monkeypatch):
@@ -21,6 +24,20 @@ def test_ray_missing_is_a_clear_error(monkeypatch):
         make_executor("dask")
     with pytest.raises(ValueError, match="--jobs must be >= 1"):
         LocalExecutor(jobs=-1)
+
+
+def test_the_fork_server_preloads_the_first_runs_module_and_what_it_names():
+    def job(fn: str) -> Job:
+        return Job(RunSpec("s", "r", fn, {}, 0), "/nowhere")
+
+    # the toy graph builds no optimiser: no torch._dynamo (1.5 s) in every toy driver's fork server
+    assert preload_of(job("pipeline.engine.toy:count_run")) == ["pipeline.engine.worker", "pipeline.engine.toy"]
+    assert preload_of(job("stages.runs:train_learner")) == [
+        "pipeline.engine.worker",
+        "stages.runs",
+        *stages.runs.WORKER_PRELOAD,
+    ]
+    assert "torch._dynamo" in stages.runs.WORKER_PRELOAD
 
 
 def test_cli_ray_missing_writes_nothing(tmp_path, monkeypatch, capsys):
