@@ -31,6 +31,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import dataclasses
+import importlib
 import multiprocessing
 import multiprocessing.forkserver
 import os
@@ -102,7 +103,7 @@ A run of another module imports it in its worker."""
 def preload_of(job: Job) -> list[str]:
     """The fork server's modules for a pool whose first run is `job` (`FORKSERVER_PRELOAD`)."""
     module = job.spec.fn.split(":")[0]
-    extra = getattr(sys.modules.get(module), "WORKER_PRELOAD", ())
+    extra = getattr(importlib.import_module(module), "WORKER_PRELOAD", ())
     return list(dict.fromkeys([*FORKSERVER_PRELOAD, module, *extra]))
 
 
@@ -201,8 +202,8 @@ class LocalExecutor:
     """A `ProcessPoolExecutor` of `jobs` workers on this machine.
 
     Workers come from a fork server ("forkserver", the default) that has imported
-    `pipeline.engine.worker` and the first run's module (`FORKSERVER_PRELOAD`) and run nothing, so each starts
-    clean and cheaply; "spawn" starts each from a fresh interpreter. Either way a worker
+    `pipeline.engine.worker` and the first run's module (`FORKSERVER_PRELOAD`) and run
+    nothing, so each starts clean and cheaply; "spawn" starts each from a fresh interpreter. Either way a worker
     takes the driver's environment as it was when the pool started and sets one
     BLAS/OpenMP/torch thread before the run's module is imported. A worker that dies (SIGKILL, out of memory, segfault) breaks the pool: the
     runs in flight at that moment are reported failed and the next submit starts a fresh

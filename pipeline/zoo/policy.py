@@ -108,21 +108,34 @@ a short cross-play pair. A hit still holds those bytes and lies in a current sto
 stores are searched again."""
 
 
-def find_policy(sha256: str) -> Path:
-    """The policy file whose bytes hash to `sha256`: one given by path in this process, or
-    one from the stores."""
-    given = [path for path in _GIVEN.values() if path.is_file() and file_sha256(path) == sha256]
-    if given:
-        return given[0]
-    hit, roots = _FOUND.get(sha256), stores()
-    if hit is not None and hit.is_file() and any(hit.is_relative_to(r) for r in roots) and file_sha256(hit) == sha256:
-        return hit
+def _scan_stores() -> dict[str, Path]:
+    """SHA-256 -> policy file of every store file, the first store holding a hash winning."""
     found: dict[str, Path] = {}
     for path in published():
         if path.is_file():
             found.setdefault(file_sha256(path), path)
     _FOUND.update(found)
-    if sha256 in found:
+    return found
+
+
+def _given() -> dict[str, Path]:
+    return {sha: path for sha, path in _GIVEN.items() if path.is_file() and file_sha256(path) == sha}
+
+
+def find_policy(sha256: str) -> Path:
+    """The policy file whose bytes hash to `sha256`: one given by path in this process, or
+    one from the stores."""
+    if sha256 in (given := _given()):
+        return given[sha256]
+    hit = _FOUND.get(sha256)
+    if (
+        hit is not None
+        and hit.is_file()
+        and any(hit.is_relative_to(r) for r in stores())
+        and file_sha256(hit) == sha256
+    ):
+        return hit
+    if sha256 in (found := _scan_stores()):
         return found[sha256]
     raise PolicyError(
         f"policy:{sha256}: no published policy has this SHA-256 (searched {', '.join(map(str, stores()))})"
@@ -132,7 +145,7 @@ def find_policy(sha256: str) -> Path:
 def find_prefix(prefix: str) -> Path:
     """The one policy file (given by path in this process, or from the stores) whose SHA-256
     starts with `prefix`."""
-    files = {file_sha256(path): path for path in [*published(), *_GIVEN.values()] if path.is_file()}
+    files = {**_scan_stores(), **_given()}
     hits = sorted(sha for sha in files if sha.startswith(prefix))
     if len(hits) == 1:
         return files[hits[0]]
