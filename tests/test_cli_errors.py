@@ -188,12 +188,14 @@ def test_debug_shows_the_traceback_of_a_user_error(tmp_path, run):
     )
 
 
-def test_status_into_a_closed_pipe_ends_quietly():
+def test_status_into_a_closed_pipe_ends_quietly(tmp_path):
     """`status | head -1`: the reader is gone before the command writes (here: at once, so the
-    first write fails whatever the pipe's buffer holds)."""
+    write fails whatever the pipe's buffer holds; with the toy graph's few lines, at the flush
+    of interpreter exit: the paper graph's many fail mid-command, the test below)."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    toy = ["--profile", "smoke", "--stages-module", "pipeline.engine.toy", "--results", str(tmp_path)]
     proc = subprocess.Popen(
-        [sys.executable, "-m", "pipeline", "status", "--profile", "quick"],
+        [sys.executable, "-m", "pipeline", "status", *toy],
         cwd=ROOT,
         env=env,
         stdout=subprocess.PIPE,

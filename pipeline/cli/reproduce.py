@@ -33,12 +33,15 @@ import shlex
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterator, Mapping
+from typing import Any, Mapping
 
+from pipeline.agents.configs import DDPGConfig
 from pipeline.cli.flags import add_set
 from pipeline.cli.push import add_remote_argument
+from pipeline.core.device import CUBLAS_WORKSPACE, JOBS_ENV, available_cores, choose_jobs, resolve_device, this_machine
 from pipeline.core.errors import ConfigError, UserError
 from pipeline.core.fields import Config, set_path
+from pipeline.core.stores import searched_first
 from pipeline.engine import graph
 from pipeline.engine.executors import _import_ray, make_executor
 from pipeline.engine.remote import open_remote, redact_command
@@ -54,9 +57,10 @@ from pipeline.engine.profiles import (
 )
 from pipeline.engine.spec import DEFAULT_REGISTRY, Stage, load_stages
 
-# torch (the device helpers, the learner's config) and the policy zoo load in the functions
-# run calls, not when the parser is built: --help answers at once, here and in status and pull,
-# whose parsers are add_common_arguments too. So --device is checked by resolve_device.
+# Nothing here loads torch (the learners' configs and the device helpers are torch-free): --help
+# answers at once, here and in status and pull, whose parsers are add_common_arguments too, and
+# a graph without learners (the engine's toy graph) plans and runs without it. So --device is
+# checked by resolve_device, when the command runs.
 
 LEARNER_ADDS = ("learner.device", "learner.precision")
 """Learner fields that `--set` (and `--device`) add to every learner run (module docstring)."""
@@ -175,9 +179,6 @@ def learner_changes(args: argparse.Namespace) -> tuple[list[str], dict[str, Any]
     """(the --set items left for the profile, the learner changes to add): --device and the
     `LEARNER_ADDS` items of --set (which win), each checked, auto resolved on this machine, and
     kept only where it is not the field's default."""
-    from pipeline.agents.base import DDPGConfig
-    from pipeline.core.device import resolve_device
-
     given = {"learner.device": args.device} if args.device else {}
     labels = {"learner.device": f"--device {args.device}"}
     rest = []
@@ -205,8 +206,6 @@ def choose(args: argparse.Namespace) -> tuple[int | None, int]:
     """(runs at once, torch threads per run): --jobs N as given, --jobs auto from the machine
     and the learners' device (printed), else (None, 1). Learners on CUDA: the workers get
     cuBLAS's deterministic workspace before they start (they take this environment)."""
-    from pipeline.core.device import CUBLAS_WORKSPACE, JOBS_ENV, available_cores, choose_jobs, this_machine
-
     device = learner_changes(args)[1].get("learner.device", "cpu")
     if device == "cuda":
         os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", CUBLAS_WORKSPACE)
@@ -235,21 +234,10 @@ def check_results(results: Path) -> None:
         raise UserError(f"--results {results}: {blocking} is a file, not a directory")
 
 
-@contextlib.contextmanager
-def policy_store(results: Path) -> Iterator[None]:
+def policy_store(results: Path) -> contextlib.AbstractContextManager:
     """The policy stores (`pipeline.zoo.stores`) with `<results>/policies` first while the
     block runs: through `$PIPELINE_POLICIES`, so the workers the block starts search it too."""
-    from pipeline.zoo.policy import STORE_ENV
-
-    old = os.environ.get(STORE_ENV)
-    os.environ[STORE_ENV] = os.pathsep.join([str((Path(results) / "policies").resolve()), *([old] if old else [])])
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop(STORE_ENV, None)
-        else:
-            os.environ[STORE_ENV] = old
+    return searched_first((Path(results) / "policies").resolve())
 
 
 def planned_in(stage: Stage, results: Path) -> Stage:

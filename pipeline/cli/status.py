@@ -27,6 +27,7 @@ from pathlib import Path
 
 from pipeline.cli.reproduce import add_common_arguments, resolve_common
 from pipeline.core.errors import UserError
+from pipeline.core.stores import POLICY_FILE
 from pipeline.engine import graph
 from pipeline.engine.profiles import PAPER, folder_profile
 from pipeline.engine.progress import clock
@@ -110,8 +111,6 @@ def _time_summary(plan, states, results) -> str:
 def _published(results: Path) -> str:
     """What the folder publishes, and, without its cache, that the cache is not committed and
     what can be checked without it; empty for a folder that publishes nothing."""
-    from pipeline.zoo.policy import POLICY_FILE  # torch: here, not when the parser is built
-
     counts = {
         "tables": len(list((results / "tables").glob("*"))),
         "figures": len(list((results / "figures").glob("*"))),

@@ -5,5 +5,6 @@
 - `io`: atomic writes, hashes, folder locks, the timing columns left out of digests;
 - `checkpoint`: torch checkpoints (weights only) and their integrity checks;
 - `runfolder`: claiming a run folder that is ours, never deleting what is not;
-- `finite`: a diverged run stops with `TrainingDiverged` instead of writing NaNs.
+- `finite`: a diverged run stops with `TrainingDiverged` instead of writing NaNs;
+- `stores`: `$PIPELINE_POLICIES`, the folders the policy zoo searches first (torch-free).
 """

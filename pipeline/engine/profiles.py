@@ -59,10 +59,10 @@ BUDGET_KEYS: dict[str, str] = {
 PROFILES: dict[str, dict[str, int]] = {
     "smoke": {
         "seeds": 2,
-        "env_steps": 2_000,
-        "sweep_env_steps": 2_000,
+        "env_steps": 1_000,
+        "sweep_env_steps": 1_000,
         "skill_env_steps": 1_000,
-        "eval_every": 2_000,
+        "eval_every": 1_000,
         "eval_episodes": 4,
         "learning_starts": 500,
         "crossplay_episodes": 2,

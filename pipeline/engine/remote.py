@@ -39,6 +39,7 @@ from urllib.parse import urlsplit, urlunsplit
 
 from pipeline.core.errors import UserError
 from pipeline.core.io import FolderBusy, folder_lock, sha256_file
+from pipeline.core.stores import POLICY_FILE, SKILLS_DIR
 from pipeline.engine import cache
 from pipeline.engine.spec import canonical_json
 
@@ -47,9 +48,6 @@ POINTER_FORMAT = 1
 STAGING_DIR = ".pull"  # <results>/.pull/<key>-<id>/: a pull being checked, never read as a run
 CARRIED = (cache.SPEC, cache.LOG, cache.PROGRESS)  # besides DONE and the outputs: what status and readers use
 POLICY_KINDS = ("policy.pt", "skills.pt")  # the remote name of a policy file and of a skills file
-# the zoo's store layout (pipeline.zoo.policy POLICY_FILE, SKILLS_DIR), spelled here so that a
-# push or a pull does not import torch; tests/engine/test_engine_remote.py holds them equal
-POLICY_FILE, SKILLS_DIR = "policy.pt", "skills"
 _SHA256 = re.compile(r"(?<![0-9a-f])[0-9a-f]{64}(?![0-9a-f])")
 _UPLOAD = re.compile(r"[0-9]{8}T[0-9]{6}-[0-9a-f]{12}")  # <UTC time>-<random>: `push_run`
 

@@ -25,7 +25,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import torch
 
 from pipeline.engine.cache import RunContext, write_atomic
 from pipeline.engine.profiles import Profile
@@ -103,6 +102,7 @@ def sum_run(config: dict, seed: int, ctx: RunContext) -> None:
 
 def threads_run(config: dict, seed: int, ctx: RunContext) -> None:
     """Writes the thread settings a worker gives a run that imports torch."""
+    import torch  # here, not above: the toy graph's drivers and workers start without torch
 
     write_atomic(
         ctx.run_dir / "threads.json",

@@ -40,6 +40,7 @@ from multiprocessing import context, reduction
 from pathlib import Path
 
 from pipeline.core.io import FolderBusy, folder_lock
+from pipeline.core.stores import searched_first
 from pipeline.engine.memo import MEMO_DIR
 from pipeline.engine import cache, remote
 from pipeline.engine.spec import RunSpec, resolve
@@ -380,11 +381,7 @@ def _pull_policies(rem: "remote.Remote", config: dict, store: Path) -> Path | No
 
 def _policy_store(store: Path | None) -> contextlib.AbstractContextManager:
     """The zoo searches `store` first while the run runs (a Ray worker runs many runs)."""
-    if store is None:
-        return contextlib.nullcontext()
-    from pipeline.zoo.policy import STORE_ENV
-
-    return environ({STORE_ENV: os.pathsep.join(filter(None, [str(store), os.environ.get(STORE_ENV)]))})
+    return contextlib.nullcontext() if store is None else searched_first(store)
 
 
 @contextlib.contextmanager

@@ -51,6 +51,7 @@ from pipeline.agents import Learner, make_learner
 from pipeline.core import checkpoint as ckpt
 from pipeline.core.errors import UserError
 from pipeline.core.io import atomic_write, sha256_file
+from pipeline.core.stores import POLICY_FILE, SKILLS_DIR, STORE_ENV
 from pipeline.env import SwarmConfig, obs_dim
 from pipeline.env.mirror import either_side
 from pipeline.env.registry import POLICY_REF
@@ -60,10 +61,7 @@ from pipeline.training.config import TrainConfig
 from pipeline.training.evaluate import evaluate, evaluate_macro
 
 POLICY_FORMAT = "uav-swarm-policy/1"
-POLICY_FILE = "policy.pt"
-SKILLS_DIR = "skills"
 REPO_STORE = Path(__file__).resolve().parents[2] / "results" / "policies"
-STORE_ENV = "PIPELINE_POLICIES"
 
 
 class PolicyError(UserError):

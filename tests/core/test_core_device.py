@@ -102,7 +102,7 @@ def reproduce_args(*argv: str) -> argparse.Namespace:
 
 
 def test_reproduce_jobs_auto_prints_its_choice_in_one_line(monkeypatch, capsys):
-    monkeypatch.setattr(dev, "this_machine", lambda: Machine(12))  # reproduce imports it when it chooses
+    monkeypatch.setattr(reproduce, "this_machine", lambda: Machine(12))
     assert reproduce.choose(reproduce_args("--jobs", "auto")) == (12, 1)
     assert capsys.readouterr().out == "--jobs auto: 12 jobs x 1 torch thread (12 CPU cores, learners on cpu)\n"
     assert reproduce.choose(reproduce_args("--jobs", "3")) == (3, 1)

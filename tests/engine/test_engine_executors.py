@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import re
+import subprocess
 import sys
 
 import pytest
@@ -86,3 +87,22 @@ def test_progress_shows_counts_and_env_steps(tmp_path):
     p.finished("k1", False, 1.0, "ValueError: x", "/log")
     lines = quiet.getvalue().splitlines()
     assert len(lines) == 2 and "start a/b" in lines[0] and "FAIL  a/b: ValueError: x (log: /log)" in lines[1]
+
+
+def test_the_toy_graph_runs_without_torch(tmp_path):
+    """A graph without learners plans, runs and reports without loading torch, in the driver
+    (`reproduce`, `status`) and in its workers: the engine's tests start a dozen such drivers,
+    each of which loaded torch (2 s of CPU) for a policy-store constant and a config class."""
+    code = (
+        "import sys\n"
+        "from pipeline.cli import main\n"
+        "toy = ['--profile', 'smoke', '--stages-module', 'pipeline.engine.toy', '--results', sys.argv[1]]\n"
+        "assert main(['reproduce', *toy, '--jobs', '2']) == 0\n"
+        "assert main(['status', *toy]) == 0\n"
+        "print('torch' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.splitlines()[-1] == "False", out.stdout[-2000:]
+    workers = [json.loads(p.read_text()) for p in tmp_path.glob("cache/*/result.json")]
+    assert len(workers) == 11 and all("final" in w for w in workers)

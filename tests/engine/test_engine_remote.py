@@ -220,7 +220,6 @@ def test_policy_files_travel_by_sha256(tmp_path, remote_url):
     from pipeline.engine.worker import _policy_store, _pull_policies
     from pipeline.zoo import find_policy, find_skills, policy
 
-    assert (remote.POLICY_FILE, remote.SKILLS_DIR) == (policy.POLICY_FILE, policy.SKILLS_DIR)
     entry = next(e for e in policy.catalog_of(policy.REPO_STORE) if e.skills_sha256)
     home = tmp_path / "home"  # a store of one published h-MADDPG policy and its skills
     (home / "run").mkdir(parents=True)

@@ -43,8 +43,8 @@ def test_smoke_runs_every_stage(smoke):
         ("interval_sweep", "hmaddpg", False, "interval_1"),
     } <= seen
     assert sorted(runs["scale"].unique()) == [3, 5, 10] and sorted(runs["seed"].unique()) == [0, 1]
-    # 0 and 2000 env steps: the smoke budget's evaluation grid (pipeline.report.table.grid_steps)
-    assert sorted(runs["env_steps"].unique()) == [0, 2000]
+    # 0 and 1000 env steps: the smoke budget's evaluation grid (pipeline.report.table.grid_steps)
+    assert sorted(runs["env_steps"].unique()) == [0, 1000]
     refs = pd.read_parquet(results / "references.parquet")
     assert len(refs) == 2 * 3 * 2 * 2  # policies x scales x obstacles x seeds
     # every learner run exported (policies), and cross-play of those (the store follows

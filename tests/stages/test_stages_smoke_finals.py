@@ -22,8 +22,8 @@ def test_finals_lists_every_finished_configuration(smoke):
     # and 3 scales x 2 obstacle settings x 2 references
     assert len(finals) == 3 * (3 + 3 + 4 + 3) + 3 * 2 * 2
     assert set(finals["seeds"]) == {2}
-    assert set(finals.loc[finals["variant"] != "reference", "env_steps"]) == {2000}
-    assert "| 10v10 | yes | hmaddpg | default | 2,000 |" in out.stdout
+    assert set(finals.loc[finals["variant"] != "reference", "env_steps"]) == {1000}
+    assert "| 10v10 | yes | hmaddpg | default | 1,000 |" in out.stdout
     # another graph's runs are not these: a changed learner value leaves only the references
     other = cli("finals", "--results", str(results), "--profile", "smoke", "--set", "learner.tau=0.02")
     assert other.returncode == 0, other.stderr[-2000:]
@@ -41,7 +41,7 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     )
     # one evaluation changed, one reference left out: named, and the check fails
     runs = pd.read_parquet(results / "runs.parquet")
-    changed = runs.index[(runs["algorithm"] == "maddpg") & (runs["env_steps"] == 2000)][0]
+    changed = runs.index[(runs["algorithm"] == "maddpg") & (runs["env_steps"] == 1000)][0]
     runs.loc[changed, "kills"] += 0.01
     runs.to_parquet(tmp_path / "runs.parquet")
     refs = pd.read_parquet(results / "references.parquet")
@@ -49,7 +49,7 @@ def test_finals_check_compares_the_cache_with_the_published_tables(smoke, tmp_pa
     other = cli("finals", "--results", str(results), "--profile", "smoke", "--check", "--against", str(tmp_path))
     assert other.returncode == 1, other.stderr[-2000:]
     assert "1 differ, 1 not published" in other.stdout
-    assert f"({runs.loc[changed, 'run_key']}): kills at 2,000 env steps" in other.stdout
+    assert f"({runs.loc[changed, 'run_key']}): kills at 1,000 env steps" in other.stdout
     # bit for bit fails in one cell: its verdict over seeds, with the test's margin and level,
     # and the host every rerun ran on (its spec.json)
     assert f"rerun on: {host()} ({3 * 2 * 17} runs)" in other.stdout

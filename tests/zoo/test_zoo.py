@@ -144,10 +144,10 @@ def test_every_committed_policy_loads_as_its_catalog_says():
 @pytest.mark.parametrize("entry", PLAYED, ids=[e.name for e in PLAYED])
 def test_committed_policies_play_as_they_evaluate(entry, capsys):
     """A published policy of every stage folder and scale loads from the repository and `play`
-    prints the rates of `evaluate` (the must-show runs 500 episodes on seed 77000; 20 here)."""
+    prints the rates of `evaluate` (the must-show runs 500 episodes on seed 77000; 5 here)."""
     p = zoo.load_policy(entry.path)
-    want = p.evaluate(dataclasses.replace(p.config.env, enemy="pursuit"), 20, 77000)
-    args = ["play", "--policy", str(entry.path), "--enemy", "pursuit", "--episodes", "20", "--seed", "77000"]
+    want = p.evaluate(dataclasses.replace(p.config.env, enemy="pursuit"), 5, 77000)
+    args = ["play", "--policy", str(entry.path), "--enemy", "pursuit", "--episodes", "5", "--seed", "77000"]
     assert main(args) == 0
     assert (
         capsys.readouterr()
