@@ -90,9 +90,10 @@ def test_progress_shows_counts_and_env_steps(tmp_path):
 
 
 def test_the_toy_graph_runs_without_torch(tmp_path):
-    """A graph without learners plans, runs and reports without loading torch, in the driver
-    (`reproduce`, `status`) and in its workers: the engine's tests start a dozen such drivers,
-    each of which loaded torch (2 s of CPU) for a policy-store constant and a config class."""
+    """A graph without learners plans, runs and reports without loading torch in the driver
+    (`reproduce`, then `status`; its workers fork from a server that preloads the toy module
+    alone, the test above): the engine's tests start a dozen such drivers, each of which
+    loaded torch (2 s of CPU) for a policy-store constant and a config class."""
     code = (
         "import sys\n"
         "from pipeline.cli import main\n"
