@@ -15,7 +15,7 @@ import shutil
 import uuid
 from contextlib import contextmanager
 from pathlib import Path
-from typing import BinaryIO, Callable
+from typing import BinaryIO, Callable, Iterator
 
 from pipeline.core.errors import UserError
 
@@ -135,3 +135,18 @@ def folder_lock(folder: str | os.PathLike):
         del _held[real]
         fcntl.flock(fd, fcntl.LOCK_UN)
         os.close(fd)
+
+
+@contextmanager
+def environ(changes: dict[str, str]) -> Iterator[None]:
+    """These environment variables set while the block runs, then as they were."""
+    old = {name: os.environ.get(name) for name in changes}
+    os.environ.update(changes)
+    try:
+        yield
+    finally:
+        for name, value in old.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value

@@ -16,23 +16,15 @@ from __future__ import annotations
 import contextlib
 import os
 from pathlib import Path
-from typing import Iterator
+
+from pipeline.core.io import environ
 
 STORE_ENV = "PIPELINE_POLICIES"
 POLICY_FILE = "policy.pt"
 SKILLS_DIR = "skills"
 
 
-@contextlib.contextmanager
-def searched_first(folder: str | os.PathLike) -> Iterator[None]:
+def searched_first(folder: str | os.PathLike) -> contextlib.AbstractContextManager:
     """$PIPELINE_POLICIES with `folder` before the folders it names while the block runs,
     then as it was."""
-    old = os.environ.get(STORE_ENV)
-    os.environ[STORE_ENV] = os.pathsep.join([str(Path(folder)), *([old] if old else [])])
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop(STORE_ENV, None)
-        else:
-            os.environ[STORE_ENV] = old
+    return environ({STORE_ENV: os.pathsep.join(filter(None, [str(Path(folder)), os.environ.get(STORE_ENV)]))})

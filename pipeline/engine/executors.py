@@ -43,6 +43,7 @@ import time
 from pathlib import Path
 from typing import Any, Protocol
 
+from pipeline.core.io import environ
 from pipeline.engine import worker
 from pipeline.engine.cache import LOG, run_dir
 from pipeline.engine.remote import Remote, RemoteError, named_hashes
@@ -113,7 +114,7 @@ def _start_forkserver(link: worker.DriverLink) -> None:
     it, and with one thread for the math libraries it preloads (`FORKSERVER_PRELOAD`); the
     variables are this process's only while the fork server starts."""
     changes = {worker.DRIVER_ENV: f"{link.pid}:{link.start}", **dict.fromkeys(worker.THREAD_VARS, "1")}
-    with worker.environ(changes):
+    with environ(changes):
         multiprocessing.forkserver.ensure_running()
 
 

@@ -384,21 +384,6 @@ def _policy_store(store: Path | None) -> contextlib.AbstractContextManager:
     return contextlib.nullcontext() if store is None else searched_first(store)
 
 
-@contextlib.contextmanager
-def environ(changes: dict[str, str]):
-    """These environment variables set while the block runs, then as they were."""
-    old = {name: os.environ.get(name) for name in changes}
-    os.environ.update(changes)
-    try:
-        yield
-    finally:
-        for name, value in old.items():
-            if value is None:
-                os.environ.pop(name, None)
-            else:
-                os.environ[name] = value
-
-
 def _execute(job: Job) -> RunResult:
     """`execute` once the run folder's lock is held."""
     spec = job.spec
