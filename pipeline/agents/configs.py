@@ -120,6 +120,18 @@ class PPOConfig(Config):
     """Rows of each sequence the recurrent update backpropagates through, from the hidden state
     stored with its first row [ours: 16 divides the rollouts of 64 steps and of 16 decisions;
     MAPPO: 10]; left out of the config dict at 16."""
+    teacher: str = bounded("", omit_default=True)
+    """A registered scripted team (`pipeline.env.policies`, e.g. "pursuit") whose red actions
+    the policy is pulled towards early in the run: kickstarting (Schmitt et al. 2018), a
+    cross-entropy to the teacher's action of every live row where that action is available,
+    added to the loss with a weight that falls linearly from `teacher_coef` to 0 over
+    `teacher_updates` updates (`ppo.py`'s docstring) [ours, an option for the primitive
+    learners, off: ""]; left out of the config dict when off."""
+    teacher_coef: float = bounded(1.0, ge=0, le=1e6, omit_default=True)
+    """The teacher term's weight at the first update [ours]; left out of the config dict at 1."""
+    teacher_updates: int = bounded(100, ge=1, le=1_000_000_000, omit_default=True)
+    """Updates over which the teacher's weight falls to 0 [ours: 100 rollouts of 4,096 arena-steps,
+    about 400k env steps, two fifths of Table 1's budget]; left out of the config dict at 100."""
 
 
 LearnerConfig = DDPGConfig | PPOConfig

@@ -50,6 +50,15 @@ taken action is the stored one, the ratio 1. The h-MAPPO high level acts, and so
 state, only at decisions. Feed-forward (the default) builds no GRU, draws nothing more and
 computes what it computed before the option existed.
 
+Kickstarting (`cfg.teacher`, Schmitt et al. 2018; off here): the collector stores beside each
+row the action a registered scripted team would fly in that state (`Rollout.teacher`), and the
+loss adds w * the mean of -log pi(teacher's action) over the live rows where that action is
+available (a masked one has log-probability -inf and is left out), with w falling linearly from
+`teacher_coef` at the first update to 0 at `teacher_updates` (the count of updates is kept in
+the checkpoint). The run starts near the teacher's play and is free of it from then on: PPO
+improves on a policy that already fights, where from scratch it may settle on one that does
+not.
+
 Device: the networks and updates live on `cfg.device`, the rollout on the host; as in
 `base.py` a learner on the CPU in float32 is deterministic, bit for bit across a resume.
 """
@@ -163,6 +172,7 @@ class PPOLearner:
         self.generator = torch.Generator().manual_seed(seed)  # minibatch shuffles
         self.rng = np.random.default_rng([seed, 1])  # sampling while acting
         self._sampled: dict[str, np.ndarray] = {}
+        self.updates = 0  # counted for the teacher's schedule (kept in checkpoints where there is one)
 
     # ---- acting ----------------------------------------------------------------------
     def memory(self) -> Memory | None:
@@ -224,9 +234,17 @@ class PPOLearner:
             raise ValueError("smdp_discount needs the steps of each decision in the rollout")
         return self.cfg.gamma ** r.steps.double()
 
+    def teacher_weight(self) -> float:
+        """The teacher term's weight at the next update: `teacher_coef` falling linearly to 0
+        over `teacher_updates` updates (0 without a teacher)."""
+        if not self.cfg.teacher:
+            return 0.0
+        return self.cfg.teacher_coef * max(0.0, 1.0 - self.updates / self.cfg.teacher_updates)
+
     def update(self, r: Rollout) -> dict[str, float]:
         """`epochs` passes of clipped PPO over one rollout (module docstring)."""
         cfg = self.cfg
+        kick = self.teacher_weight()
         T, E, n = r.reward.shape
         live = r.alive.float() if cfg.death_mask else torch.ones(r.alive.shape)
         value_in = r.state if self.uses_state else r.obs  # [T + 1, E, n, d]
@@ -257,22 +275,28 @@ class PPOLearner:
             "old_value": old_value,
             "live": live,
         }
+        if kick > 0:
+            if r.teacher is None:
+                raise ValueError("a learner with a teacher updates from rollouts that keep its actions")
+            per_row["teacher"] = r.teacher
         if cfg.recurrent:
             flat = sequences(r, cfg.recurrent_chunk, per_row)
         else:
             flat = {k: v.reshape(T * E, *v.shape[2:]) for k, v in per_row.items()}
         rows = len(flat["live"])  # T * E rows, or the sequences
         flat = {k: to_device(v, self.device) for k, v in flat.items()}
-        sums = torch.zeros(5, device=self.device)
+        sums = torch.zeros(6, device=self.device)
         steps = 0
         for _ in range(cfg.epochs):
             order = torch.randperm(rows, generator=self.generator)
             for idx in torch.chunk(order, cfg.minibatches):
                 mb = {k: v[to_device(idx, self.device)] for k, v in flat.items()}
-                sums += self._step(mb)
+                sums += self._step(mb, kick)
                 steps += 1
+        self.updates += 1
         values_out = (sums / steps).tolist()  # one read back
-        return dict(zip(("loss/policy", "loss/value", "entropy", "approx_kl", "clip_frac"), values_out))
+        names = ("loss/policy", "loss/value", "entropy", "approx_kl", "clip_frac", "loss/teacher")
+        return dict(zip(names[: 6 if cfg.teacher else 5], values_out))
 
     def _values(self, r: Rollout, value_in: torch.Tensor) -> torch.Tensor:
         """The value of every row and of the view after the rollout, [T + 1, E, n] on the host."""
@@ -288,8 +312,9 @@ class PPOLearner:
         v_last, _ = self.value([to_device(value_in[-1], self.device)], h_next.reshape(T, E, n, -1)[-1] * keep)
         return torch.cat([v.reshape(T, E, n), v_last.reshape(1, E, n)]).cpu()
 
-    def _step(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
-        """One gradient step of both networks on a minibatch; its five statistics."""
+    def _step(self, mb: dict[str, torch.Tensor], teacher_weight: float = 0.0) -> torch.Tensor:
+        """One gradient step of both networks on a minibatch; its six statistics (the last the
+        teacher's cross-entropy, 0 without one)."""
         cfg = self.cfg
         live = mb["live"]
         w = live.sum().clamp(min=1.0)
@@ -313,10 +338,17 @@ class PPOLearner:
             clipped = mb["old_value"] + (value - mb["old_value"]).clamp(-cfg.clip, cfg.clip)
             loss_v = torch.max(loss_v, F.huber_loss(clipped, mb["target"], reduction="none", delta=cfg.huber_delta))
         value_loss = (live * loss_v).sum() / w
+        loss = policy_loss - cfg.entropy_coef * entropy_mean + cfg.value_coef * value_loss
+        teacher_loss = torch.zeros((), device=live.device)
+        if teacher_weight > 0:
+            teacher_logp = log_probs.gather(-1, mb["teacher"][..., None]).squeeze(-1)
+            counted = teacher_logp.isfinite() & (live > 0)  # live rows where its action is available
+            teacher_loss = -teacher_logp.masked_fill(~counted, 0.0).sum() / counted.sum().clamp(min=1)
+            loss = loss + teacher_weight * teacher_loss
 
         self.actor_opt.zero_grad(set_to_none=True)
         self.value_opt.zero_grad(set_to_none=True)
-        (policy_loss - cfg.entropy_coef * entropy_mean + cfg.value_coef * value_loss).backward()
+        loss.backward()
         if cfg.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(self.actor.parameters(), cfg.grad_clip)
             torch.nn.utils.clip_grad_norm_(self.value.parameters(), cfg.grad_clip)
@@ -325,7 +357,8 @@ class PPOLearner:
         with torch.no_grad():
             kl = (live * ((ratio - 1.0) - log_ratio)).sum() / w  # the k3 estimator
             clip_frac = (live * ((ratio - 1.0).abs() > cfg.clip).float()).sum() / w
-        return torch.stack([policy_loss.detach(), value_loss.detach(), entropy_mean.detach(), kl, clip_frac])
+        stats = [policy_loss.detach(), value_loss.detach(), entropy_mean.detach(), kl, clip_frac, teacher_loss.detach()]
+        return torch.stack(stats)
 
     def _policy_out(self, mb: dict[str, torch.Tensor]) -> torch.Tensor:
         """The actor's logits for a minibatch: [B, n, A] of rows, or [B, L, n, A] of sequences."""
@@ -357,6 +390,7 @@ class PPOLearner:
             "value_norm": self.value_norm.stats.clone(),
             "generator": self.generator.get_state(),
             "rng": self.rng.bit_generator.state,
+            **({"updates": self.updates} if self.cfg.teacher else {}),  # the files of runs without one unchanged
         }
 
     def load_state_dict(self, d: dict) -> None:
@@ -365,6 +399,7 @@ class PPOLearner:
         self.value_norm.stats = d["value_norm"].clone()
         self.generator.set_state(d["generator"])
         self.rng.bit_generator.state = d["rng"]
+        self.updates = int(d.get("updates", 0))
 
 
 _STATEFUL = ("actor", "value", "actor_opt", "value_opt")

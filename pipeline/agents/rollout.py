@@ -40,6 +40,7 @@ class Rollout:
     done: torch.Tensor  # [T, E] float, 1 = the episode ended with this row
     steps: torch.Tensor | None = None  # [T, E] primitive steps of each decision (macro rollouts)
     hidden: torch.Tensor | None = None  # [T, E, 2, n, H] float32 the states acted from (recurrent)
+    teacher: torch.Tensor | None = None  # [T, E, n] long, the teacher's action (kickstarting)
 
 
 class RolloutBuffer:
@@ -56,8 +57,10 @@ class RolloutBuffer:
         keep_state: bool,
         keep_steps: bool = False,
         hidden: int | None = None,
+        teacher: bool = False,
     ):
-        """`hidden`: the width H of a recurrent learner's states (kept per row), else None."""
+        """`hidden`: the width H of a recurrent learner's states (kept per row), else None;
+        `teacher`: keep the teacher's action of each row (`PPOConfig.teacher`)."""
         self.length, self.num_envs = length, num_envs
         shape = (length, num_envs, n_agents)
         self.arrays: dict[str, np.ndarray] = {
@@ -75,6 +78,8 @@ class RolloutBuffer:
             self.arrays["steps"] = np.zeros(shape[:2], np.int32)
         if hidden is not None:
             self.arrays["hidden"] = np.zeros((*shape[:2], 2, n_agents, hidden), np.float32)
+        if teacher:
+            self.arrays["teacher"] = np.zeros(shape, np.int64)
         self.t = 0
 
     def __len__(self) -> int:
@@ -96,10 +101,12 @@ class RolloutBuffer:
         policy_action: np.ndarray,
         logp: np.ndarray,
         hidden: np.ndarray | None = None,
+        teacher: np.ndarray | None = None,
     ) -> None:
         """One batched step: the view acted on, what the policy sampled there (`action`, what
-        ran, is the replay's; a rollout keeps the sample) and the states [E, 2, n, H] it acted
-        from where it is recurrent, and what followed."""
+        ran, is the replay's; a rollout keeps the sample), the states [E, 2, n, H] it acted
+        from where it is recurrent, the teacher's actions [E, n] where it has one, and what
+        followed."""
         if self.full:
             raise RuntimeError("the rollout is full: the learner updates and clears it first")
         a, t = self.arrays, self.t
@@ -120,6 +127,10 @@ class RolloutBuffer:
             if hidden is None:
                 raise ValueError("this rollout keeps the hidden states a recurrent policy acted from")
             a["hidden"][t] = hidden
+        if "teacher" in a:
+            if teacher is None:
+                raise ValueError("this rollout keeps the teacher's action of each row")
+            a["teacher"][t] = teacher
         self.t += 1
 
     def rollout(self, last) -> Rollout:
@@ -146,6 +157,7 @@ class RolloutBuffer:
             done=rows("done"),
             steps=rows("steps"),
             hidden=rows("hidden"),
+            teacher=rows("teacher"),
         )
 
     def clear(self) -> None:

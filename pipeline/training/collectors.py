@@ -49,6 +49,7 @@ from pipeline.agents.hmaddpg import HierarchyConfig, high_view, interval_reward
 from pipeline.core.checkpoint import dump_dataclass, restore_dataclass
 from pipeline.env import RedView, SwarmBatch, SwarmConfig
 from pipeline.env.observe import red_view, view_rows
+from pipeline.env.registry import ENEMY_POLICIES
 from pipeline.env.rollout import play
 from pipeline.env.state import SwarmState
 from pipeline.hierarchy import MacroBatch, MacroTeam, scripted_low_level, with_obstacle_guard
@@ -124,6 +125,8 @@ class PrimitiveCollector:
         self.sim = SwarmBatch(cfg.env, num_envs=cfg.num_envs, seed=sim_seed)
         self.view: RedView = self.sim.reset()
         self.memory: Memory | None = None  # the training arenas' hidden states (`Run` sets it)
+        teacher = getattr(cfg.learner_config, "teacher", "")
+        self.teacher = ENEMY_POLICIES[teacher] if teacher else None  # kickstarting (PPOConfig.teacher)
 
     @property
     def swarm(self) -> SwarmBatch:
@@ -136,10 +139,12 @@ class PrimitiveCollector:
         return {}
 
     def collect(self, learner: Learner, buffer: ReplayBuffer | RolloutBuffer) -> Collected:
-        """One primitive step of every arena, its transitions stored."""
+        """One primitive step of every arena, its transitions stored (with the teacher's red
+        actions in the same state, where the learner has one)."""
+        teacher = {} if self.teacher is None else {"teacher": self.teacher(self.cfg.env, self.sim.state, 0)}
         actions = learner.act(self.view, explore=True, memory=self.memory)
         out = self.sim.step(actions)
-        buffer.add(self.view, actions, out.reward, out.done, **learner.sampled())
+        buffer.add(self.view, actions, out.reward, out.done, **learner.sampled(), **teacher)
         assert out.view is not None  # the step observed (its default)
         self.view = out.view
         return Collected(self.cfg.num_envs, out.done, out.outcome)

@@ -23,6 +23,7 @@ from pipeline.agents.configs import (
 from pipeline.core.errors import ConfigError
 from pipeline.core.fields import Config, apply_overrides, bounded, check_fields, strict_init
 from pipeline.env import SwarmConfig
+from pipeline.env.registry import ENEMY_POLICIES
 
 
 PUBLISHED_REF = re.compile(r"policy:[0-9a-f]{64}")
@@ -133,6 +134,14 @@ class TrainConfig(Config):
                 )
         elif self.ppo is not None:
             raise ConfigError(f"TrainConfig.ppo is for {ON_POLICY}, not {self.algo!r}")
+        teacher = self.ppo.teacher if self.ppo is not None else ""
+        if teacher and self.algo in HIERARCHICAL:
+            raise ConfigError(f"TrainConfig.ppo.teacher is for the primitive learners, not {self.algo!r}")
+        if teacher and teacher not in ENEMY_POLICIES:
+            raise ConfigError(
+                f"TrainConfig.ppo.teacher={teacher!r} is not a registered scripted team; "
+                f"registered: {sorted(ENEMY_POLICIES)}"
+            )
 
     @property
     def learner_config(self) -> LearnerConfig:

@@ -276,6 +276,7 @@ def memory(cfg: TrainConfig, learner: Learner, keeps_steps: bool) -> ReplayBuffe
             learner.uses_state,
             keeps_steps,
             hidden=cfg.ppo.hidden[-1] if cfg.ppo.recurrent else None,
+            teacher=bool(cfg.ppo.teacher),
         )
     state = ("store" if cfg.env.state_mode == "agent_specific" else "concat") if learner.uses_state else "none"
     ring = (

@@ -1,6 +1,6 @@
 """The PPO family (IPPO, MAPPO, h-MAPPO): masked sampling, death masking, GAE and the clipped
-loss against hand computations, the value normaliser and the feed-forward resume, bit for bit
-(the recurrent option: test_agents_recurrent.py)."""
+loss against hand computations, the value normaliser, the teacher term (kickstarting) and the
+feed-forward resume, bit for bit (the recurrent option: test_agents_recurrent.py)."""
 
 from __future__ import annotations
 
@@ -16,9 +16,12 @@ from pipeline.agents import IPPO, MAPPO, PPOConfig
 from pipeline.agents.ppo import ValueNorm, gae
 from pipeline.agents.rollout import Rollout, RolloutBuffer
 from pipeline.core import checkpoint as ckpt
+from pipeline.core.errors import ConfigError
 from pipeline.env import RedView, SwarmConfig
+from pipeline.env.policies import pursuit
+from pipeline.training.collectors import PrimitiveCollector
 from pipeline.training.config import TrainConfig
-from pipeline.training.train import train
+from pipeline.training.train import memory, train
 
 N, OBS, STATE, A = 3, 7, 9, 6
 
@@ -90,8 +93,11 @@ def test_gae_agrees_with_torchrl_on_a_random_rollout():
     torch.testing.assert_close(ours, adv.permute(1, 0, 2), rtol=1e-5, atol=1e-5)
 
 
-def _rollout(learner, T: int, E: int, rng: np.random.Generator, dead_from: int | None = None) -> Rollout:
-    buf = RolloutBuffer(T, E, N, OBS, STATE, A, keep_state=learner.uses_state)
+def _rollout(
+    learner, T: int, E: int, rng: np.random.Generator, dead_from: int | None = None, teacher: bool = False
+) -> Rollout:
+    """T steps of random views; with `teacher`, a teacher that flies a random action, available or not."""
+    buf = RolloutBuffer(T, E, N, OBS, STATE, A, keep_state=learner.uses_state, teacher=teacher)
     alive = np.ones((E, N), bool)
     for t in range(T):
         if dead_from is not None and t >= dead_from:
@@ -103,7 +109,8 @@ def _rollout(learner, T: int, E: int, rng: np.random.Generator, dead_from: int |
         if t == T - 1:
             reward[:] = 3.0  # the team's win bonus reaches every UAV, dead or alive
             done[:] = True
-        buf.add(view, action, reward, done, **learner.sampled())
+        extra = {"teacher": rng.integers(0, A, (E, N))} if teacher else {}
+        buf.add(view, action, reward, done, **learner.sampled(), **extra)
     return buf.rollout(_view(E, rng, alive.copy()))
 
 
@@ -167,6 +174,82 @@ def test_the_clipped_loss_matches_a_hand_computation():
     assert 0 < stats[4] < 1  # some ratios are clipped
 
 
+def test_the_teacher_term_is_the_cross_entropy_of_its_available_actions_and_fades():
+    rng = np.random.default_rng(6)
+    learner = _learner(teacher="pursuit", teacher_coef=2.0, teacher_updates=4, entropy_coef=0.0)
+    r = _rollout(learner, T=4, E=8, rng=rng, dead_from=2, teacher=True)
+    live = r.alive.reshape(32, N).float()
+    mb = {
+        "obs": r.obs[:-1].reshape(32, N, OBS),
+        "value_in": r.state[:-1].reshape(32, N, STATE),
+        "mask": r.action_mask.reshape(32, N, A),
+        "action": r.action.reshape(32, N),
+        "logp": r.logp.reshape(32, N),
+        "adv": torch.zeros(32, N),
+        "target": torch.zeros(32, N),
+        "old_value": torch.zeros(32, N),
+        "live": live,
+        "teacher": r.teacher.reshape(32, N),
+    }
+    with torch.no_grad():
+        logits = learner.actor(mb["obs"]).masked_fill(~mb["mask"], -torch.inf)
+        want = torch.log_softmax(logits, -1).gather(-1, mb["teacher"][..., None])[..., 0]
+    counted = want.isfinite() & (live > 0)
+    assert 0 < counted.sum() < live.sum()  # some of its actions are unavailable, some rows dead
+    stats = copy.deepcopy(learner)._step(mb, teacher_weight=1.0)
+    torch.testing.assert_close(stats[5], -want[counted].mean())
+    assert torch.isfinite(stats).all()
+    # an unavailable or dead row's teacher action changes nothing
+    shifted = (mb["teacher"] + 1) % A
+    still_uncounted = ~torch.log_softmax(logits, -1).gather(-1, shifted[..., None])[..., 0].isfinite() | (live == 0)
+    changed = ~counted & still_uncounted
+    assert changed.any()
+    other = {**mb, "teacher": torch.where(changed, shifted, mb["teacher"])}
+    a, b = copy.deepcopy(learner), copy.deepcopy(learner)
+    a._step(mb, teacher_weight=1.0)
+    b._step(other, teacher_weight=1.0)
+    for (name, x), y in zip(a.actor.state_dict().items(), b.actor.state_dict().values()):
+        torch.testing.assert_close(x, y, msg=name)
+
+    # the weight falls linearly to 0 over teacher_updates, and updates pull toward its actions
+    def teacher_logp(x) -> torch.Tensor:
+        with torch.no_grad():
+            out = torch.log_softmax(x.actor(mb["obs"]).masked_fill(~mb["mask"], -torch.inf), -1)
+        return out.gather(-1, mb["teacher"][..., None])[..., 0][counted].mean()
+
+    pulled, free = copy.deepcopy(learner), _learner(entropy_coef=0.0)
+    weights = []
+    for _ in range(6):
+        weights.append(pulled.teacher_weight())
+        assert "loss/teacher" in pulled.update(r) and "loss/teacher" not in free.update(r)
+    assert weights == [2.0, 1.5, 1.0, 0.5, 0.0, 0.0] and free.teacher_weight() == 0.0
+    assert teacher_logp(pulled) > max(teacher_logp(learner), teacher_logp(free)) + 0.05
+    again = _learner(teacher="pursuit", teacher_coef=2.0, teacher_updates=4)
+    again.load_state_dict(pulled.state_dict())
+    assert again.updates == 6 and "updates" not in free.state_dict()  # no teacher, the files of old
+
+
+def test_a_teacher_is_a_registered_team_for_the_primitive_learners_and_off_by_default():
+    assert "teacher" not in PPOConfig().to_dict() and "teacher_coef" not in PPOConfig().to_dict()
+    assert PPOConfig(teacher="pursuit").to_dict()["teacher"] == "pursuit"
+    with pytest.raises(ConfigError, match=r"ppo.teacher='pursuitt' is not a registered scripted team"):
+        TrainConfig(algo="mappo", ppo=PPOConfig(teacher="pursuitt"))
+    with pytest.raises(ConfigError, match="for the primitive learners, not 'hmappo'"):
+        TrainConfig(algo="hmappo", ppo=PPOConfig(teacher="pursuit"))
+
+
+def test_the_collector_stores_the_teachers_red_actions_in_the_state_acted_from():
+    cfg = _tiny("ippo", ppo={"teacher": "pursuit"})
+    collector = PrimitiveCollector(cfg, sim_seed=4)
+    learner = IPPO(cfg.ppo, 2, collector.view.obs.shape[-1], collector.view.state.shape[-1], A, seed=1)
+    buf = memory(cfg, learner, keeps_steps=False)
+    wants = []
+    for _ in range(cfg.ppo.rollout):
+        wants.append(pursuit(cfg.env, collector.sim.state, 0))
+        collector.collect(learner, buf)
+    assert buf.full and np.array_equal(buf.arrays["teacher"], np.stack(wants)) and len(np.unique(wants)) > 1
+
+
 def test_value_norm_tracks_the_returns_and_round_trips():
     norm = ValueNorm()
     x = torch.randn(1000, dtype=torch.float64) * 4 + 10
@@ -198,9 +281,10 @@ def _tiny(algo: str, **changes) -> TrainConfig:
     )
 
 
-@pytest.mark.parametrize("algo", ["ippo", "mappo", "hmappo"])
+@pytest.mark.parametrize("algo", ["ippo", "mappo", "hmappo", "mappo+teacher"])
 def test_a_smoke_run_of_each_learner_trains_and_resumes_bit_for_bit(tmp_path, algo):
-    cfg = _tiny(algo, ppo={"rollout": 4} if algo == "hmappo" else {})
+    ppo = {"rollout": 4} if algo == "hmappo" else {"teacher": "pursuit", "teacher_updates": 2} if "+" in algo else {}
+    cfg = _tiny(algo.partition("+")[0], ppo=ppo)
     full = train(cfg, tmp_path / "full", progress=False)
     assert full["updates"].iloc[-1] > 0 and np.isfinite(full["loss/policy"].iloc[-1])
 
@@ -220,5 +304,6 @@ def test_a_smoke_run_of_each_learner_trains_and_resumes_bit_for_bit(tmp_path, al
         moments = a[f"{net}_opt"]["state"][0]["exp_avg_sq"]
         assert torch.equal(moments, b[f"{net}_opt"]["state"][0]["exp_avg_sq"])
     assert torch.equal(a["value_norm"], b["value_norm"]) and a["rng"] == b["rng"]
-    cols = ["env_steps", "win_rate", "loss/policy", "loss/value", "updates"]
+    assert a.get("updates") == b.get("updates") == (full["updates"].iloc[-1] if ppo.get("teacher") else None)
+    cols = ["env_steps", "win_rate", "loss/policy", "loss/value", "updates", *(["loss/teacher"] if "+" in algo else [])]
     assert resumed[cols].equals(full[cols])
