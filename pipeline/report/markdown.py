@@ -30,6 +30,7 @@ from pathlib import Path
 from pipeline.report.blocks import RESULT_BLOCKS, Block, Tables, markdown_table
 from pipeline.report.io import write_text
 from pipeline.report.champion import CHAMPION_BLOCKS
+from pipeline.report.kickstart import KICKSTART_BLOCKS
 from pipeline.report.memory import MEMORY_BLOCKS
 from pipeline.report.modern import MODERN_BLOCKS
 from pipeline.report.ratings import RATING_BLOCKS
@@ -191,6 +192,7 @@ BLOCKS: dict[str, Block] = {
     **RATING_BLOCKS,
     **CHAMPION_BLOCKS,
     **MEMORY_BLOCKS,
+    **KICKSTART_BLOCKS,
     "index": Block("Index", "Every committed file under results/ and the command that writes it", (), _index),
 }
 
