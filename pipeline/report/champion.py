@@ -266,7 +266,7 @@ def goals(
 
 
 def _control_cell(r) -> str:
-    if r.control is None:
+    if r.control is None or pd.isna(r.control):
         return "no control done"
     verdict = "passed" if r.control else "failed"
     return f"{verdict}: {r.control_net:+.2f} against the bar {r.control_bar:+.2f}"
@@ -280,7 +280,7 @@ def _goals_block(t: Tables) -> str:
     for r in goals(champion, exploit, ratings, bar).itertuples():
         exploit_cell = (
             "no exploiter done"
-            if r.exploiter is None
+            if pd.isna(r.exploiter)  # None in a column of names reads back as NaN
             else (f"{_fmt(r.exploitability, r.exploit_low, r.exploit_high)} ({r.exploiter})")
         )
         rows.append(

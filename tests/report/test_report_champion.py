@@ -153,6 +153,13 @@ def test_champion_tables_goals_and_blocks(tmp_path):
     text = champion.CHAMPION_BLOCKS["champion_goals"].render(tables)
     assert "| 3v3 | 2 | pursuit: +0.05 [" in text and "1 of 3" in text and "+120 vs +80" in text
     assert "passed: +0.20 against the bar +0.10" in text  # the weaker scripted bar
+    # a scale whose champion has played but no exploiter has trained yet
+    rows = pd.read_csv(results / champion.CHAMPION_TABLE)
+    later = rows[rows.opponent == "heuristic"].assign(scale=5)
+    pd.concat([rows, later]).to_csv(results / champion.CHAMPION_TABLE, index=False)
+    text = champion.CHAMPION_BLOCKS["champion_goals"].render(Tables(results, writer_of))
+    fifth = next(line for line in text.splitlines() if line.startswith("| 5v5 |"))
+    assert "| no exploiter done | no control done |" in fifth
     exploit = champion.CHAMPION_BLOCKS["exploiters"].render(tables)
     assert (
         "+0.30 [" in exploit and "| 3v3 | hmaddpg (the bar) | pursuit, scripted, flying blue | - | +0.30 |" in exploit
