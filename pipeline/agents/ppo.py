@@ -55,9 +55,9 @@ row the action a registered scripted team would fly in that state (`Rollout.teac
 loss adds w * the mean of -log pi(teacher's action) over the live rows where that action is
 available (a masked one has log-probability -inf and is left out), with w falling linearly from
 `teacher_coef` at the first update to 0 at `teacher_updates` (the count of updates is kept in
-the checkpoint). The run starts near the teacher's play and is free of it from then on: PPO
-improves on a policy that already fights, where from scratch it may settle on one that does
-not.
+the checkpoint). The aim is a run that starts from the teacher's kind of play and is free of it
+afterwards; `results/studies/exploiter_kickstart.py` measures what it buys (REPORT.md Table
+R35: a faster start, the same plateau).
 
 Device: the networks and updates live on `cfg.device`, the rollout on the host; as in
 `base.py` a learner on the CPU in float32 is deterministic, bit for bit across a resume.
