@@ -47,7 +47,14 @@ def _kickstart(t: Tables) -> str:
                 ]
             )
     header = " | ".join(
-        ["env steps", "exploiter", "seeds", "net score [95% CI]", "win / loss", "against the bar (scripted, flying blue)"]
+        [
+            "env steps",
+            "exploiter",
+            "seeds",
+            "net score [95% CI]",
+            "win / loss",
+            "against the bar (scripted, flying blue)",
+        ]
     )
     return markdown_table(header, rows)
 
