@@ -129,12 +129,12 @@ def exploit_run(profile: Profile, scale: int, seed: int, tag: str, target: str) 
         inputs.update(exports)
         blue = [f"input:{name}" for name in exports]
     else:
-        blue = [f"policy:{e.sha256}" for e in _targets(profile, scale)]
+        blue = [f"policy:{e.sha256}" for e in control_targets(profile, scale)]
     name = run_name(tag, scale, seed, "exploit", target)
     return EXPLOIT_STAGE.run(name, EXPLOIT, {"train": train, "blue": blue}, seed, inputs=inputs)
 
 
-def _targets(profile: Profile, scale: int) -> list[zoo.Entry]:
+def control_targets(profile: Profile, scale: int) -> list[zoo.Entry]:
     """The control's published policies at `scale` (train_high's h-MADDPG, by seed)."""
     found = [
         e
@@ -150,7 +150,7 @@ def exploit_runs(profile: Profile) -> list[RunSpec]:
     out += [
         exploit_run(profile, n, s, tag, CONTROL)
         for n in ALL_SCALES
-        if _targets(profile, n)
+        if control_targets(profile, n)
         for tag in EXPLOITERS
         for s in few
     ]

@@ -266,7 +266,7 @@ def goals(
 
 
 def _control_cell(r) -> str:
-    if r.control is None or pd.isna(r.control):
+    if pd.isna(r.control):  # None, or NaN where it reads back from the frame
         return "no control done"
     verdict = "passed" if r.control else "failed"
     return f"{verdict}: {r.control_net:+.2f} against the bar {r.control_bar:+.2f}"
